@@ -1,0 +1,67 @@
+# The pipeline's commands. `make` alone lists them.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+STAMP := $(VENV)/.setup-done
+PROFILE ?=
+PROFILE_ARG := $(if $(PROFILE),--profile $(PROFILE),)
+LUIGI := $(VENV)/bin/luigi --module tasks
+STAGE ?=
+
+.DEFAULT_GOAL := help
+.PHONY: help setup system dataset benchmark test test-all bench quality style status clean-stage clean-tmp scheduler
+
+help: ## list the targets
+	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
+
+setup: system $(STAMP) ## install everything (system packages, .venv, project); a no-op when done
+
+system:
+	@bash scripts/setup-system.sh
+
+$(STAMP): pyproject.toml scripts/check_render.py
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q torch==2.13.0
+	$(PIP) install -q -e '.[dev]'
+	$(PY) scripts/check_render.py
+	@touch $@
+
+dataset: setup ## build the data half of the DAG for the profile (PROFILE=smoke|quick|paper)
+	$(LUIGI) MakeDataset $(PROFILE_ARG)
+
+benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark)
+	$(LUIGI) RunBenchmark $(PROFILE_ARG)
+
+test: setup ## the test suite (smoke profile, slow tests excluded)
+	$(PY) -m pytest -q
+
+test-all: setup ## every test, slow ones included
+	$(PY) -m pytest -q -m ""
+
+bench: setup ## speed and memory benchmarks, printed as ratios against references measured in the same run
+	$(PY) -m bench
+
+quality: setup ## ruff + mypy
+	$(VENV)/bin/ruff check pipeline tasks schemas stores models tests bench scripts
+	$(VENV)/bin/mypy
+
+style: setup ## format and fix what ruff can
+	$(VENV)/bin/ruff format pipeline tasks schemas stores models tests bench scripts
+	$(VENV)/bin/ruff check --fix pipeline tasks schemas stores models tests bench scripts
+
+status: setup ## every stage: current fingerprint, cached or not, when it was made
+	$(PY) -m tasks.status $(PROFILE_ARG)
+
+clean-stage: setup ## delete one stage's stores: make clean-stage STAGE=render
+	@test -n "$(STAGE)" || { echo "usage: make clean-stage STAGE=<stage>"; exit 2; }
+	$(PY) -m stores.cli clean-stage $(STAGE)
+
+clean-tmp: setup ## delete temporaries left by crashed runs
+	$(PY) -m stores.cli clean-tmp
+
+scheduler: setup ## a Luigi central scheduler (luigid) on loopback, port 8082
+	@mkdir -p artifacts/luigid
+	$(VENV)/bin/luigid --address 127.0.0.1 --port 8082 --logdir artifacts/luigid --state-path artifacts/luigid/state.pickle

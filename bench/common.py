@@ -1,0 +1,29 @@
+"""Timing helpers shared by the benchmarks."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+log = logging.getLogger("bench")
+
+
+def best_of(fn: Callable[[], Any], repeats: int = 5) -> float:
+    """Best wall time of `repeats` calls, in seconds."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def report(name: str, value: float, unit: str, reference: str, ratio: float | None = None,
+           target: str = "") -> dict[str, Any]:
+    row = {"benchmark": name, "value": value, "unit": unit, "reference": reference, "ratio": ratio, "target": target}
+    ratio_txt = f"ratio {ratio:6.2f}" if ratio is not None else " " * 12
+    log.info("%-44s %10.3f %-8s %s  vs %s %s", name, value, unit, ratio_txt, reference, f"(target {target})"
+             if target else "")
+    return row

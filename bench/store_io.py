@@ -1,0 +1,115 @@
+"""Store write/read throughput against plain zarr on the same arrays, and a no-op re-run of a cached DAG."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+
+import stores
+from bench.common import best_of, report
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _render_like(views: int = 24, size: int = 400, seed: int = 0) -> dict[str, np.ndarray]:
+    """Arrays shaped and textured like a render store: smooth images with an object in the middle."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32) / size
+    mask = ((yy - 0.5) ** 2 + (xx - 0.5) ** 2) < 0.12
+    rgb = np.empty((views, size, size, 3), np.uint8)
+    depth = np.zeros((views, size, size), np.float32)
+    seg = np.full((views, size, size), -1, np.int16)
+    for v in range(views):
+        base = (np.stack([yy, xx, 1 - yy], -1) * 200 + rng.integers(0, 40, size=(size, size, 3))).astype(np.uint8)
+        rgb[v] = base
+        depth[v][mask] = 1.5 + 0.2 * xx[mask] + 0.01 * v
+        seg[v][mask] = (xx[mask] * 5).astype(np.int16)
+    return {"rgb": rgb, "depth": depth, "link_seg": seg}
+
+
+DIMS = {"rgb": ("view", "row", "col", "channel"), "depth": ("view", "row", "col"), "link_seg": ("view", "row", "col")}
+
+
+def _plain_write(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    g = zarr.open_group(str(path), mode="w")
+    for name, a in arrays.items():
+        z = g.create_array(name, shape=a.shape, dtype=a.dtype, chunks=(1, *a.shape[1:]), dimension_names=DIMS[name])
+        z[...] = a
+
+
+def _plain_read(path: Path) -> int:
+    g = zarr.open_group(str(path), mode="r")
+    return sum(int(np.asarray(g[n][...]).nbytes) for n in ("rgb", "depth", "link_seg"))
+
+
+def _store_write(root: Path, arrays: dict[str, np.ndarray], fp: str) -> None:
+    with stores.StoreWriter("bench", fp, root) as w:
+        for name, a in arrays.items():
+            w.write(name, a, dims=DIMS[name], chunks=(1, *a.shape[1:]))
+        w.commit(stage_version=1, code_digest="x", params={}, upstream={})
+
+
+def _store_read(root: Path, fp: str, verify: str) -> int:
+    s = stores.open_store("bench", fp, root, verify=verify)  # type: ignore[arg-type]
+    return sum(int(s.read(n).nbytes) for n in ("rgb", "depth", "link_seg"))
+
+
+def run() -> list[dict[str, Any]]:
+    rows = []
+    arrays = _render_like()
+    nbytes = sum(a.nbytes for a in arrays.values())
+    mb = nbytes / 1e6
+    with tempfile.TemporaryDirectory() as tmp:
+        t = Path(tmp)
+        counter = iter(range(1000))
+
+        def plain_w() -> None:
+            p = t / f"plain{next(counter)}.zarr"
+            _plain_write(p, arrays)
+
+        def store_w() -> None:
+            _store_write(t / "root", arrays, f"fp{next(counter)}")
+
+        tw_plain = best_of(plain_w)
+        tw_store = best_of(store_w)
+        rows.append(report("store write throughput", mb / tw_store, "MB/s", f"plain zarr {mb / tw_plain:.0f} MB/s",
+                           tw_plain / tw_store, ">= 0.9"))
+        _plain_write(t / "plain_r.zarr", arrays)
+        _store_write(t / "root", arrays, "readme")
+        tr_plain = best_of(lambda: _plain_read(t / "plain_r.zarr"))
+        tr_store = best_of(lambda: _store_read(t / "root", "readme", "quick"))
+        tr_full = best_of(lambda: _store_read(t / "root", "readme", "full"))
+        rows.append(report("store read throughput (open quick)", mb / tr_store, "MB/s",
+                           f"plain zarr {mb / tr_plain:.0f} MB/s", tr_plain / tr_store, ">= 0.9"))
+        rows.append(report("store read throughput (open full checksum)", mb / tr_full, "MB/s",
+                           f"plain zarr {mb / tr_plain:.0f} MB/s", tr_plain / tr_full))
+    rows.append(noop_rerun())
+    return rows
+
+
+def noop_rerun() -> dict[str, Any]:
+    """Wall time of `luigi --module tasks RunBenchmark --profile smoke` when everything is cached."""
+    tmp = Path(tempfile.mkdtemp())
+    env = dict(os.environ, DISCO_STORE_ROOT=str(tmp / "stores"), DISCO_NO_LOG_FILE="1", DISCO_DASK_MODE="sync")
+    cmd = [str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "RunBenchmark", "--profile", "smoke"]
+    try:
+        first = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
+        if first.returncode != 0:
+            raise RuntimeError(f"building the smoke DAG failed:\n{first.stderr[-3000:]}")
+        t_python = best_of(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True))
+        t0 = time.perf_counter()
+        subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, check=True)
+        t_noop = time.perf_counter() - t0
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return report("no-op re-run of the cached smoke DAG", t_noop, "s", f"bare python start {t_python:.2f} s",
+                  t_noop / 2.0, "< 2 s, ratio to 2 s <= 1")

@@ -1,0 +1,68 @@
+"""Metadata every store carries in its root attributes, and the pattern for per-stage metadata.
+
+`StoreMeta` is common to all stages. A stage that records more defines a subclass of `StageMeta` and registers it
+with `register_stage_meta`; the store layer validates both on commit and on open.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+SCHEMA_VERSION = 1
+"""Bump when the layout of `StoreMeta` changes incompatibly; stores with another version are rejected on open."""
+
+
+class SkippedObject(BaseModel):
+    """One object (or view) a stage did not produce, and why."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    key: str = Field(description="object id, or '<object>/<view>' for a view")
+    reason: str
+
+
+class StoreMeta(BaseModel):
+    """Root attributes of every committed store."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    stage: str
+    stage_version: int
+    schema_version: int = SCHEMA_VERSION
+    fingerprint: str
+    params: dict[str, Any] = Field(default_factory=dict, description="significant parameters, canonical JSON")
+    upstream: dict[str, str] = Field(default_factory=dict, description="upstream stage -> fingerprint")
+    code_digest: str
+    seed: int | None = None
+    created_at: datetime
+    skipped: list[SkippedObject] = Field(default_factory=list)
+    n_objects: int = Field(0, ge=0, description="objects (or items) the stage produced")
+
+
+class StageMeta(BaseModel):
+    """Base of per-stage metadata, stored under the root attribute key `stage_meta`.
+
+    Subclasses set `STAGE` and add their fields, then call `register_stage_meta`.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+    STAGE: ClassVar[str] = ""
+
+
+_STAGE_META: dict[str, type[StageMeta]] = {}
+
+
+def register_stage_meta(cls: type[StageMeta]) -> type[StageMeta]:
+    """Class decorator: make `cls` the metadata model of stage `cls.STAGE`."""
+    if not cls.STAGE:
+        raise ValueError(f"{cls.__name__} must set STAGE")
+    _STAGE_META[cls.STAGE] = cls
+    return cls
+
+
+def stage_meta_model(stage: str) -> type[StageMeta] | None:
+    """The registered metadata model of `stage`, or None if the stage has none."""
+    return _STAGE_META.get(stage)

@@ -1,0 +1,110 @@
+"""On-disk layout: `<root>/<stage>/<fingerprint>.zarr`, `<root>/<stage>/latest`, temporaries and work areas."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import time
+import uuid
+from pathlib import Path
+
+STORE_SUFFIX = ".zarr"
+TMP_TAG = ".tmp-"
+WORK_SUFFIX = ".work"
+MARKER = ".committed"
+MANIFEST = "manifest.json"
+LATEST = "latest"
+STALE_AFTER_S = 6 * 3600.0
+"""A temporary of another host (or one we cannot attribute) older than this is stale."""
+
+
+def stage_dir(root: Path, stage: str) -> Path:
+    return root / stage
+
+
+def store_path(root: Path, stage: str, fp: str) -> Path:
+    return root / stage / f"{fp}{STORE_SUFFIX}"
+
+
+def work_path(root: Path, stage: str, fp: str) -> Path:
+    """Per-object progress of an unfinished run (kept across crashes so a re-run resumes)."""
+    return root / stage / f"{fp}{WORK_SUFFIX}"
+
+
+def tmp_path(root: Path, stage: str, fp: str) -> Path:
+    tag = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    return root / stage / f"{fp}{STORE_SUFFIX}{TMP_TAG}{tag}"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def is_stale_temporary(path: Path, now: float | None = None) -> bool:
+    """True for a temporary whose writer is gone: same host and dead pid, or older than STALE_AFTER_S."""
+    name = path.name
+    if TMP_TAG not in name:
+        return False
+    tag = name.split(TMP_TAG, 1)[1]
+    parts = tag.rsplit("-", 2)
+    now = time.time() if now is None else now
+    try:
+        age = now - path.stat().st_mtime
+    except FileNotFoundError:
+        return False
+    if len(parts) == 3 and parts[0] == socket.gethostname() and parts[1].isdigit():
+        return not _pid_alive(int(parts[1])) or age > STALE_AFTER_S
+    return age > STALE_AFTER_S
+
+
+def clean_stale_temporaries(root: Path, stage: str) -> list[Path]:
+    """Remove temporaries of crashed writers under `<root>/<stage>`; return what was removed."""
+    d = stage_dir(root, stage)
+    removed: list[Path] = []
+    if not d.is_dir():
+        return removed
+    for p in d.iterdir():
+        if is_stale_temporary(p):
+            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+            removed.append(p)
+    return removed
+
+
+def read_latest(root: Path, stage: str) -> str | None:
+    p = stage_dir(root, stage) / LATEST
+    try:
+        return p.read_text().strip() or None
+    except FileNotFoundError:
+        return None
+
+
+def write_latest(root: Path, stage: str, fp: str) -> None:
+    """Point `latest` at `fp`, atomically (write a temporary, then os.replace)."""
+    d = stage_dir(root, stage)
+    d.mkdir(parents=True, exist_ok=True)
+    tmp = d / f".{LATEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
+    tmp.write_text(fp + "\n")
+    os.replace(tmp, d / LATEST)
+
+
+def list_stages(root: Path) -> list[str]:
+    if not root.is_dir():
+        return []
+    return sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("."))
+
+
+def list_fingerprints(root: Path, stage: str) -> list[str]:
+    """Fingerprints of committed-looking stores of `stage` (those with the marker), newest first."""
+    d = stage_dir(root, stage)
+    if not d.is_dir():
+        return []
+    found = [p for p in d.iterdir() if p.name.endswith(STORE_SUFFIX) and (p / MARKER).is_file()]
+    found.sort(key=lambda p: (p / MARKER).stat().st_mtime, reverse=True)
+    return [p.name[: -len(STORE_SUFFIX)] for p in found]

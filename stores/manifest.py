@@ -1,0 +1,53 @@
+"""Per-file checksums of a committed store, so that a corrupt or truncated chunk is found on open."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from stores.layout import MANIFEST, MARKER
+
+_SKIP = {MANIFEST, MARKER}
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    with path.open("rb") as f:
+        while chunk := f.read(1 << 22):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _files(store: Path) -> list[Path]:
+    return sorted(p for p in store.rglob("*") if p.is_file() and p.relative_to(store).as_posix() not in _SKIP)
+
+
+def write_manifest(store: Path) -> dict[str, list[object]]:
+    """Write `manifest.json`: relative path -> [size, blake2b-128] for every file of the store."""
+    entries = {p.relative_to(store).as_posix(): [p.stat().st_size, _digest(p)] for p in _files(store)}
+    (store / MANIFEST).write_text(json.dumps(entries, sort_keys=True, indent=0))
+    return entries
+
+
+def check_manifest(store: Path, full: bool) -> str | None:
+    """Compare the store's files with its manifest. Returns None when intact, else a description of the first
+    problem. `full=False` checks presence and sizes only (cheap); `full=True` also checks every checksum."""
+    mpath = store / MANIFEST
+    try:
+        entries = json.loads(mpath.read_text())
+    except FileNotFoundError:
+        return f"manifest {MANIFEST} is missing"
+    except json.JSONDecodeError as exc:
+        return f"manifest {MANIFEST} is unreadable ({exc})"
+    for rel, (size, digest) in entries.items():
+        p = store / rel
+        try:
+            actual = p.stat().st_size
+        except FileNotFoundError:
+            return f"file {rel} is missing"
+        if actual != size:
+            return f"file {rel} has {actual} bytes, {size} expected (truncated or corrupt chunk)"
+        if full and _digest(p) != digest:
+            return f"file {rel} fails its checksum (corrupt chunk)"
+    return None

@@ -1,0 +1,90 @@
+"""Per-object fan-out: synchronous, a Dask LocalCluster, or an existing Dask cluster.
+
+Mode from `DISCO_DASK_MODE` or `luigi.cfg [dask] mode` (sync | local | distributed); the address of an existing
+cluster from `DISCO_DASK_ADDRESS` or `[dask] scheduler_address` (setting an address implies `distributed`).
+One client is kept per process, so worker processes (and the SAPIEN renderer each keeps alive) are reused across
+stages. Results never depend on the mode: seeds come from (root seed, stage, object), not from worker order.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from stores.config import read_cfg
+
+log = logging.getLogger(__name__)
+_CLIENT: Any = None
+
+
+def dask_mode() -> str:
+    addr = dask_address()
+    mode = os.environ.get("DISCO_DASK_MODE") or read_cfg("dask", "mode", "local") or "local"
+    if addr and mode != "sync":
+        return "distributed"
+    if mode not in {"sync", "local", "distributed"}:
+        raise ValueError(f"[dask] mode must be sync, local or distributed, not {mode!r}")
+    return mode
+
+
+def dask_address() -> str | None:
+    return os.environ.get("DISCO_DASK_ADDRESS") or read_cfg("dask", "scheduler_address", "") or None
+
+
+def n_workers() -> int:
+    value = os.environ.get("DISCO_DASK_WORKERS") or read_cfg("dask", "n_workers", "0") or "0"
+    n = int(value)
+    return n if n > 0 else max(1, os.cpu_count() or 1)
+
+
+def get_client() -> Any:
+    """The process's Dask client (created on first use), or None in sync mode."""
+    global _CLIENT
+    mode = dask_mode()
+    if mode == "sync":
+        return None
+    if _CLIENT is not None and _CLIENT.status == "running":
+        return _CLIENT
+    from distributed import Client, LocalCluster
+
+    if mode == "distributed":
+        addr = dask_address()
+        if not addr:
+            raise ValueError("[dask] mode = distributed needs [dask] scheduler_address or DISCO_DASK_ADDRESS")
+        log.info("connecting to Dask scheduler at %s", addr)
+        _CLIENT = Client(addr)
+    else:
+        workers = n_workers()
+        log.info("starting a Dask LocalCluster with %d worker processes", workers)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               host="127.0.0.1")
+        _CLIENT = Client(cluster)
+    return _CLIENT
+
+
+def map_unordered(
+    fn: Callable[..., Any], items: Sequence[Any], *args: Any, **kwargs: Any
+) -> Iterator[tuple[int, Any, BaseException | None]]:
+    """Apply `fn(item, *args, **kwargs)` to every item; yield (index, result, error) as each finishes.
+
+    An error raised by one item is yielded, not raised, so one bad object never takes down the others.
+    """
+    client = get_client()
+    if client is None:
+        for i, item in enumerate(items):
+            try:
+                yield i, fn(item, *args, **kwargs), None
+            except Exception as exc:  # noqa: BLE001 - reported to the caller per item
+                yield i, None, exc
+        return
+    from distributed import as_completed
+
+    futures = {client.submit(fn, item, *args, pure=False, retries=2, **kwargs): i for i, item in enumerate(items)}
+    for fut in as_completed(futures):
+        i = futures[fut]
+        try:
+            yield i, fut.result(), None
+        except Exception as exc:  # noqa: BLE001
+            yield i, None, exc

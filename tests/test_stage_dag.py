@@ -1,0 +1,137 @@
+"""A two-stage toy DAG on real stores: caching, invalidation, resumption, skipping, the Luigi command line."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import luigi
+import numpy as np
+import pytest
+
+import stores
+import toy_stages
+from toy_stages import RUNS, ToyA, ToyB
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture()
+def toy(tmp_path: Path, store_root: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "a_src.py").write_text("A = 1\n")
+    (src / "b_src.py").write_text("B = 1\n")
+    monkeypatch.setattr(ToyA, "CODE_BASE", src)
+    monkeypatch.setattr(ToyB, "CODE_BASE", src)
+    RUNS.update(toy_a=0, toy_b=0)
+    return src
+
+
+def _build() -> None:
+    assert luigi.build([ToyB()], local_scheduler=True, log_level="WARNING")
+
+
+def test_dag_caching_and_invalidation(toy: Path, store_root: Path) -> None:
+    _build()
+    assert RUNS == {"toy_a": 1, "toy_b": 1}
+    b = stores.open("toy_b")
+    np.testing.assert_array_equal(b.read("double"), 2 * (np.array([0, 1, 4, 16]) + 10))
+    a = stores.open("toy_a")
+    assert [s.key for s in a.meta.skipped] == ["obj3"] and a.meta.skipped[0].reason == "object 3 is bad input"
+    assert a.meta.n_objects == 4
+    assert b.meta.upstream == {"toy_a": a.fingerprint}
+    assert a.meta.params == {"n": 5, "profile.n_points": 512, "seed": 0}
+
+    _build()  # second run: no-op
+    assert RUNS == {"toy_a": 1, "toy_b": 1}
+
+    (toy / "a_src.py").write_text("A = 2  # upstream edit\n")
+    _build()
+    assert RUNS == {"toy_a": 2, "toy_b": 2}
+
+    (toy / "b_src.py").write_text("B = 2  # downstream edit\n")
+    _build()
+    assert RUNS == {"toy_a": 2, "toy_b": 3}
+    # older stores stay in place
+    assert len(list((store_root / "toy_a").glob("*.zarr"))) == 2
+    assert len(list((store_root / "toy_b").glob("*.zarr"))) == 3
+
+
+def test_param_change_reruns(toy: Path) -> None:
+    assert luigi.build([ToyB(n=4)], local_scheduler=True, log_level="WARNING")
+    assert luigi.build([ToyB(n=5)], local_scheduler=True, log_level="WARNING")
+    assert RUNS == {"toy_a": 2, "toy_b": 2}
+
+
+def test_resume_keeps_finished_objects(toy: Path, store_root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[int] = []
+    failed: list[int] = []
+    real = toy_stages._square
+
+    def flaky(item: int, offset: int):  # fails on object 4 the first time
+        calls.append(item)
+        if item == 4 and not failed:
+            failed.append(item)
+            raise OSError("worker lost")
+        return real(item, offset)
+
+    monkeypatch.setattr(toy_stages, "_square", flaky)
+    assert not luigi.build([ToyA()], local_scheduler=True, log_level="CRITICAL")
+    assert not list((store_root / "toy_a").glob("*.zarr"))
+    assert len(list((store_root / "toy_a").glob("*.work/*.npz"))) == 4  # 0,1,2 done, 3 skipped, 4 failed
+    calls.clear()
+    assert luigi.build([ToyA()], local_scheduler=True, log_level="WARNING")
+    assert calls == [4], "only the failed object is redone"
+    np.testing.assert_array_equal(stores.open("toy_a").read("value"), [10, 11, 14, 26])
+    assert not list((store_root / "toy_a").glob("*.work"))
+
+
+def test_corrupt_upstream_stops_downstream(toy: Path, store_root: Path) -> None:
+    assert luigi.build([ToyA()], local_scheduler=True, log_level="WARNING")
+    a = stores.open("toy_a")
+    chunk = next(p for p in (a.path / "value").rglob("*") if p.is_file() and p.name != "zarr.json")
+    data = bytearray(chunk.read_bytes())
+    data[-1] ^= 0xFF
+    chunk.write_bytes(bytes(data))
+    result = luigi.build([ToyB()], local_scheduler=True, log_level="CRITICAL", detailed_summary=True)
+    assert not result.scheduling_succeeded
+    assert RUNS["toy_b"] == 0 or not list((store_root / "toy_b").glob("*.zarr"))
+    with pytest.raises(stores.StoreError, match="value/c/0"):
+        stores.open("toy_a")
+
+
+def _luigi(*args: str, env_extra: dict | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=f"{REPO / 'tests'}:{REPO}", **(env_extra or {}))
+    return subprocess.run([str(Path(sys.executable).parent / "luigi"), *args], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_luigi_help() -> None:
+    r = _luigi("--module", "tasks", "RunBenchmark", "--help")
+    assert r.returncode == 0, r.stderr
+    assert "--profile" in r.stdout
+
+
+def test_failing_task_exits_nonzero() -> None:
+    r = _luigi("--module", "toy_stages", "Boom")
+    assert r.returncode == 30, (r.returncode, r.stderr[-2000:])
+
+
+def test_run_benchmark_cli(store_root: Path) -> None:
+    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert '"stage": "report"' in r.stderr
+    assert stores.open("report").meta.stage == "report"
+    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke")
+    assert r2.returncode == 0 and '"stage": "report"' not in r2.stderr, "a cached DAG re-runs nothing"
+
+
+def test_status_table(store_root: Path) -> None:
+    from tasks.status import format_table, status_rows
+
+    rows = status_rows("smoke")
+    assert any(r["stage"] == "report" and r["cached"] == "no" for r in rows)
+    assert "fingerprint" in format_table(rows)
