@@ -17,7 +17,7 @@ class Profile(BaseModel):
 
     name: str
     description: str
-    seed: int = Field(0, description="root seed; every stage/object seed derives from it")
+    seed: int = Field(default=0, description="root seed; every stage/object seed derives from it")
     # assets
     objects_per_category: int = Field(ge=1, description="objects per seen category (train + intra-test)")
     intra_test_per_category: int = Field(ge=0, description="of those, held out as intra-test")
@@ -25,14 +25,14 @@ class Profile(BaseModel):
     # render
     views_per_object: int = Field(ge=1)
     image_size: int = Field(ge=16, description="square render size in pixels")
-    fov_deg: float = Field(35.0, gt=0, lt=180)
+    fov_deg: float = Field(default=35.0, gt=0, lt=180)
     # points
     n_points: int = Field(ge=16, description="farthest-point-sampled points per view")
     # generation
     generated_variants: int = Field(ge=0, description="depth-conditioned images per view")
     # training (used by later stages)
-    epochs: int = Field(1, ge=1)
-    batch_size: int = Field(1, ge=1)
+    epochs: int = Field(default=1, ge=1)
+    batch_size: int = Field(default=1, ge=1)
 
 
 PROFILES: dict[str, Profile] = {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import builtins
 import os
 from typing import Any
 
@@ -29,7 +30,7 @@ def summary(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str
         "  arrays:",
     ]
     for name, arr in s.arrays():
-        dims = ",".join(arr.metadata.dimension_names or ())  # type: ignore[union-attr]
+        dims = ",".join(str(d) for d in (getattr(arr.metadata, "dimension_names", None) or ()))
         lines.append(f"    {name:<24} {str(arr.shape):<24} {str(arr.dtype):<10} ({dims})")
     for sk in m.skipped[:20]:
         lines.append(f"  skipped {sk.key}: {sk.reason}")
@@ -48,10 +49,10 @@ def as_xarray(stage: str, fingerprint: str = "latest", root: str | os.PathLike[s
     return ds
 
 
-def list(root: str | os.PathLike[str] | None = None) -> list[dict[str, Any]]:  # noqa: A001
+def list(root: str | os.PathLike[str] | None = None) -> builtins.list[dict[str, Any]]:  # noqa: A001
     """One row per store under the root: stage, fingerprint, latest?, valid?, created_at, objects, skipped."""
     r = store_root(root)
-    rows: list[dict[str, Any]] = []
+    rows: builtins.list[dict[str, Any]] = []
     for stage in layout.list_stages(r):
         latest = layout.read_latest(r, stage)
         for fp in layout.list_fingerprints(r, stage):

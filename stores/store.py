@@ -137,7 +137,7 @@ class StoreWriter:
             name,
             shape=tuple(int(s) for s in shape),
             dtype=dtype,
-            chunks=tuple(int(c) for c in chunks) if shape else None,
+            chunks=tuple(int(c) for c in chunks) if shape else "auto",
             dimension_names=tuple(dims),
             fill_value=fill_value,
             **kwargs,
@@ -268,7 +268,10 @@ class Store:
 
     def read(self, name: str) -> np.ndarray:
         """The whole array `name` as numpy (strings come back as a str array)."""
-        return np.asarray(self.group[name][...])
+        node = self.group[name]
+        if not isinstance(node, zarr.Array):
+            raise KeyError(f"{name!r} is a group in {self.path}, not an array")
+        return np.asarray(node[...])
 
     def __repr__(self) -> str:
         return f"Store({self.stage}/{self.fingerprint}, {len(list(self.arrays()))} arrays, {self.path})"
@@ -285,7 +288,8 @@ def _walk_arrays(group: zarr.Group, prefix: str) -> Iterator[tuple[str, zarr.Arr
 
 def _read_root_attrs(path: Path) -> dict[str, Any]:
     doc = json.loads((path / "zarr.json").read_text())
-    return dict(doc.get("attributes", {}))
+    attrs: dict[str, Any] = dict(doc.get("attributes", {}))
+    return attrs
 
 
 def _validate(path: Path, stage: str, verify: Verify) -> tuple[str, str] | None:

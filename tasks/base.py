@@ -26,8 +26,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from schemas import Profile, StageMeta, get_profile
-from stores import STAGE_TASKS, ObjectScratch, Store, StoreWriter, is_valid, open_store, store_root
-from stores import layout
+from stores import STAGE_TASKS, ObjectScratch, Store, StoreWriter, is_valid, layout, open_store, store_root
 from stores.config import REPO_ROOT
 from stores.fingerprint import code_digest, fingerprint
 from tasks.config import default_profile

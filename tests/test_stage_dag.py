@@ -10,10 +10,10 @@ from pathlib import Path
 import luigi
 import numpy as np
 import pytest
-
-import stores
 import toy_stages
 from toy_stages import RUNS, ToyA, ToyB
+
+import stores
 
 REPO = Path(__file__).resolve().parent.parent
 

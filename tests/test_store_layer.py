@@ -39,7 +39,7 @@ def test_commit_roundtrip(store_root: Path) -> None:
     assert list(s.read("name")) == [f"obj{i}" for i in range(6)]
     assert s["x"].metadata.dimension_names == ("view", "point")
     # read-only
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError, match="read-only|read only|mode"):
         s["x"][0, 0] = 1.0
     # no temporaries left behind
     assert sorted(p.name for p in (store_root / "toy").iterdir()) == ["f00d.zarr", "latest"]
