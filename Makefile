@@ -11,7 +11,8 @@ LUIGI := $(VENV)/bin/luigi --module tasks
 STAGE ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup system dataset benchmark test test-all bench quality style status clean-stage clean-tmp scheduler
+.PHONY: help setup system dataset benchmark test test-all bench quality style status clean-stage clean-tmp scheduler \
+	assets-sheet
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -31,6 +32,9 @@ $(STAMP): pyproject.toml scripts/check_render.py
 
 dataset: setup ## build the data half of the DAG for the profile (PROFILE=smoke|quick|paper)
 	$(LUIGI) MakeDataset $(PROFILE_ARG)
+
+assets-sheet: setup ## one PNG: a SAPIEN render of one object per category, parts coloured by class
+	$(PY) -m pipeline.report.assets_sheet --out artifacts/figures/assets_sheet.png
 
 benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark)
 	$(LUIGI) RunBenchmark $(PROFILE_ARG)

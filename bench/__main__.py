@@ -7,9 +7,9 @@ import logging
 import sys
 from pathlib import Path
 
-from bench import store_io
+from bench import assets, store_io
 
-SUITES = {"store": store_io.run}
+SUITES = {"store": store_io.run, "assets": assets.run}
 
 
 def main(argv: list[str]) -> int:

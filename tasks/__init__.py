@@ -3,6 +3,7 @@
 Every task is exported here so that Luigi finds it by name.
 """
 
+from tasks.assets import GenerateAssets, ImportGAPartNet
 from tasks.base import STAGE_REGISTRY, SkipObject, StageTask, StoreTarget, all_stage_tasks
 from tasks.config import pipeline, setup_run_log
 from tasks.dataset import MakeDataset
@@ -12,6 +13,8 @@ setup_run_log()
 
 __all__ = [
     "STAGE_REGISTRY",
+    "GenerateAssets",
+    "ImportGAPartNet",
     "MakeDataset",
     "RunBenchmark",
     "SkipObject",

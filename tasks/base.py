@@ -75,9 +75,9 @@ class StageTask(luigi.Task):
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if cls.STAGE:
-            STAGE_REGISTRY[cls.STAGE] = cls
-            STAGE_TASKS[cls.STAGE] = cls.__name__
+        if cls.STAGE and not cls.__name__.startswith("_"):
+            STAGE_REGISTRY.setdefault(cls.STAGE, cls)
+            STAGE_TASKS.setdefault(cls.STAGE, cls.__name__)
 
     # -- identity ----------------------------------------------------------------------------------------------
     @property

@@ -36,11 +36,13 @@ def setup_run_log() -> Path | None:
     if root.level > logging.INFO or root.level == logging.NOTSET:
         root.setLevel(logging.INFO)
     # The pipeline's own loggers go to the terminal; Luigi's have their own console handler.
-    console = logging.StreamHandler()
-    console.setLevel(logging.INFO)
-    console.setFormatter(logging.Formatter("%(levelname)s: %(name)s: %(message)s"))
-    console.addFilter(lambda rec: not rec.name.startswith("luigi"))
-    root.addHandler(console)
+    if not any(isinstance(h, logging.StreamHandler) and not isinstance(h, logging.FileHandler)
+               for h in root.handlers):
+        console = logging.StreamHandler()
+        console.setLevel(logging.INFO)
+        console.setFormatter(logging.Formatter("%(levelname)s: %(name)s: %(message)s"))
+        console.addFilter(lambda rec: not rec.name.startswith("luigi"))
+        root.addHandler(console)
     if os.environ.get("DISCO_NO_LOG_FILE"):
         return None
     d = Path(read_cfg("pipeline", "log_dir", "artifacts/logs") or "artifacts/logs")

@@ -13,6 +13,9 @@ class MakeDataset(luigi.WrapperTask):
 
     profile = luigi.Parameter(default="", description="smoke | quick | paper (default: luigi.cfg [pipeline])")
     store_root = luigi.Parameter(default="", significant=False)
+    assets_root = luigi.Parameter(default="", description="empty: procedural objects; a folder: import GAPartNet")
 
     def requires(self) -> list[luigi.Task]:
-        return []
+        from tasks.assets import assets_task
+
+        return [assets_task(str(self.assets_root), str(self.profile), str(self.store_root))]

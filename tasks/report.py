@@ -6,8 +6,11 @@ import json
 import logging
 from collections.abc import Mapping
 
+import luigi
+
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
+from tasks.assets import assets_task
 from tasks.base import StageTask
 
 log = logging.getLogger(__name__)
@@ -32,9 +35,11 @@ class RunBenchmark(StageTask):
     CODE = ("tasks/report.py",)
     SEEDED = False
 
+    assets_root = luigi.Parameter(default="", description="empty: procedural objects; a folder: import GAPartNet")
+
     def upstream(self) -> dict[str, StageTask]:
         # The data, training, evaluation and manipulation stages are added here as they land.
-        return {}
+        return {"assets": assets_task(str(self.assets_root), str(self.profile), str(self.store_root))}
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> StageMeta:
         names = sorted(inputs)

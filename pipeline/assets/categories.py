@@ -1,0 +1,466 @@
+"""One procedural generator per object category (23). Each builds a small family of shapes at realistic metric
+sizes with randomised dimensions, part counts, placements, handle styles and materials.
+
+A generator takes a `Kit` (the object being built plus its seeded rng) and adds links; the body is always the first
+link. The part inventory of every category is listed in `INVENTORY` (and in docs/assets.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from pipeline.assets.parts import GAP, Kit, X, Y, Z
+
+Generator = Callable[[Kit], None]
+GENERATORS: dict[str, Generator] = {}
+INVENTORY: dict[str, str] = {}
+
+
+def register(category: str, inventory: str) -> Callable[[Generator], Generator]:
+    def deco(fn: Generator) -> Generator:
+        GENERATORS[category] = fn
+        INVENTORY[category] = inventory
+        return fn
+
+    return deco
+
+
+def _handle_style(k: Kit) -> str:
+    return str(k.choice(["line", "line", "round"]))
+
+
+def _cabinet_front(k: Kit, body, W: float, D: float, H: float, t: float, rows: list[str], mat: str,
+                   front_mat: str, hmat: str, z_lo: float | None = None, z_hi: float | None = None) -> None:
+    """Fill the open front of a carcass centred at the origin with rows of drawers / doors (bottom row first)."""
+    x_f = -D / 2
+    z_lo = -H / 2 + t if z_lo is None else z_lo
+    z_hi = H / 2 - t if z_hi is None else z_hi
+    n = len(rows)
+    inner = z_hi - z_lo - (n - 1) * t
+    heights = np.array([k.u(0.7, 1.3) for _ in rows])
+    heights = heights / heights.sum() * inner
+    y0, y1 = -W / 2 + t, W / 2 - t
+    ov = t / 2 - 0.002
+    z = z_lo
+    style = _handle_style(k)
+    for i, (kind, h) in enumerate(zip(rows, heights, strict=True)):
+        za, zb = z, z + h
+        if i < n - 1:
+            body.prims.append(k.box([t / 2 * 0 - t / 2, 0, zb + t / 2], [D - t, W - 2 * t, t], mat))
+        if kind == "drawers2":
+            body.prims.append(k.box([-t / 2, 0, (za + zb) / 2], [D - t, t, h], mat))
+            for ya, yb in ((y0, -t / 2), (t / 2, y1)):
+                k.drawer(body, ya, yb, za, zb, x_f, 0.85 * (D - t), 0.018, ov, front_mat, style, hmat)
+        elif kind == "drawer":
+            k.drawer(body, y0, y1, za, zb, x_f, 0.85 * (D - t), 0.018, ov, front_mat, style, hmat)
+        elif kind == "door":
+            hinge = str(k.choice(["left", "right"]))
+            k.front_door(body, y0 - ov, y1 + ov, za - ov, zb + ov, x_f, 0.018, hinge, front_mat, style, hmat)
+        elif kind == "doors2":
+            k.front_door(body, y0 - ov, -0.002, za - ov, zb + ov, x_f, 0.018, "left", front_mat, style, hmat)
+            k.front_door(body, 0.002, y1 + ov, za - ov, zb + ov, x_f, 0.018, "right", front_mat, style, hmat)
+        z = zb + t
+
+
+@register("StorageFurniture", "drawers (1-2 per row), hinge doors (single or double), line or round handles")
+def storage_furniture(k: Kit) -> None:
+    W, D, H, t = k.u(0.5, 1.1), k.u(0.35, 0.55), k.u(0.5, 1.4), 0.018
+    mat = k.mat(str(k.choice(["wood", "white", "plastic"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
+    n_rows = int(k.rng.integers(1, 4)) if H > 0.8 else int(k.rng.integers(1, 3))
+    rows = [str(k.choice(["drawer", "drawers2", "door", "doors2"])) for _ in range(n_rows)]
+    if not any(r.startswith("door") for r in rows) and not any(r.startswith("drawer") for r in rows):
+        rows[0] = "door"
+    _cabinet_front(k, body, W, D, H, t, rows, mat, k.mat("wood") if k.u(0, 1) < 0.5 else mat, k.mat("metal"))
+
+
+def _control_panel(k: Kit, parent, x_front: float, y0: float, y1: float, z0: float, z1: float, n_buttons: int,
+                   n_knobs: int, mat: str, bmat: str, ring: str) -> None:
+    """Buttons and knobs in a column on a front panel spanning y0..y1, z0..z1 at x = x_front (normal -x)."""
+    items = ["knob"] * n_knobs + ["button"] * n_buttons
+    if not items:
+        return
+    zs = np.linspace(z1, z0, len(items) + 2)[1:-1]
+    yc = (y0 + y1) / 2
+    span = (z1 - z0) / (len(items) + 1)
+    for kind, zc in zip(items, zs, strict=True):
+        p = np.array([x_front, yc, zc])
+        if kind == "knob":
+            r = min(0.4 * span, 0.45 * (y1 - y0), 0.03)
+            k.knob(parent, p, -X, Y, r, k.u(0.012, 0.02), bmat)
+        else:
+            s = min(0.5 * span, 0.5 * (y1 - y0), 0.025)
+            k.button(parent, p, -X, Y, (s, s * k.u(0.5, 1.0), k.u(0.006, 0.01)), bmat, ring)
+
+
+def _panel_row(k: Kit, parent, z_top: float, x_c: float, y0: float, y1: float, kinds: list[str], bmat: str,
+               ring: str) -> None:
+    """Buttons / knobs in a row on a horizontal surface z = z_top (normal +z) along y at x = x_c."""
+    ys = np.linspace(y0, y1, len(kinds) + 2)[1:-1]
+    pitch = (y1 - y0) / (len(kinds) + 1)
+    for kind, yc in zip(kinds, ys, strict=True):
+        p = np.array([x_c, yc, z_top])
+        if kind == "knob":
+            k.knob(parent, p, Z, X, min(0.4 * pitch, 0.025), k.u(0.01, 0.018), bmat)
+        else:
+            s = min(0.5 * pitch, 0.02)
+            k.button(parent, p, Z, Y, (s, s * k.u(0.6, 1.0), k.u(0.005, 0.009)), bmat, ring)
+
+
+@register("Microwave", "hinge door (side hinge, optional line handle), slider buttons and hinge knobs on the panel")
+def microwave(k: Kit) -> None:
+    W, D, H, t = k.u(0.42, 0.6), k.u(0.3, 0.42), k.u(0.25, 0.36), 0.015
+    mat = k.mat(str(k.choice(["white", "black", "metal"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
+    y_split = W / 2 - t - k.u(0.1, 0.14)
+    body.prims.append(k.box([-t / 2, y_split + t / 2, 0], [D - t, t, H - 2 * t], mat))
+    panel_y0 = y_split + t
+    body.prims.append(k.box([-D / 2 + t / 2, (panel_y0 + W / 2 - t) / 2, 0], [t, W / 2 - t - panel_y0, H - 2 * t],
+                            mat))
+    ov = t / 2 - 0.002
+    k.front_door(body, -W / 2 + t - ov, y_split + ov, -H / 2 + t - ov, H / 2 - t + ov, -D / 2, 0.02, "left",
+                 k.mat("glass"), "line" if k.u(0, 1) < 0.5 else None)
+    bm, ring = k.mat("plastic"), k.mat("black")
+    _control_panel(k, body, -D / 2, panel_y0, W / 2 - t, -H / 2 + t, H / 2 - t, int(k.rng.integers(1, 4)),
+                   int(k.rng.integers(0, 3)), mat, bm, ring)
+
+
+@register("Oven", "bottom-hinged hinge door with a line handle, hinge knobs on the control strip")
+def oven(k: Kit) -> None:
+    W, D, H, t = k.u(0.5, 0.75), k.u(0.5, 0.65), k.u(0.55, 0.9), 0.02
+    mat = k.mat(str(k.choice(["metal", "black", "white"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
+    strip = k.u(0.1, 0.15)
+    z_strip = H / 2 - t - strip
+    body.prims.append(k.box([-D / 2 + t / 2, 0, z_strip + strip / 2], [t, W - 2 * t, strip], mat))
+    body.prims.append(k.box([-t / 2, 0, z_strip - t / 2], [D - t, W - 2 * t, t], mat))
+    ov = t / 2 - 0.002
+    k.front_door(body, -W / 2 + t - ov, W / 2 - t + ov, -H / 2 + t - ov, z_strip - t - 0.003, -D / 2, 0.03,
+                 "bottom", k.mat("glass") if k.u(0, 1) < 0.5 else mat, "line")
+    n_knobs = int(k.rng.integers(2, 5))
+    ys = np.linspace(-W / 2, W / 2, n_knobs + 2)[1:-1]
+    for y in ys:
+        k.knob(body, np.array([-D / 2, y, z_strip + strip / 2]), -X, Y, min(0.35 * strip, 0.025),
+               k.u(0.012, 0.022), k.mat("dark_metal"))
+
+
+@register("Dishwasher", "bottom-hinged hinge door with a line handle, slider buttons on the top strip")
+def dishwasher(k: Kit) -> None:
+    W, D, H, t = k.u(0.45, 0.6), k.u(0.5, 0.6), k.u(0.75, 0.85), 0.02
+    mat = k.mat(str(k.choice(["metal", "white", "black"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
+    strip = k.u(0.08, 0.11)
+    z_strip = H / 2 - t - strip
+    body.prims.append(k.box([-D / 2 + t / 2, 0, z_strip + strip / 2], [t, W - 2 * t, strip], mat))
+    ov = t / 2 - 0.002
+    k.front_door(body, -W / 2 + t - ov, W / 2 - t + ov, -H / 2 + t - ov, z_strip - 0.003, -D / 2, 0.03, "bottom",
+                 mat, "line")
+    n = int(k.rng.integers(2, 6))
+    bm, ring = k.mat("plastic"), k.mat("black")
+    for y in np.linspace(-W / 2 + t, W / 2 - t, n + 2)[1:-1]:
+        k.button(body, np.array([-D / 2, y, z_strip + strip / 2]), -X, Y, (0.018, 0.012, 0.007), bm, ring)
+
+
+@register("WashingMachine", "front hinge door (side hinge), hinge knob and slider buttons on the top strip")
+def washing_machine(k: Kit) -> None:
+    W, D, H, t = k.u(0.55, 0.65), k.u(0.5, 0.62), k.u(0.8, 0.9), 0.02
+    mat = k.mat(str(k.choice(["white", "metal"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
+    strip = k.u(0.1, 0.14)
+    z_strip = H / 2 - t - strip
+    door = k.u(0.38, 0.46)
+    zc = (z_strip - t + (-H / 2 + t)) / 2
+    za, zb, ya, yb = zc - door / 2, zc + door / 2, -door / 2, door / 2
+    xf = -D / 2 + t / 2
+    # front face with a square opening
+    body.prims += [k.box([xf, 0, z_strip + strip / 2], [t, W - 2 * t, strip], mat),
+                   k.box([xf, 0, (z_strip + zb) / 2], [t, W - 2 * t, z_strip - zb], mat),
+                   k.box([xf, 0, (za - H / 2 + t) / 2], [t, W - 2 * t, za - (-H / 2 + t)], mat),
+                   k.box([xf, (-W / 2 + t + ya) / 2, zc], [t, ya - (-W / 2 + t), door], mat),
+                   k.box([xf, (yb + W / 2 - t) / 2, zc], [t, W / 2 - t - yb, door], mat)]
+    k.front_door(body, ya - 0.03, yb + 0.03, za - 0.03, zb + 0.03, -D / 2, 0.04, str(k.choice(["left", "right"])),
+                 k.mat("glass"), "line" if k.u(0, 1) < 0.3 else None)
+    n_b = int(k.rng.integers(1, 4))
+    bm, ring = k.mat("plastic"), k.mat("black")
+    k.knob(body, np.array([-D / 2, -W / 4, z_strip + strip / 2]), -X, Y, min(0.35 * strip, 0.035), 0.02, bm)
+    for y in np.linspace(0, W / 2 - t, n_b + 2)[1:-1]:
+        k.button(body, np.array([-D / 2, y, z_strip + strip / 2]), -X, Y, (0.018, 0.012, 0.007), bm, ring)
+
+
+@register("Refrigerator", "hinge doors (one, two stacked, or side by side) with line handles; optional freezer drawer")
+def refrigerator(k: Kit) -> None:
+    W, D, H, t = k.u(0.55, 0.9), k.u(0.6, 0.75), k.u(1.4, 1.9), 0.03
+    mat = k.mat(str(k.choice(["white", "metal", "black"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
+    layout = str(k.choice(["single", "stacked", "side", "drawer"]))
+    if layout == "single":
+        rows = ["door"]
+    elif layout == "side":
+        rows = ["doors2"]
+    elif layout == "stacked":
+        rows = ["door", "door"]
+    else:
+        rows = ["drawer", "door"]
+    _cabinet_front(k, body, W, D, H, t, rows, mat, mat, k.mat("metal"))
+
+
+@register("Safe", "hinge door carrying a hinge knob (dial) and a line or round handle")
+def safe(k: Kit) -> None:
+    W, D, H, t = k.u(0.3, 0.6), k.u(0.3, 0.5), k.u(0.3, 0.7), 0.04
+    mat = k.mat(str(k.choice(["dark_metal", "black", "metal"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
+    ov = t / 2 - 0.002
+    hinge = str(k.choice(["left", "right"]))
+    door = k.front_door(body, -W / 2 + t - ov, W / 2 - t + ov, -H / 2 + t - ov, H / 2 - t + ov, -D / 2, 0.05,
+                        hinge, mat, _handle_style(k))
+    R = door.part_R
+    assert R is not None
+    c = door.prims[0].center
+    k.knob(door, c - X * 0.025 + R[:, 1] * 0.05, -X, Y, k.u(0.025, 0.04), k.u(0.015, 0.025), k.mat("metal"))
+
+
+@register("Box", "hinge lid (hinged at the back) or a lift-off slider lid")
+def box(k: Kit) -> None:
+    W, D, H, t = k.u(0.2, 0.5), k.u(0.15, 0.4), k.u(0.1, 0.3), k.u(0.008, 0.015)
+    mat = k.mat(str(k.choice(["wood", "plastic", "white"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat, top=False))
+    if k.u(0, 1) < 0.7:
+        k.top_hinge_lid(body, -D / 2, D / 2, -W / 2, W / 2, H / 2, t, mat)
+    else:
+        c = np.array([0, 0, H / 2 + GAP + t / 2])
+        from pipeline.assets.model import frame_xy
+
+        R = frame_xy(X, Y)
+        lid = k.obj.add_link(prims=[k.box(c, [D, W, t], mat)], parent=body.name, joint_type="prismatic",
+                             joint_origin=c, joint_axis=Z, limit=(0.0, 0.15), gapart="slider_lid", part_R=R)
+        if k.u(0, 1) < 0.6:
+            k.handle(lid, c + Z * t / 2, Z, Y, "round", 0.0, k.mat("metal"))
+
+
+@register("Suitcase", "hinge lid (hinged at the back), line handle on the front")
+def suitcase(k: Kit) -> None:
+    W, D, H, t = k.u(0.4, 0.7), k.u(0.3, 0.45), k.u(0.1, 0.2), 0.01
+    mat = k.mat(str(k.choice(["plastic", "black", "dark_metal"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat, top=False))
+    k.top_hinge_lid(body, -D / 2, D / 2, -W / 2, W / 2, H / 2, 0.04, mat, max_angle=1.9)
+    k.handle(body, np.array([-D / 2, 0, 0]), -X, Y, "line", min(0.5 * W, 0.16), k.mat("black"))
+
+
+@register("Toilet", "hinge lid (seat cover, hinged at the back), slider button (flush) on the tank")
+def toilet(k: Kit) -> None:
+    W, D, Hb = k.u(0.35, 0.42), k.u(0.45, 0.55), k.u(0.36, 0.42)
+    mat = k.mat("white")
+    tank_d, tank_h = k.u(0.15, 0.2), k.u(0.3, 0.4)
+    bowl_d = D - tank_d
+    prims = [k.box([-D / 2 + bowl_d / 2, 0, -Hb / 2], [bowl_d, W * 0.8, Hb], mat),
+             k.box([D / 2 - tank_d / 2, 0, -Hb / 2 + tank_h / 2 + Hb / 2], [tank_d, W, Hb + tank_h], mat)]
+    body = k.body(prims)
+    lid_t = 0.03
+    # the hinge line sits lid_t/2 + 4 mm in front of the tank so the lid's back edge clears it while opening
+    k.top_hinge_lid(body, -D / 2, D / 2 - tank_d - lid_t / 2 - 0.004, -W * 0.4, W * 0.4, 0.0, lid_t, mat,
+                    max_angle=1.5)
+    if k.u(0, 1) < 0.8:
+        top = -Hb / 2 + (Hb + tank_h)
+        k.button(body, np.array([D / 2 - tank_d / 2, 0, top]), Z, Y, (0.03, 0.03, 0.008), k.mat("metal"),
+                 k.mat("white"), round_=k.u(0, 1) < 0.5)
+
+
+@register("Bucket", "hinge handle (bail) pivoting at the rim")
+def bucket(k: Kit) -> None:
+    R, H = k.u(0.1, 0.17), k.u(0.2, 0.35)
+    mat = k.mat(str(k.choice(["plastic", "metal"])))
+    body = k.body([k.cyl([0, 0, 0], R, H, Z, mat)])
+    thick = k.u(0.008, 0.012)
+    k.bail_handle(body, np.array([0, 0, H / 2 - 0.03]), R + 0.004 + thick / 2, k.u(1.2, 1.5) * R, thick,
+                  k.mat(str(k.choice(["metal", "black"]))))
+
+
+@register("KitchenPot", "slider lid with a round handle; line handles on the sides or a bail hinge handle")
+def kitchen_pot(k: Kit) -> None:
+    R, H = k.u(0.09, 0.16), k.u(0.09, 0.18)
+    mat = k.mat(str(k.choice(["metal", "dark_metal"])))
+    body = k.body([k.cyl([0, 0, 0], R, H, Z, mat)])
+    k.slider_lid(body, np.array([0, 0, H / 2]), R + 0.005, 0.01, 0.12, k.mat("glass") if k.u(0, 1) < 0.5 else mat,
+                 k.mat("black"))
+    hm = k.mat("black")
+    if k.u(0, 1) < 0.7:
+        for sgn in (-1, 1):
+            k.handle(body, np.array([0, sgn * R, H / 4]), sgn * Y, X, "line", min(0.8 * R, 0.1), hm)
+    else:
+        thick = 0.008
+        k.bail_handle(body, np.array([0, 0, H / 2 - 0.02]), R + 0.004 + thick / 2, 1.6 * R, thick, hm)
+
+
+def _slab_keys(k: Kit, body, x0: float, x1: float, y0: float, y1: float, z_top: float, rows: int, cols: int,
+               h: float) -> None:
+    bm, ring = k.mat(str(k.choice(["black", "white", "plastic"]))), k.mat("black")
+    px, py = (x1 - x0) / rows, (y1 - y0) / cols
+    for i in range(rows):
+        for j in range(cols):
+            p = np.array([x0 + (i + 0.5) * px, y0 + (j + 0.5) * py, z_top])
+            k.button(body, p, Z, Y, (0.7 * py - 0.008, 0.7 * px - 0.008, h), bm, ring)
+
+
+@register("Keyboard", "slider buttons (keys) in a grid")
+def keyboard(k: Kit) -> None:
+    W, D, H = k.u(0.3, 0.45), k.u(0.11, 0.16), k.u(0.018, 0.028)
+    body = k.body([k.box([0, 0, 0], [D, W, H], k.mat(str(k.choice(["black", "white", "plastic"]))))])
+    _slab_keys(k, body, -D / 2 + 0.01, D / 2 - 0.01, -W / 2 + 0.01, W / 2 - 0.01, H / 2, int(k.rng.integers(2, 4)),
+               int(k.rng.integers(6, 10)), 0.008)
+
+
+@register("Remote", "slider buttons on the top face")
+def remote(k: Kit) -> None:
+    W, D, H = k.u(0.04, 0.06), k.u(0.14, 0.22), k.u(0.015, 0.025)
+    body = k.body([k.box([0, 0, 0], [D, W, H], k.mat(str(k.choice(["black", "plastic", "white"]))))])
+    rows, cols = int(k.rng.integers(2, 5)), int(k.rng.integers(1, 3))
+    _slab_keys(k, body, -D / 2 + 0.015, -D / 2 + 0.015 + rows * 0.03, -W / 2 + 0.004, W / 2 - 0.004, H / 2, rows,
+               cols, 0.006)
+
+
+@register("Phone", "slider buttons on the sides and the face")
+def phone(k: Kit) -> None:
+    W, D, H = k.u(0.065, 0.08), k.u(0.13, 0.16), k.u(0.008, 0.011)
+    mat = k.mat(str(k.choice(["black", "dark_metal", "white"])))
+    body = k.body([k.box([0, 0, 0], [D, W, H], mat)])
+    bm, ring = k.mat("metal"), mat
+    n_side = int(k.rng.integers(1, 4))
+    for i in range(n_side):
+        sgn = 1 if i % 2 == 0 else -1
+        x = -D / 4 + (i // 2) * 0.025
+        k.button(body, np.array([x, sgn * W / 2, 0]), sgn * Y, X, (0.014, 0.003, 0.002), bm, ring)
+    if k.u(0, 1) < 0.6:
+        k.button(body, np.array([-D / 2 + 0.012, 0, H / 2]), Z, Y, (0.01, 0.01, 0.002), bm, ring, round_=True)
+
+
+@register("Camera", "slider button (shutter) and hinge knob (mode dial) on top")
+def camera(k: Kit) -> None:
+    W, D, H = k.u(0.1, 0.14), k.u(0.05, 0.08), k.u(0.07, 0.1)
+    mat = k.mat(str(k.choice(["black", "dark_metal", "metal"])))
+    lens_r = k.u(0.022, 0.032)
+    body = k.body([k.box([0, 0, 0], [D, W, H], mat),
+                   k.cyl([-D / 2 - 0.02, -W * 0.1, 0], lens_r, 0.04, X, k.mat("black"))])
+    k.button(body, np.array([0, W / 2 - 0.02, H / 2]), Z, Y, (0.012, 0.012, 0.006), k.mat("metal"), mat,
+             round_=True)
+    if k.u(0, 1) < 0.8:
+        k.knob(body, np.array([0, -W / 2 + 0.025, H / 2]), Z, X, k.u(0.01, 0.016), 0.008, k.mat("metal"))
+
+
+@register("CoffeeMachine", "slider buttons and a hinge knob on the front, hinge lid or slider lid on top")
+def coffee_machine(k: Kit) -> None:
+    W, D, H = k.u(0.2, 0.3), k.u(0.25, 0.35), k.u(0.3, 0.42)
+    mat = k.mat(str(k.choice(["black", "metal", "white", "plastic"])))
+    body = k.body([k.box([0, 0, 0], [D, W, H], mat)])
+    bm, ring = k.mat("plastic"), k.mat("black")
+    n_b = int(k.rng.integers(1, 4))
+    for y in np.linspace(-W / 2, W / 2, n_b + 2)[1:-1]:
+        k.button(body, np.array([-D / 2, y, H / 2 - 0.05]), -X, Y, (0.02, 0.015, 0.007), bm, ring)
+    if k.u(0, 1) < 0.6:
+        k.knob(body, np.array([-D / 2, 0, H / 2 - 0.11]), -X, Y, 0.02, 0.015, bm)
+    if k.u(0, 1) < 0.6:
+        k.top_hinge_lid(body, D / 2 - 0.4 * D, D / 2, -W / 2 + 0.01, W / 2 - 0.01, H / 2, 0.015, mat)
+    else:
+        from pipeline.assets.model import frame_xy
+
+        c = np.array([D / 4, 0, H / 2 + GAP + 0.0075])
+        k.obj.add_link(prims=[k.box(c, [0.35 * D, 0.6 * W, 0.015], k.mat("plastic"))], parent=body.name,
+                       joint_type="prismatic", joint_origin=c, joint_axis=Z, limit=(0.0, 0.1), gapart="slider_lid",
+                       part_R=frame_xy(X, Y))
+
+
+@register("Printer", "hinge lid (scanner, hinged at the back), slider buttons on top, slider drawer (paper tray)")
+def printer(k: Kit) -> None:
+    W, D, H, t = k.u(0.35, 0.5), k.u(0.3, 0.45), k.u(0.15, 0.25), 0.012
+    mat = k.mat(str(k.choice(["white", "black", "plastic"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
+    tray_h = k.u(0.05, 0.07)
+    z_div = -H / 2 + t + tray_h
+    body.prims.append(k.box([-t / 2, 0, z_div + t / 2], [D - t, W - 2 * t, t], mat))
+    body.prims.append(k.box([-D / 2 + t / 2, 0, (z_div + t + H / 2 - t) / 2], [t, W - 2 * t, H / 2 - t - z_div - t],
+                            mat))
+    ov = t / 2 - 0.002
+    if k.u(0, 1) < 0.8:
+        k.drawer(body, -W / 2 + t, W / 2 - t, -H / 2 + t, z_div, -D / 2, 0.8 * D, 0.012, ov, mat, None)
+    lid_x0 = -D / 2 + 0.25 * D
+    k.top_hinge_lid(body, lid_x0, D / 2, -W / 2, W / 2, H / 2, 0.02, k.mat("plastic"))
+    n_b = int(k.rng.integers(1, 5))
+    _panel_row(k, body, H / 2, (-D / 2 + lid_x0) / 2, -W / 2, W / 2, ["button"] * n_b, k.mat("plastic"),
+               k.mat("black"))
+
+
+@register("Toaster", "slider button (lever) and hinge knob on the front")
+def toaster(k: Kit) -> None:
+    W, D, H = k.u(0.25, 0.33), k.u(0.14, 0.2), k.u(0.17, 0.22)
+    mat = k.mat(str(k.choice(["metal", "white", "black", "plastic"])))
+    slot = k.mat("black")
+    body = k.body([k.box([0, 0, 0], [D, W, H], mat)] +
+                  [k.box([x, 0, H / 2 + 0.001], [0.02, 0.7 * W, 0.002], slot) for x in (-D / 5, D / 5)])
+    k.button(body, np.array([-D / 2, W / 2 - 0.04, H / 4]), -X, Y, (0.03, 0.015, 0.012), k.mat("black"), mat)
+    if k.u(0, 1) < 0.8:
+        k.knob(body, np.array([-D / 2, W / 2 - 0.04, -H / 4]), -X, Y, 0.015, 0.012, k.mat("black"))
+
+
+@register("Door", "hinge door in a frame with a line or round handle")
+def door(k: Kit) -> None:
+    W, H, T = k.u(0.75, 1.0), k.u(1.9, 2.1), 0.1
+    fw = k.u(0.05, 0.08)
+    mat = k.mat(str(k.choice(["wood", "white"])))
+    body = k.body([k.box([0, -W / 2 - fw / 2, 0], [T, fw, H], mat), k.box([0, W / 2 + fw / 2, 0], [T, fw, H], mat),
+                   k.box([0, 0, H / 2 + fw / 2], [T, W + 2 * fw, fw], mat)])
+    k.front_door(body, -W / 2 - fw / 2, W / 2 + fw / 2, -H / 2, H / 2 + fw / 2, -T / 2, 0.04,
+                 str(k.choice(["left", "right"])), k.mat("wood"), _handle_style(k), k.mat("metal"))
+
+
+@register("Laptop", "hinge lid (screen, hinged at the back), slider buttons (keys) on the base")
+def laptop(k: Kit) -> None:
+    W, D, H = k.u(0.3, 0.38), k.u(0.2, 0.26), k.u(0.015, 0.02)
+    mat = k.mat(str(k.choice(["metal", "black", "dark_metal"])))
+    body = k.body([k.box([0, 0, 0], [D, W, H], mat)])
+    _slab_keys(k, body, -D / 2 + 0.03, D / 2 - 0.03, -W / 2 + 0.03, W / 2 - 0.03, H / 2, 2, int(k.rng.integers(4, 7)),
+               0.003)
+    ring_top = H / 2 + 0.003 * 0.6 + 0.001 + 0.5 * 0.003 + 0.002
+    k.top_hinge_lid(body, -D / 2, D / 2, -W / 2, W / 2, ring_top, 0.01, mat, max_angle=2.0)
+
+
+@register("Table", "one or two slider drawers under the top, with line or round handles")
+def table(k: Kit) -> None:
+    W, D, H = k.u(0.8, 1.3), k.u(0.5, 0.8), k.u(0.7, 0.78)
+    mat = k.mat(str(k.choice(["wood", "white"])))
+    top_t, leg, apron_h, t = 0.03, 0.05, k.u(0.12, 0.16), 0.018
+    prims = [k.box([0, 0, H / 2 - top_t / 2], [D, W, top_t], mat)]
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            prims.append(k.box([sx * (D / 2 - leg / 2 - 0.02), sy * (W / 2 - leg / 2 - 0.02), -top_t / 2],
+                               [leg, leg, H - top_t], mat))
+    body = k.body(prims)
+    ad, aw = D - 0.1, W - 0.14
+    cz = H / 2 - top_t - apron_h / 2
+    body.prims += k.carcass(np.array([0, 0, cz]), ad, aw, apron_h, t, mat, top=False)
+    n = int(k.rng.integers(1, 3))
+    edges = np.linspace(-aw / 2 + t, aw / 2 - t, n + 1)
+    style = _handle_style(k)
+    for i in range(n):
+        ya, yb = edges[i] + (t / 2 if i else 0), edges[i + 1] - (t / 2 if i < n - 1 else 0)
+        if i < n - 1:
+            body.prims.append(k.box([t / 2 - t / 2, edges[i + 1], cz], [ad - t, t, apron_h - 2 * t], mat))
+        k.drawer(body, ya, yb, cz - apron_h / 2 + t, cz + apron_h / 2 - 0.01, -ad / 2, 0.8 * (ad - t), 0.018, 0.006,
+                 mat, style, k.mat("metal"))
+
+
+@register("TrashCan", "hinge lid (hinged at the back) or slider lid on top")
+def trash_can(k: Kit) -> None:
+    W, D, H, t = k.u(0.25, 0.4), k.u(0.25, 0.4), k.u(0.35, 0.7), 0.01
+    mat = k.mat(str(k.choice(["metal", "plastic", "white", "black"])))
+    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat, top=False))
+    if k.u(0, 1) < 0.6:
+        k.top_hinge_lid(body, -D / 2, D / 2, -W / 2, W / 2, H / 2, 0.015, mat, max_angle=1.6)
+    else:
+        from pipeline.assets.model import frame_xy
+
+        c = np.array([0, 0, H / 2 + GAP + 0.01])
+        lid = k.obj.add_link(prims=[k.box(c, [D, W, 0.02], mat)], parent=body.name, joint_type="prismatic",
+                             joint_origin=c, joint_axis=Z, limit=(0.0, 0.15), gapart="slider_lid",
+                             part_R=frame_xy(X, Y))
+        k.handle(lid, c + Z * 0.01, Z, Y, "line", 0.6 * W if W < 0.3 else 0.15, k.mat("black"))

@@ -1,0 +1,70 @@
+"""The per-object rows the `assets` store holds, computed from an object folder (pure; no store access)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.assets.gapartnet_io import AssetError, read_object
+from pipeline.assets.generate import write_generated
+from pipeline.assets.taxonomy import PART_BY_NAME, is_seen
+
+
+def object_rows(folder: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Validate `folder` and return its part table (arrays) and its object row (info). Raises AssetError."""
+    info = read_object(folder)
+    arrays = {
+        "part_link": np.array([p.link for p in info.parts]),
+        "part_class": np.array([PART_BY_NAME[p.cls].id for p in info.parts], dtype=np.int8),
+        "part_bbox": np.stack([p.bbox for p in info.parts]).astype(np.float64),
+    }
+    row = {"object_id": info.object_id, "category": info.category, "path": str(Path(folder).resolve()),
+           "n_links": len(info.links), "n_joints": sum(j.type != "fixed" for j in info.joints.values())}
+    return arrays, row
+
+
+def generate_one(spec: tuple[str, str, int, str]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Dask-friendly: (category, object_id, seed, objects_dir) -> write the folder atomically, return its rows."""
+    category, object_id, seed, objects_dir = spec
+    final = Path(objects_dir) / object_id
+    tmp = Path(objects_dir) / f".{object_id}.tmp-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+    write_generated(category, object_id, seed, tmp)
+    if final.exists():
+        shutil.rmtree(final)
+    os.rename(tmp, final)
+    return object_rows(final)
+
+
+def import_one(folder: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Dask-friendly: validate one user folder and return its rows (AssetError -> the caller skips it)."""
+    return object_rows(Path(folder))
+
+
+def split_for(category: str, object_id: str, intra_fraction: float, seed: int) -> str:
+    """train / intra_test for seen categories (by a seeded hash of the id), outer_test for unseen ones."""
+    if not is_seen(category):
+        return "outer_test"
+    h = int.from_bytes(hashlib.sha256(f"{seed}/split/{object_id}".encode()).digest()[:8], "little") / 2**64
+    return "intra_test" if h < intra_fraction else "train"
+
+
+def tree_digest(root: Path) -> str:
+    """Digest of an imported tree: every file's relative path and size, and the content of URDF/JSON/text files."""
+    h = hashlib.sha256()
+    for p in sorted(Path(root).rglob("*")):
+        if not p.is_file():
+            continue
+        rel = p.relative_to(root).as_posix()
+        h.update(f"{rel}\0{p.stat().st_size}\n".encode())
+        if p.suffix in (".urdf", ".json", ".txt"):
+            h.update(hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()
+
+
+__all__ = ["AssetError", "generate_one", "import_one", "object_rows", "split_for", "tree_digest"]
