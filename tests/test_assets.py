@@ -36,6 +36,10 @@ def _first(objects: dict[str, list[Path]]) -> list[Path]:
     return [v[0] for v in objects.values()]
 
 
+def _all(objects: dict[str, list[Path]]) -> list[Path]:
+    return [f for v in objects.values() for f in v]
+
+
 def _obj_vertices(path: Path) -> np.ndarray:
     return np.array([[float(x) for x in line.split()[1:4]] for line in path.read_text().splitlines()
                      if line.startswith("v ")])
@@ -68,7 +72,7 @@ def test_urdfs_load_in_sapien_without_warnings(objects: dict[str, list[Path]]) -
 def test_boxes_are_tight_around_the_meshes_at_rest(objects: dict[str, list[Path]]) -> None:
     """Vertices of each GAPart link (from its OBJ, placed by SAPIEN's rest pose) lie inside the annotated box within
     1 mm, and each of the six faces is within 1 mm of some vertex."""
-    for folder in _first(objects):
+    for folder in _all(objects):
         info = read_object(folder)
         art = sim_checks.load_articulation(folder)
         poses = sim_checks.link_poses(art)
@@ -95,7 +99,7 @@ def test_joint_recipes_reproduce_the_urdf_joints_and_positive_motion_opens(objec
     """GAPART.md §2 recipes on the annotated box give the URDF joint (axis within 0.1°, origin within 1 mm of the
     joint line), and SAPIEN moving the joint by +q moves the part exactly as the recipe says (so + opens)."""
     checked: set[str] = set()
-    for folder in _first(objects):
+    for folder in _all(objects):
         info = read_object(folder)
         art = sim_checks.load_articulation(folder)
         rest = sim_checks.link_poses(art)
@@ -144,11 +148,13 @@ def test_joint_recipes_reproduce_the_urdf_joints_and_positive_motion_opens(objec
             checked.add(part.cls)
         for lk in art.links:
             sim_checks.scene().remove_entity(lk.entity)
-    assert {"hinge_door", "hinge_lid", "slider_drawer", "slider_button", "hinge_knob", "slider_lid"} <= checked
+    assert checked == {"hinge_door", "hinge_lid", "slider_drawer", "slider_button", "hinge_knob", "slider_lid",
+                       "hinge_handle", "line_fixed_handle", "round_fixed_handle"} - {"line_fixed_handle",
+                                                                                    "round_fixed_handle"}
 
 
 def test_sweeps_meet_no_collision_and_nothing_overlaps_at_rest(objects: dict[str, list[Path]]) -> None:
-    for folder in _first(objects):
+    for folder in _all(objects):
         assert sim_checks.rest_overlap(folder) < 1e-3, folder.name
         worst = sim_checks.sweep_collisions(folder, samples=7)
         bad = {j: round(d, 4) for j, d in worst.items() if d > 2e-3}

@@ -282,15 +282,20 @@ def kitchen_pot(k: Kit) -> None:
     R, H = k.u(0.09, 0.16), k.u(0.09, 0.18)
     mat = k.mat(str(k.choice(["metal", "dark_metal"])))
     body = k.body([k.cyl([0, 0, 0], R, H, Z, mat)])
-    k.slider_lid(body, np.array([0, 0, H / 2]), R + 0.005, 0.01, 0.12, k.mat("glass") if k.u(0, 1) < 0.5 else mat,
+    bail = k.u(0, 1) >= 0.7
+    bail_h = 1.6 * R
+    # with a bail handle the lid (and its knob, <= 45 mm tall) must stop 5 mm below the handle's bar
+    lift = min(0.12, bail_h - 0.02 - 0.012 - 0.045 - 0.005) if bail else 0.12
+    k.slider_lid(body, np.array([0, 0, H / 2]), R + 0.005, 0.01, lift, k.mat("glass") if k.u(0, 1) < 0.5 else mat,
                  k.mat("black"))
     hm = k.mat("black")
-    if k.u(0, 1) < 0.7:
+    if not bail:
         for sgn in (-1, 1):
             k.handle(body, np.array([0, sgn * R, H / 4]), sgn * Y, X, "line", min(0.8 * R, 0.1), hm)
     else:
         thick = 0.008
-        k.bail_handle(body, np.array([0, 0, H / 2 - 0.02]), R + 0.004 + thick / 2, 1.6 * R, thick, hm)
+        # legs clear the lid's rim (radius R + 5 mm) by 4 mm
+        k.bail_handle(body, np.array([0, 0, H / 2 - 0.02]), R + 0.009 + thick / 2, bail_h, thick, hm)
 
 
 def _slab_keys(k: Kit, body, x0: float, x1: float, y0: float, y1: float, z_top: float, rows: int, cols: int,
