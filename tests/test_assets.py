@@ -46,13 +46,18 @@ def _obj_vertices(path: Path) -> np.ndarray:
 
 
 def test_every_category_has_parts_and_all_classes_occur(objects: dict[str, list[Path]]) -> None:
-    classes_in: dict[str, set[str]] = {}
+    from pipeline.assets.generate import generate_object
+
     for cat, folders in objects.items():
         for f in folders:
             info = read_object(f)
             assert info.category == cat and info.parts
-            for p in info.parts:
-                classes_in.setdefault(p.cls, set()).add(cat)
+    classes_in: dict[str, set[str]] = {}
+    for cat in CATEGORIES:  # variants are random: look over 20 seeds per category (in memory, milliseconds)
+        for seed in range(20):
+            for lk in generate_object(cat, "x", seed).links:
+                if lk.gapart:
+                    classes_in.setdefault(lk.gapart, set()).add(cat)
     assert set(classes_in) == set(PART_NAMES[1:]), "all 9 part classes occur"
     for cls, cats in classes_in.items():
         assert cats & set(SEEN_CATEGORIES), f"{cls} occurs in a seen category"
