@@ -34,7 +34,7 @@ dataset: setup ## build the data half of the DAG for the profile (PROFILE=smoke|
 	$(LUIGI) MakeDataset $(PROFILE_ARG)
 
 assets-sheet: setup ## one PNG: a SAPIEN render of one object per category, parts coloured by class
-	$(PY) -m pipeline.report.assets_sheet --out artifacts/figures/assets_sheet.png
+	$(PY) -m pipeline.report.assets_sheet --grey-others --out artifacts/figures/assets_sheet.png
 
 benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark)
 	$(LUIGI) RunBenchmark $(PROFILE_ARG)

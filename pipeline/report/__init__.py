@@ -1,0 +1,1 @@
+"""Figures and sheets that summarise pipeline outputs for people to look at."""
