@@ -12,7 +12,7 @@ STAGE ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help setup system dataset benchmark test test-all bench quality style status clean-stage clean-tmp scheduler \
-	assets-sheet
+	assets-sheet show-view
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -35,6 +35,9 @@ dataset: setup ## build the data half of the DAG for the profile (PROFILE=smoke|
 
 assets-sheet: setup ## one PNG: a SAPIEN render of one object per category, parts coloured by class
 	$(PY) -m pipeline.report.assets_sheet --grey-others --out artifacts/figures/assets_sheet.png
+
+show-view: setup ## figure of one annotated view: make show-view VIEW=3 (writes artifacts/figures/view_3.png)
+	$(PY) -m pipeline.report.view_figure --view $(or $(VIEW),0)
 
 benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark)
 	$(LUIGI) RunBenchmark $(PROFILE_ARG)

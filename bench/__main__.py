@@ -7,9 +7,9 @@ import logging
 import sys
 from pathlib import Path
 
-from bench import assets, store_io
+from bench import assets, dataset, store_io
 
-SUITES = {"store": store_io.run, "assets": assets.run}
+SUITES = {"store": store_io.run, "assets": assets.run, "dataset": dataset.run}
 
 
 def main(argv: list[str]) -> int:

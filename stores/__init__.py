@@ -12,7 +12,7 @@ from stores.config import ENV_ROOT, store_root
 from stores.errors import StoreError
 from stores.fingerprint import canonical_json, code_digest, fingerprint
 from stores.layout import clean_stale_temporaries
-from stores.notebook import as_xarray, list, open, summary
+from stores.notebook import as_xarray, list, open, summary, view_data
 from stores.scratch import ObjectScratch
 from stores.store import STAGE_TASKS, Store, StoreWriter, is_valid, open_store, resolve
 
@@ -35,4 +35,5 @@ __all__ = [
     "resolve",
     "store_root",
     "summary",
+    "view_data",
 ]

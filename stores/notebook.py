@@ -67,3 +67,30 @@ def list(root: str | os.PathLike[str] | None = None) -> builtins.list[dict[str, 
                 row["problem"] = problem[0]
             rows.append(row)
     return rows
+
+
+def view_data(view: int, root: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Everything about annotated view `view` (its index in the points / annotate stores) as numpy arrays:
+    rgb, depth, link_seg, K, cam2world (render); xyz, pixel, center, radius (points); sem, ins, npcs and the view's
+    instances: inst_class, inst_bbox, inst_link, inst_joint_type/axis/origin (annotate); object_id, category."""
+    pts = open_store("points", root=root, verify="quick")
+    ann = open_store("annotate", root=root, verify="quick")
+    ren = open_store("render", fingerprint=pts.meta.upstream["render"], root=root, verify="quick")
+    n = pts["xyz"].shape[0]
+    if not 0 <= view < n:
+        raise IndexError(f"view {view} out of range: the annotate store has {n} views")
+    rv = int(pts["render_view"][view])
+    obj = int(ren["view_object"][rv])
+    out: dict[str, Any] = {"view": view, "render_view": rv, "object_id": str(ren["object_id"][obj]),
+                           "category": str(ren["category"][obj])}
+    for k in ("rgb", "depth", "link_seg", "K", "cam2world"):
+        out[k] = ren[k][rv]
+    for k in ("xyz", "pixel", "center", "radius"):
+        out[k] = pts[k][view]
+    for k in ("sem", "ins", "npcs"):
+        out[k] = ann[k][view]
+    sel = ann.read("inst_view") == view
+    for k in ("inst_class", "inst_bbox", "inst_index", "inst_link", "inst_joint_type", "inst_joint_axis",
+              "inst_joint_origin"):
+        out[k] = ann.read(k)[sel]
+    return out

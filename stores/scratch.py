@@ -45,6 +45,13 @@ class ObjectScratch:
             os.fsync(f.fileno())
         os.replace(tmp, final)
 
+    def load_info(self, key: str) -> dict[str, Any]:
+        """Only the small JSON info of a saved object (the arrays are not read)."""
+        with np.load(self._file(key), allow_pickle=False) as z:
+            info: dict[str, Any] = json.loads(bytes(z["__info__"]).decode())
+        info.pop("key", None)
+        return info
+
     def load(self, key: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         with np.load(self._file(key), allow_pickle=False) as z:
             info = json.loads(bytes(z["__info__"]).decode())

@@ -14,13 +14,12 @@ from typing import Any
 import luigi
 import numpy as np
 
-from pipeline.assets.gapartnet_io import AssetError
 from pipeline.assets.index import generate_one, import_one, split_for, tree_digest
 from pipeline.assets.taxonomy import CATEGORIES, SEEN_CATEGORIES, UNSEEN_CATEGORIES
 from pipeline.seeding import derive_seed
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
-from tasks.base import SkipObject, StageTask
+from tasks.base import StageTask
 
 ASSETS_CODE = ("pipeline/assets", "pipeline/seeding.py", "tasks/assets.py")
 
@@ -35,27 +34,13 @@ class AssetsMeta(StageMeta):
     parts: dict[str, int]
 
 
-def _import_checked(folder: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    try:
-        return import_one(folder)
-    except AssetError as exc:
-        raise SkipObject(str(exc)) from None
-
-
-def _generate_checked(spec: tuple[str, str, int, str]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    try:
-        return generate_one(spec)
-    except AssetError as exc:  # a generator bug: the written folder failed validation
-        raise SkipObject(f"generated folder failed validation: {exc}") from None
-
-
 class _AssetsBase(StageTask):
     STAGE = "assets"
     STAGE_VERSION = 1
     CODE = ASSETS_CODE
     PROFILE_FIELDS = ("objects_per_category", "intra_test_per_category", "objects_per_unseen_category")
 
-    def _write(self, writer: StoreWriter, results: dict[str, tuple[dict[str, np.ndarray], dict[str, Any]]],
+    def _write(self, writer: StoreWriter, results: Mapping[str, tuple[dict[str, np.ndarray], dict[str, Any]]],
                splits: dict[str, str], source: str, objects_dir: str) -> AssetsMeta:
         from pipeline.assets.taxonomy import PART_NAMES
 
@@ -110,7 +95,7 @@ class GenerateAssets(_AssetsBase):
         specs = self.object_specs()
         keys = [oid for _, oid, _ in specs]
         items = [(cat, oid, derive_seed(self.seed, "assets", oid), str(objects_dir)) for cat, oid, _ in specs]
-        results = self.map_objects(keys, _generate_checked, items, desc="generate assets")
+        results = self.map_objects(keys, generate_one, items, desc="generate assets")
         splits = {oid: split for _, oid, split in specs}
         return self._write(writer, results, splits, "procedural", str(objects_dir))
 
@@ -140,7 +125,7 @@ class ImportGAPartNet(_AssetsBase):
         if not folders:
             raise FileNotFoundError(f"ImportGAPartNet: {base} holds no object folders")
         keys = [f.name for f in folders]
-        results = self.map_objects(keys, _import_checked, [str(f) for f in folders], desc="import GAPartNet")
+        results = self.map_objects(keys, import_one, [str(f) for f in folders], desc="import GAPartNet")
         p = self.prof
         frac = p.intra_test_per_category / p.objects_per_category
         splits = {k: split_for(results[k][1]["category"], results[k][1]["object_id"], frac, self.seed)

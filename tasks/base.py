@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import logging
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -25,6 +25,7 @@ import luigi
 import numpy as np
 from tqdm.auto import tqdm
 
+from pipeline.skip import SkipObject
 from schemas import Profile, StageMeta, get_profile
 from stores import STAGE_TASKS, ObjectScratch, Store, StoreWriter, is_valid, layout, open_store, store_root
 from stores.config import REPO_ROOT
@@ -35,10 +36,7 @@ from tasks.parallel import map_unordered
 log = logging.getLogger("disco.stages")
 
 STAGE_REGISTRY: dict[str, type[StageTask]] = {}
-
-
-class SkipObject(Exception):
-    """Raised by per-object work for bad input: the object is recorded in `skipped` with this reason."""
+__all__ = ["STAGE_REGISTRY", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks"]
 
 
 class StoreTarget(luigi.Target):
@@ -185,8 +183,9 @@ class StageTask(luigi.Task):
         items: Sequence[Any] | None = None,
         *args: Any,
         desc: str | None = None,
-    ) -> dict[str, tuple[dict[str, np.ndarray], dict[str, Any]]]:
-        """Run `fn(item, *args) -> (arrays, info)` for every object, resumably; return key -> result in key order.
+    ) -> ObjectResults:
+        """Run `fn(item, *args) -> (arrays, info)` for every object, resumably; return key -> result in key order
+        (skipped objects left out), loaded lazily from the work area.
 
         `items` (default: `keys`) are what `fn` receives; they must be picklable for Dask. A `SkipObject` raised by
         `fn` records the object in the store's `skipped` list; any other error fails the stage after every other
@@ -223,15 +222,39 @@ class StageTask(luigi.Task):
             key, err = failures[0]
             raise RuntimeError(f"{self.STAGE}: {len(failures)} object(s) failed, first {key}: {err!r}; "
                                f"finished objects are kept, re-run to retry the failed ones") from err
-        out: dict[str, tuple[dict[str, np.ndarray], dict[str, Any]]] = {}
+        done_keys = []
         for k in keys:
-            arrays, info = scratch.load(k)
+            info = scratch.load_info(k)
             if "__skipped__" in info:
                 self._writer.skip(k, info["__skipped__"])
-                continue
-            out[k] = (arrays, info)
-        self._n_objects = len(out)
-        return out
+            else:
+                done_keys.append(k)
+        self._n_objects = len(done_keys)
+        return ObjectResults(scratch, done_keys)
+
+
+class ObjectResults(Mapping[str, tuple[dict[str, np.ndarray], dict[str, Any]]]):
+    """Per-object results of `map_objects`, in key order, loaded from the work area only when asked for, so a
+    stage can stream large outputs (renders) into its store one object at a time."""
+
+    def __init__(self, scratch: ObjectScratch, keys: list[str]) -> None:
+        self._scratch = scratch
+        self._keys = keys
+
+    def __getitem__(self, key: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        if key not in self._keys:
+            raise KeyError(key)
+        return self._scratch.load(key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def info(self, key: str) -> dict[str, Any]:
+        """The object's info only (cheap)."""
+        return self._scratch.load_info(key)
 
 
 def all_stage_tasks() -> dict[str, type[StageTask]]:

@@ -43,7 +43,7 @@ def setup_run_log() -> Path | None:
         console.setFormatter(logging.Formatter("%(levelname)s: %(name)s: %(message)s"))
         console.addFilter(lambda rec: not rec.name.startswith("luigi"))
         root.addHandler(console)
-    if os.environ.get("DISCO_NO_LOG_FILE"):
+    if os.environ.get("DISCO_NO_LOG_FILE") or os.environ.get("DISCO_DASK_WORKER"):
         return None
     d = Path(read_cfg("pipeline", "log_dir", "artifacts/logs") or "artifacts/logs")
     if not d.is_absolute():

@@ -16,6 +16,6 @@ class MakeDataset(luigi.WrapperTask):
     assets_root = luigi.Parameter(default="", description="empty: procedural objects; a folder: import GAPartNet")
 
     def requires(self) -> list[luigi.Task]:
-        from tasks.assets import assets_task
+        from tasks.annotate import Annotate
 
-        return [assets_task(str(self.assets_root), str(self.profile), str(self.store_root))]
+        return [Annotate(assets_root=self.assets_root, profile=self.profile, store_root=self.store_root)]

@@ -58,8 +58,14 @@ def get_client() -> Any:
     else:
         workers = n_workers()
         log.info("starting a Dask LocalCluster with %d worker processes", workers)
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               host="127.0.0.1")
+        previous = os.environ.get("DISCO_DASK_WORKER")
+        os.environ["DISCO_DASK_WORKER"] = "1"  # inherited by the worker processes: no per-run log file there
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   host="127.0.0.1")
+        finally:
+            if previous is None:
+                os.environ.pop("DISCO_DASK_WORKER", None)
         _CLIENT = Client(cluster)
     return _CLIENT
 

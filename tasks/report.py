@@ -39,7 +39,13 @@ class RunBenchmark(StageTask):
 
     def upstream(self) -> dict[str, StageTask]:
         # The data, training, evaluation and manipulation stages are added here as they land.
-        return {"assets": assets_task(str(self.assets_root), str(self.profile), str(self.store_root))}
+        from tasks.annotate import Annotate
+        from tasks.points import SamplePoints
+        from tasks.render import Render
+
+        kw = {"assets_root": self.assets_root, "profile": self.profile, "store_root": self.store_root}
+        return {"assets": assets_task(str(self.assets_root), str(self.profile), str(self.store_root)),
+                "render": Render(**kw), "points": SamplePoints(**kw), "annotate": Annotate(**kw)}
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> StageMeta:
         names = sorted(inputs)

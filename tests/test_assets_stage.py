@@ -33,9 +33,9 @@ def test_generate_assets_smoke(store_root: Path) -> None:
     R, t, S = box_pose(bbox[0])
     assert np.allclose(R.T @ R, np.eye(3), atol=1e-6)
     assert s.stage_meta is not None and s.stage_meta["source"] == "procedural"
-    # the root of the DAG includes the assets stage; a second run is a no-op with the same fingerprint
-    assert luigi.build([RunBenchmark(profile="smoke")], local_scheduler=True, log_level="WARNING")
-    assert stores.open("report").meta.upstream == {"assets": s.fingerprint}
+    # the root of the DAG depends on this very store
+    assert RunBenchmark(profile="smoke").requires()["assets"].fingerprint == s.fingerprint
+    assert GenerateAssets(profile="smoke").complete()
 
 
 def _make_tree(root: Path) -> Path:

@@ -61,6 +61,8 @@ class ObjectInfo:
     """child link name -> the joint that moves it"""
     meshes: dict[str, list[Path]]
     parts: list[GAPart]
+    visuals: dict[str, list[tuple[Path, np.ndarray, np.ndarray]]] = field(default_factory=dict)
+    """link -> [(mesh file, (4,4) visual origin in the link frame, (3,) scale)]"""
     rest_pose: dict[str, np.ndarray] = field(default_factory=dict)
     """link -> (4,4) link-to-world transform at rest"""
 
@@ -87,6 +89,21 @@ def _origin(el: ET.Element | None) -> np.ndarray:
         T[:3, :3] = Rotation.from_euler("xyz", _floats(el.get("rpy"), 3)).as_matrix()
         T[:3, 3] = _floats(el.get("xyz"), 3)
     return T
+
+
+def parse_visuals(path: Path) -> dict[str, list[tuple[Path, np.ndarray, np.ndarray]]]:
+    """link -> [(visual mesh file, (4,4) origin in the link frame, (3,) scale)] of a URDF (assumed parseable)."""
+    out: dict[str, list[tuple[Path, np.ndarray, np.ndarray]]] = {}
+    for lk in ET.parse(path).getroot().findall("link"):
+        items = []
+        for vis in lk.findall("visual"):
+            mesh = vis.find("geometry/mesh")
+            if mesh is None:
+                continue
+            items.append((path.parent / mesh.get("filename", ""), _origin(vis.find("origin")),
+                          _floats(mesh.get("scale"), 3, 1.0)))
+        out[str(lk.get("name"))] = items
+    return out
 
 
 def parse_urdf(path: Path) -> tuple[list[str], dict[str, JointInfo], dict[str, list[Path]]]:
@@ -203,4 +220,5 @@ def read_object(folder: Path, check_meshes: bool = True) -> ObjectInfo:
         raise AssetError("no GAParts annotated")
     info = ObjectInfo(folder, str(meta.get("object_id", folder.name)), str(category), links, joints, meshes, parts)
     info.rest_pose = rest_poses(links, joints)
+    info.visuals = parse_visuals(folder / URDF_NAME)
     return info

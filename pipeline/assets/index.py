@@ -14,6 +14,7 @@ import numpy as np
 from pipeline.assets.gapartnet_io import AssetError, read_object
 from pipeline.assets.generate import write_generated
 from pipeline.assets.taxonomy import PART_BY_NAME, is_seen
+from pipeline.skip import SkipObject
 
 
 def object_rows(folder: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -38,12 +39,18 @@ def generate_one(spec: tuple[str, str, int, str]) -> tuple[dict[str, np.ndarray]
     if final.exists():
         shutil.rmtree(final)
     os.rename(tmp, final)
-    return object_rows(final)
+    try:
+        return object_rows(final)
+    except AssetError as exc:  # a generator bug: the written folder failed validation
+        raise SkipObject(f"generated folder failed validation: {exc}") from None
 
 
 def import_one(folder: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Dask-friendly: validate one user folder and return its rows (AssetError -> the caller skips it)."""
-    return object_rows(Path(folder))
+    """Dask-friendly: validate one user folder and return its rows; an unusable folder raises SkipObject."""
+    try:
+        return object_rows(Path(folder))
+    except AssetError as exc:
+        raise SkipObject(str(exc)) from None
 
 
 def split_for(category: str, object_id: str, intra_fraction: float, seed: int) -> str:

@@ -14,27 +14,18 @@ import numpy as np
 
 from pipeline.assets.urdf import URDF_NAME
 
-_SCENE: Any = None
-
 
 def scene() -> Any:
-    """One SAPIEN scene per process (freeing the last scene costs a shader recompile)."""
-    global _SCENE
-    if _SCENE is None:
-        import sapien
+    """The process's one SAPIEN scene (shared with rendering; see pipeline.render.scene)."""
+    from pipeline.render.scene import get_scene
 
-        _SCENE = sapien.Scene()
-        _SCENE.set_timestep(1 / 240)
-    return _SCENE
+    return get_scene()
 
 
 def load_articulation(folder: Path) -> Any:
-    loader = scene().create_urdf_loader()
-    loader.fix_root_link = True
-    art = loader.load(str(Path(folder) / URDF_NAME))
-    if art is None:
-        raise RuntimeError(f"SAPIEN could not load {folder}")
-    return art
+    from pipeline.render.scene import load_articulation as load
+
+    return load(str(Path(folder) / URDF_NAME))
 
 
 def pose_matrix(pose: Any) -> np.ndarray:

@@ -1,0 +1,116 @@
+"""Render all views of one object: the per-object unit of work of the Render stage (runs in a Dask worker)."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.assets.gapartnet_io import AssetError, read_object
+from pipeline.assets.urdf import URDF_NAME
+from pipeline.geometry.camera import intrinsics
+from pipeline.render.scene import get_camera, get_scene, load_articulation, remove_articulation
+from pipeline.render.views import (
+    AMBIENT_BASE,
+    capture,
+    check_view,
+    link_vertices,
+    posed_vertices,
+    sample_camera,
+    sample_qpos,
+)
+from pipeline.skip import SkipObject
+
+log = logging.getLogger(__name__)
+
+
+class RenderError(RuntimeError):
+    """The object cannot be rendered at all (e.g. SAPIEN refuses its URDF)."""
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    object_id: str
+    category: str
+    folder: str
+    n_views: int
+    size: int
+    fovy_deg: float
+    seed: int
+
+
+def _pose(entity_pose: Any) -> np.ndarray:
+    return np.asarray(entity_pose.to_transformation_matrix(), dtype=np.float64)
+
+
+def render_object_or_skip(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """`render_object`, with an unrenderable or unreadable object turned into SkipObject (Dask-friendly)."""
+    try:
+        return render_object(spec)
+    except (RenderError, AssetError) as exc:
+        raise SkipObject(str(exc)) from None
+
+
+def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """All views of one object. Returns per-view arrays (only the usable views) and info: link names (URDF order,
+    the index space of `link_seg`), active joint names/types/limits (the order of `qpos`), skipped views."""
+    folder = Path(spec.folder)
+    info = read_object(folder)
+    verts = link_vertices(info.visuals)
+    if not verts:
+        raise RenderError("no visual OBJ meshes to render")
+    try:
+        art = load_articulation(str(folder / URDF_NAME))
+    except RuntimeError as exc:
+        raise RenderError(str(exc)) from None
+    scene = get_scene()
+    try:
+        link_index = {name: i for i, name in enumerate(info.links)}
+        id_to_link = {lk.entity.per_scene_id: link_index[lk.name] for lk in art.links if lk.name in link_index}
+        joints = art.get_active_joints()
+        types = [str(j.type) for j in joints]
+        limits = np.array([j.limit[0] for j in joints], dtype=np.float64).reshape(-1, 2)
+        cam = get_camera(spec.size, spec.size, spec.fovy_deg)
+        K = intrinsics(spec.size, spec.size, spec.fovy_deg)
+        sapien_K = np.asarray(cam.get_intrinsic_matrix(), dtype=np.float64)
+        if not np.allclose(K, sapien_K, atol=1e-3):
+            raise RenderError(f"camera intrinsics disagree with SAPIEN's: {sapien_K}")
+        rng = np.random.default_rng(spec.seed)
+        out: dict[str, list[Any]] = {k: [] for k in ("rgb", "depth", "link_seg", "K", "cam2world", "qpos",
+                                                             "link_pose", "ambient", "view_index")}
+        skipped: list[tuple[int, str]] = []
+        for v in range(spec.n_views):
+            q = sample_qpos(rng, limits, types)
+            art.set_qpos(q.astype(np.float32))
+            poses = {lk.name: _pose(lk.entity_pose) for lk in art.links}
+            T = sample_camera(rng, spec.category, posed_vertices(verts, poses), spec.fovy_deg)
+            ambient = float(rng.uniform(0.1, 0.9)) * AMBIENT_BASE
+            scene.set_ambient_light([ambient] * 3)
+            cap = capture(cam, T, id_to_link)
+            reason = check_view(cap.depth, cap.link_seg)
+            if reason is not None:
+                skipped.append((v, reason))
+                continue
+            out["rgb"].append(cap.rgb)
+            out["depth"].append(cap.depth)
+            out["link_seg"].append(cap.link_seg)
+            out["K"].append(K)
+            out["cam2world"].append(T)
+            out["qpos"].append(np.asarray(art.get_qpos(), dtype=np.float64))
+            out["link_pose"].append(np.stack([poses.get(n, np.full((4, 4), np.nan)) for n in info.links]))
+            out["ambient"].append(np.float32(ambient))
+            out["view_index"].append(np.int32(v))
+    finally:
+        remove_articulation(art)
+    n_links, dof = len(info.links), len(joints)
+    size = spec.size
+    empty = {"rgb": (0, size, size, 3), "depth": (0, size, size), "link_seg": (0, size, size), "K": (0, 3, 3),
+             "cam2world": (0, 4, 4), "qpos": (0, dof), "link_pose": (0, n_links, 4, 4), "ambient": (0,),
+             "view_index": (0,)}
+    arrays = {k: (np.stack(vals) if vals else np.zeros(empty[k])) for k, vals in out.items()}
+    meta = {"link_names": list(info.links), "joint_names": [str(j.name) for j in joints], "joint_types": types,
+            "joint_limits": limits.tolist(), "skipped_views": skipped, "n_views": int(len(out["rgb"]))}
+    return arrays, meta

@@ -1,0 +1,80 @@
+"""Render under faults: killed mid-way and resumed (same bytes), and an object SAPIEN cannot load (skipped)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import luigi
+import numpy as np
+
+import stores
+from pipeline.assets.generate import write_generated
+from tasks import Annotate, Render
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _manifest_chunks(store: stores.Store) -> dict[str, list]:
+    """Checksums of every chunk, except metadata (it holds created_at) and `path` (the two roots differ)."""
+    entries = json.loads((store.path / "manifest.json").read_text())
+    return {k: v for k, v in entries.items() if not k.endswith("zarr.json") and not k.startswith("path/")}
+
+
+def test_killed_render_resumes_with_the_same_bytes(tmp_path: Path) -> None:
+    killed_root, clean_root = tmp_path / "killed", tmp_path / "clean"
+    env = dict(os.environ, DISCO_STORE_ROOT=str(killed_root), DISCO_DASK_MODE="sync", DISCO_NO_LOG_FILE="1")
+    proc = subprocess.Popen([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "Render", "--profile",
+                             "smoke"], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 240
+    try:
+        while time.time() < deadline:
+            done = list((killed_root / "render").glob("*.work/*.npz"))
+            if len(done) >= 8:
+                break
+            assert proc.poll() is None, "the run finished before it could be killed"
+            time.sleep(0.05)
+        else:
+            raise AssertionError("render made no progress")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert not list((killed_root / "render").glob("*.zarr")), "no store under the final name after the kill"
+    kept = len(list((killed_root / "render").glob("*.work/*.npz")))
+    assert kept >= 8
+    assert luigi.build([Render(profile="smoke", store_root=str(killed_root))], local_scheduler=True,
+                       log_level="WARNING")
+    assert luigi.build([Render(profile="smoke", store_root=str(clean_root))], local_scheduler=True,
+                       log_level="WARNING")
+    a = stores.open_store("render", root=killed_root)
+    b = stores.open_store("render", root=clean_root)
+    assert a.fingerprint == b.fingerprint
+    assert _manifest_chunks(a) == _manifest_chunks(b), "the resumed store has the clean run's bytes"
+    assert not list((killed_root / "render").glob("*.tmp-*")), "the killed run's temporary was cleaned"
+
+
+def test_object_sapien_cannot_load_is_skipped(tmp_path: Path, store_root: Path) -> None:
+    tree = tmp_path / "tree"
+    for i, cat in enumerate(("Microwave", "Bucket", "Box")):
+        write_generated(cat, f"{100 + i}", i, tree / f"{100 + i}")
+    write_generated("Safe", "103", 3, tree / "103")
+    urdf = tree / "103" / "mobility_annotation_gapartnet.urdf"
+    text = urdf.read_text()
+    first_limit = text.index("<limit")
+    urdf.write_text(text[:first_limit] + text[text.index("/>", first_limit) + 2:])  # a revolute joint without limits
+    assert luigi.build([Annotate(profile="smoke", assets_root=str(tree))], local_scheduler=True,
+                       log_level="WARNING")
+    r = stores.open("render")
+    skipped = {s.key: s.reason for s in r.meta.skipped}
+    assert "103" in skipped and "SAPIEN could not load" in skipped["103"]
+    assert sorted(r.read("object_id")) == ["100", "101", "102"]
+    a = stores.open("annotate")
+    assert "103" in {s.key for s in a.meta.skipped}, "downstream stores carry the upstream skip and its reason"
+    assert a["sem"].shape[0] == r["rgb"].shape[0] - sum("/" in k for k in skipped)
+    assert np.isin(a.read("inst_class"), np.arange(1, 10)).all()
