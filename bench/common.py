@@ -20,6 +20,19 @@ def best_of(fn: Callable[[], Any], repeats: int = 5) -> float:
     return best
 
 
+def best_of_pair(a: Callable[[], Any], b: Callable[[], Any], repeats: int = 7) -> tuple[float, float]:
+    """Best wall times of `a` and `b`, measured alternately so that drift in the machine affects both alike."""
+    ta, tb = float("inf"), float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a()
+        ta = min(ta, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        b()
+        tb = min(tb, time.perf_counter() - t0)
+    return ta, tb
+
+
 def report(name: str, value: float, unit: str, reference: str, ratio: float | None = None,
            target: str = "") -> dict[str, Any]:
     row = {"benchmark": name, "value": value, "unit": unit, "reference": reference, "ratio": ratio, "target": target}

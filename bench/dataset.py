@@ -56,25 +56,26 @@ def bench_fps(views: list[tuple[np.ndarray, np.ndarray, str]], n: int = 20000) -
                   f"identical={identical}", t_o3d / t_ours, ">= 20x, identical")
 
 
-def bench_render(tmp: Path, size: int = 800, views: int = 8) -> dict[str, Any]:
+def bench_render(tmp: Path, size: int = 800, views: int = 32) -> dict[str, Any]:
     """Render's per-object path (random joints, camera, light; all three buffers; link ids) against a loop that
     only sets the camera and captures the same three buffers, same object, same resolution, same process."""
     import sapien
 
-    from pipeline.geometry.camera import cv_to_sapien_pose, look_at
+    from pipeline.geometry.camera import cv_to_sapien_pose
     from pipeline.render.scene import get_camera, load_articulation, remove_articulation
 
     folder = write_generated("StorageFurniture", "r", 3, tmp / "render_obj")
     spec = RenderSpec("r", "StorageFurniture", str(folder), views, size, 35.0, 1)
     render_object(spec)  # warm-up: shader compile, camera creation
     t0 = time.perf_counter()
-    render_object(spec)
+    arrays, _ = render_object(spec)
     t_ours = time.perf_counter() - t0
+    # the bare loop draws exactly the same pictures: same joint positions, same cameras, same buffers
     art = load_articulation(str(folder / "mobility_annotation_gapartnet.urdf"))
     cam = get_camera(size, size, 35.0)
     t0 = time.perf_counter()
-    for v in range(views):
-        T = look_at(np.array([-2.5, 0.3 * v, 1.2]), np.zeros(3))
+    for q, T in zip(arrays["qpos"], arrays["cam2world"], strict=True):
+        art.set_qpos(q.astype(np.float32))
         cam.entity.set_pose(sapien.Pose(cv_to_sapien_pose(T)))
         cam.entity.scene.update_render()
         cam.take_picture()
@@ -82,7 +83,8 @@ def bench_render(tmp: Path, size: int = 800, views: int = 8) -> dict[str, Any]:
             cam.get_picture(buf)
     t_bare = time.perf_counter() - t0
     remove_articulation(art)
-    return report(f"Render views per second ({size}x{size}, incl. URDF load)", views / t_ours, "views/s",
+    return report(f"Render views/s ({size}x{size}, {views} views per object, incl. URDF load)", views / t_ours,
+                  "views/s",
                   f"bare SAPIEN capture loop {views / t_bare:.1f} views/s", t_bare / t_ours, ">= 0.8")
 
 
@@ -130,6 +132,6 @@ def bench_make_dataset() -> list[dict[str, Any]]:
 def run() -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as tmp:
         views = _views(Path(tmp))
-        rows = [bench_fps(views), bench_render(Path(tmp))]
+        rows = [bench_fps(views), bench_render(Path(tmp), views=32), bench_render(Path(tmp), views=4)]
     rows += bench_make_dataset()
     return rows

@@ -15,12 +15,12 @@ import numpy as np
 import zarr
 
 import stores
-from bench.common import best_of, report
+from bench.common import best_of, best_of_pair, report
 
 REPO = Path(__file__).resolve().parent.parent
 
 
-def _render_like(views: int = 24, size: int = 400, seed: int = 0) -> dict[str, np.ndarray]:
+def _render_like(views: int = 32, size: int = 800, seed: int = 0) -> dict[str, np.ndarray]:
     """Arrays shaped and textured like a render store: smooth images with an object in the middle."""
     rng = np.random.default_rng(seed)
     yy, xx = np.mgrid[0:size, 0:size].astype(np.float32) / size
@@ -79,14 +79,13 @@ def run() -> list[dict[str, Any]]:
         def store_w() -> None:
             _store_write(t / "root", arrays, f"fp{next(counter)}")
 
-        tw_plain = best_of(plain_w)
-        tw_store = best_of(store_w)
+        tw_plain, tw_store = best_of_pair(plain_w, store_w)
         rows.append(report("store write throughput", mb / tw_store, "MB/s", f"plain zarr {mb / tw_plain:.0f} MB/s",
                            tw_plain / tw_store, ">= 0.9"))
         _plain_write(t / "plain_r.zarr", arrays)
         _store_write(t / "root", arrays, "readme")
-        tr_plain = best_of(lambda: _plain_read(t / "plain_r.zarr"))
-        tr_store = best_of(lambda: _store_read(t / "root", "readme", "quick"))
+        tr_plain, tr_store = best_of_pair(lambda: _plain_read(t / "plain_r.zarr"),
+                                          lambda: _store_read(t / "root", "readme", "quick"))
         tr_full = best_of(lambda: _store_read(t / "root", "readme", "full"))
         rows.append(report("store read throughput (open quick)", mb / tr_store, "MB/s",
                            f"plain zarr {mb / tr_plain:.0f} MB/s", tr_plain / tr_store, ">= 0.9"))

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
+
+import google_crc32c
 
 from stores.layout import MANIFEST, MARKER
 
@@ -12,11 +13,12 @@ _SKIP = {MANIFEST, MARKER}
 
 
 def _digest(path: Path) -> str:
-    h = hashlib.blake2b(digest_size=16)
+    """crc32c of the file (hardware-accelerated, ~5 GB/s): for finding corruption, not for security."""
+    h = google_crc32c.Checksum()
     with path.open("rb") as f:
         while chunk := f.read(1 << 22):
             h.update(chunk)
-    return h.hexdigest()
+    return h.hexdigest().decode()
 
 
 def _files(store: Path) -> list[Path]:
@@ -24,7 +26,7 @@ def _files(store: Path) -> list[Path]:
 
 
 def write_manifest(store: Path) -> dict[str, list[object]]:
-    """Write `manifest.json`: relative path -> [size, blake2b-128] for every file of the store."""
+    """Write `manifest.json`: relative path -> [size, crc32c] for every file of the store."""
     entries = {p.relative_to(store).as_posix(): [p.stat().st_size, _digest(p)] for p in _files(store)}
     (store / MANIFEST).write_text(json.dumps(entries, sort_keys=True, indent=0))
     return entries

@@ -25,7 +25,7 @@ from typing import Any, Literal
 import numpy as np
 import zarr
 from pydantic import ValidationError
-from zarr.codecs import Crc32cCodec, ZstdCodec
+from zarr.codecs import ZstdCodec
 
 from schemas import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta, stage_meta_model
 from stores import layout
@@ -55,8 +55,9 @@ def _remedy_rebuild(stage: str) -> str:
 
 
 def default_compressors() -> list[Any]:
-    """zstd (fast level) then crc32c: reading a corrupted chunk always raises instead of returning garbage."""
-    return [ZstdCodec(level=1), Crc32cCodec()]
+    """zstd at a fast level with its content checksum: reading a corrupted chunk raises instead of returning
+    garbage (a separate crc32c codec costs ~20 % of read throughput in zarr 3.1; zstd's checksum ~0-10 %)."""
+    return [ZstdCodec(level=1, checksum=True)]
 
 
 def default_chunks(shape: Sequence[int], itemsize: int, target_bytes: int = 8 << 20) -> tuple[int, ...]:
@@ -128,7 +129,7 @@ class StoreWriter:
         kwargs: dict[str, Any] = {}
         if is_str:
             dtype = str
-            kwargs["compressors"] = [ZstdCodec(level=1)]
+            kwargs["compressors"] = [ZstdCodec(level=1, checksum=True)]
         else:
             kwargs["compressors"] = default_compressors()
         if chunks is None:

@@ -134,9 +134,9 @@ def test_open_corrupt_chunk_same_size(store_root: Path) -> None:
     with pytest.raises(StoreError, match=r"corrupt chunk") as e:
         stores.open("toy")
     assert "x/c/3/0" in str(e.value) and "checksum" in str(e.value)
-    # the cheap check (used by Luigi's complete()) does not hash, but the chunk's own crc32c still refuses to decode
+    # the cheap check (used by Luigi's complete()) does not hash, but the chunk's own zstd checksum refuses to decode
     s = stores.open_store("toy", verify="none")
-    with pytest.raises(ValueError, match="checksum"):
+    with pytest.raises(RuntimeError, match="checksum"):
         s["x"][3]
 
 

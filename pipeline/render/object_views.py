@@ -15,6 +15,7 @@ from pipeline.geometry.camera import intrinsics
 from pipeline.render.scene import get_camera, get_scene, load_articulation, remove_articulation
 from pipeline.render.views import (
     AMBIENT_BASE,
+    Capture,
     capture,
     check_view,
     link_vertices,
@@ -79,38 +80,37 @@ def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, An
         if not np.allclose(K, sapien_K, atol=1e-3):
             raise RenderError(f"camera intrinsics disagree with SAPIEN's: {sapien_K}")
         rng = np.random.default_rng(spec.seed)
-        out: dict[str, list[Any]] = {k: [] for k in ("rgb", "depth", "link_seg", "K", "cam2world", "qpos",
-                                                             "link_pose", "ambient", "view_index")}
+        n, size = spec.n_views, spec.size
+        arrays = {"rgb": np.empty((n, size, size, 3), np.uint8), "depth": np.empty((n, size, size), np.float32),
+                  "link_seg": np.empty((n, size, size), np.int16), "K": np.empty((n, 3, 3)),
+                  "cam2world": np.empty((n, 4, 4)), "qpos": np.empty((n, len(joints))),
+                  "link_pose": np.empty((n, len(info.links), 4, 4)), "ambient": np.empty(n, np.float32),
+                  "view_index": np.empty(n, np.int32)}
         skipped: list[tuple[int, str]] = []
-        for v in range(spec.n_views):
+        k = 0  # next free slot: skipped views are overwritten by the next one
+        for v in range(n):
             q = sample_qpos(rng, limits, types)
             art.set_qpos(q.astype(np.float32))
             poses = {lk.name: _pose(lk.entity_pose) for lk in art.links}
             T = sample_camera(rng, spec.category, posed_vertices(verts, poses), spec.fovy_deg)
             ambient = float(rng.uniform(0.1, 0.9)) * AMBIENT_BASE
             scene.set_ambient_light([ambient] * 3)
-            cap = capture(cam, T, id_to_link)
+            cap = capture(cam, T, id_to_link, Capture(arrays["rgb"][k], arrays["depth"][k], arrays["link_seg"][k]))
             reason = check_view(cap.depth, cap.link_seg)
             if reason is not None:
                 skipped.append((v, reason))
                 continue
-            out["rgb"].append(cap.rgb)
-            out["depth"].append(cap.depth)
-            out["link_seg"].append(cap.link_seg)
-            out["K"].append(K)
-            out["cam2world"].append(T)
-            out["qpos"].append(np.asarray(art.get_qpos(), dtype=np.float64))
-            out["link_pose"].append(np.stack([poses.get(n, np.full((4, 4), np.nan)) for n in info.links]))
-            out["ambient"].append(np.float32(ambient))
-            out["view_index"].append(np.int32(v))
+            arrays["K"][k] = K
+            arrays["cam2world"][k] = T
+            arrays["qpos"][k] = np.asarray(art.get_qpos(), dtype=np.float64)
+            arrays["link_pose"][k] = np.stack([poses.get(nm, np.full((4, 4), np.nan)) for nm in info.links])
+            arrays["ambient"][k] = ambient
+            arrays["view_index"][k] = v
+            k += 1
     finally:
         remove_articulation(art)
-    n_links, dof = len(info.links), len(joints)
-    size = spec.size
-    empty = {"rgb": (0, size, size, 3), "depth": (0, size, size), "link_seg": (0, size, size), "K": (0, 3, 3),
-             "cam2world": (0, 4, 4), "qpos": (0, dof), "link_pose": (0, n_links, 4, 4), "ambient": (0,),
-             "view_index": (0,)}
-    arrays = {k: (np.stack(vals) if vals else np.zeros(empty[k])) for k, vals in out.items()}
+    if k < spec.n_views:
+        arrays = {name: a[:k].copy() for name, a in arrays.items()}
     meta = {"link_names": list(info.links), "joint_names": [str(j.name) for j in joints], "joint_types": types,
-            "joint_limits": limits.tolist(), "skipped_views": skipped, "n_views": int(len(out["rgb"]))}
+            "joint_limits": limits.tolist(), "skipped_views": skipped, "n_views": int(k)}
     return arrays, meta

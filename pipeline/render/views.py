@@ -129,8 +129,12 @@ class Capture:
     link_seg: np.ndarray
 
 
-def capture(camera: Any, cam2world: np.ndarray, id_to_link: dict[int, int]) -> Capture:
-    """Take one picture with `camera` placed at the OpenCV pose `cam2world`; map SAPIEN entity ids to link indices."""
+_BACKGROUND_CHECKED = False
+
+
+def capture(camera: Any, cam2world: np.ndarray, id_to_link: dict[int, int], out: Capture | None = None) -> Capture:
+    """Take one picture with `camera` placed at the OpenCV pose `cam2world`; map SAPIEN entity ids to link indices.
+    With `out`, the buffers are written into its arrays (no allocation per view)."""
     import sapien
 
     camera.entity.set_pose(sapien.Pose(cv_to_sapien_pose(cam2world)))
@@ -140,17 +144,30 @@ def capture(camera: Any, cam2world: np.ndarray, id_to_link: dict[int, int]) -> C
     color = camera.get_picture("Color")
     pos = camera.get_picture("Position")
     seg = camera.get_picture("Segmentation")
-    fg = pos[..., 3] < 1.0
-    depth = np.where(fg, -pos[..., 2], np.float32(0.0)).astype(np.float32, copy=False)
-    rgb = (np.clip(color[..., :3], 0.0, 1.0) * np.float32(255.0) + np.float32(0.5)).astype(np.uint8)
+    h, w = pos.shape[:2]
+    if out is None:
+        out = Capture(np.empty((h, w, 3), np.uint8), np.empty((h, w), np.float32), np.empty((h, w), np.int16))
+    # SAPIEN leaves background at Position (0, 0, 0, 1) and entity id 0 (no link has id 0), so one pass each suffices
+    np.negative(pos[..., 2], out=out.depth)
+    tmp = np.multiply(color[..., :3], np.float32(255.0))
+    tmp += np.float32(0.5)
+    np.clip(tmp, 0.0, 255.0, out=tmp)
+    out.rgb[...] = tmp  # truncating cast of x + 0.5: rounds to nearest
     ids = seg[..., 1]
     top = max(max(id_to_link, default=0), int(ids.max()))
     lut = np.full(top + 1, -1, dtype=np.int16)
     for k, v in id_to_link.items():
+        if k == 0:
+            raise RuntimeError("a link has SAPIEN entity id 0, which is the background's")
         lut[k] = v
-    link = lut[ids]
-    link[~fg] = -1
-    return Capture(rgb, depth, link)
+    np.take(lut, ids, out=out.link_seg)
+    global _BACKGROUND_CHECKED
+    if not _BACKGROUND_CHECKED:  # once per process: the one-pass conversions above rely on SAPIEN's background
+        bg = pos[..., 3] >= 1.0
+        if np.any(pos[bg][:, :3]) or np.any(ids[bg]):  # pragma: no cover - SAPIEN's convention changed
+            raise RuntimeError("SAPIEN's background pixels are not Position (0,0,0,1) / entity id 0")
+        _BACKGROUND_CHECKED = bool(bg.any())
+    return out
 
 
 def check_view(depth: np.ndarray, link_seg: np.ndarray) -> str | None:
