@@ -81,7 +81,7 @@ def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, An
             raise RenderError(f"camera intrinsics disagree with SAPIEN's: {sapien_K}")
         rng = np.random.default_rng(spec.seed)
         n, size = spec.n_views, spec.size
-        arrays = {"rgb": np.empty((n, size, size, 3), np.uint8), "depth": np.empty((n, size, size), np.float32),
+        arrays: dict[str, np.ndarray] = {"rgb": np.empty((n, size, size, 3), np.uint8), "depth": np.empty((n, size, size), np.float32),
                   "link_seg": np.empty((n, size, size), np.int16), "K": np.empty((n, 3, 3)),
                   "cam2world": np.empty((n, 4, 4)), "qpos": np.empty((n, len(joints))),
                   "link_pose": np.empty((n, len(info.links), 4, 4)), "ambient": np.empty(n, np.float32),
@@ -111,6 +111,6 @@ def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, An
         remove_articulation(art)
     if k < spec.n_views:
         arrays = {name: a[:k].copy() for name, a in arrays.items()}
-    meta = {"link_names": list(info.links), "joint_names": [str(j.name) for j in joints], "joint_types": types,
+    meta: dict[str, Any] = {"link_names": list(info.links), "joint_names": [str(j.name) for j in joints], "joint_types": types,
             "joint_limits": limits.tolist(), "skipped_views": skipped, "n_views": int(k)}
     return arrays, meta
