@@ -12,7 +12,7 @@ STAGE ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help setup system dataset benchmark test test-all bench quality style status clean-stage clean-tmp scheduler \
-	assets-sheet show-view
+	assets-sheet show-view show-generated
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -26,7 +26,7 @@ $(STAMP): pyproject.toml scripts/check_render.py
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q torch==2.13.0
-	$(PIP) install -q -e '.[dev]'
+	$(PIP) install -q -e '.[dev,gen]'
 	$(PY) scripts/check_render.py
 	@touch $@
 
@@ -38,6 +38,9 @@ assets-sheet: setup ## one PNG: a SAPIEN render of one object per category, part
 
 show-view: setup ## figure of one annotated view: make show-view VIEW=3 (writes artifacts/figures/view_3.png)
 	$(PY) -m pipeline.report.view_figure --view $(or $(VIEW),0)
+
+show-generated: setup ## the rendered views and their generated images with prompts: make show-generated VIEWS="0 9 40"
+	$(PY) -m pipeline.report.generated_figure --views $(or $(VIEWS),0 1 2 3)
 
 benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark)
 	$(LUIGI) RunBenchmark $(PROFILE_ARG)

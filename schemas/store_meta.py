@@ -11,8 +11,9 @@ from typing import Any, ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
-SCHEMA_VERSION = 1
-"""Bump when the layout of `StoreMeta` changes incompatibly; stores with another version are rejected on open."""
+SCHEMA_VERSION = 2
+"""Bump when the layout of a store changes incompatibly (metadata, manifest, codecs); stores with another version are
+rejected on open with a clear message. 2: crc32c manifest, zstd content checksums."""
 
 
 class SkippedObject(BaseModel):

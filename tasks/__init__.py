@@ -8,6 +8,7 @@ from tasks.assets import GenerateAssets, ImportGAPartNet
 from tasks.base import STAGE_REGISTRY, SkipObject, StageTask, StoreTarget, all_stage_tasks
 from tasks.config import pipeline, setup_run_log
 from tasks.dataset import MakeDataset
+from tasks.generate import GenerateImages
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.report import RunBenchmark
@@ -18,6 +19,7 @@ __all__ = [
     "Annotate",
     "STAGE_REGISTRY",
     "GenerateAssets",
+    "GenerateImages",
     "ImportGAPartNet",
     "MakeDataset",
     "Render",

@@ -17,5 +17,7 @@ class MakeDataset(luigi.WrapperTask):
 
     def requires(self) -> list[luigi.Task]:
         from tasks.annotate import Annotate
+        from tasks.generate import GenerateImages
 
-        return [Annotate(assets_root=self.assets_root, profile=self.profile, store_root=self.store_root)]
+        kw = {"assets_root": self.assets_root, "profile": self.profile, "store_root": self.store_root}
+        return [Annotate(**kw), GenerateImages(**kw)]

@@ -40,12 +40,14 @@ class RunBenchmark(StageTask):
     def upstream(self) -> dict[str, StageTask]:
         # The data, training, evaluation and manipulation stages are added here as they land.
         from tasks.annotate import Annotate
+        from tasks.generate import GenerateImages
         from tasks.points import SamplePoints
         from tasks.render import Render
 
         kw = {"assets_root": self.assets_root, "profile": self.profile, "store_root": self.store_root}
         return {"assets": assets_task(str(self.assets_root), str(self.profile), str(self.store_root)),
-                "render": Render(**kw), "points": SamplePoints(**kw), "annotate": Annotate(**kw)}
+                "render": Render(**kw), "points": SamplePoints(**kw), "annotate": Annotate(**kw),
+                "generated": GenerateImages(**kw)}
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> StageMeta:
         names = sorted(inputs)

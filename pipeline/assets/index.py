@@ -25,7 +25,8 @@ def object_rows(folder: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         "part_class": np.array([PART_BY_NAME[p.cls].id for p in info.parts], dtype=np.int8),
         "part_bbox": np.stack([p.bbox for p in info.parts]).astype(np.float64),
     }
-    row = {"object_id": info.object_id, "category": info.category, "path": str(Path(folder).resolve()),
+    # the folder name is the id (GAPartNet names folders by id): unique within a tree, whatever meta.json says
+    row = {"object_id": Path(folder).name, "category": info.category, "path": str(Path(folder).resolve()),
            "n_links": len(info.links), "n_joints": sum(j.type != "fixed" for j in info.joints.values())}
     return arrays, row
 

@@ -95,7 +95,11 @@ def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, An
             T = sample_camera(rng, spec.category, posed_vertices(verts, poses), spec.fovy_deg)
             ambient = float(rng.uniform(0.1, 0.9)) * AMBIENT_BASE
             scene.set_ambient_light([ambient] * 3)
-            cap = capture(cam, T, id_to_link, Capture(arrays["rgb"][k], arrays["depth"][k], arrays["link_seg"][k]))
+            try:
+                cap = capture(cam, T, id_to_link, Capture(arrays["rgb"][k], arrays["depth"][k],
+                                                          arrays["link_seg"][k]))
+            except RuntimeError as exc:  # SAPIEN loads meshes lazily: an unreadable mesh surfaces here
+                raise RenderError(f"SAPIEN could not render the object: {exc}") from None
             reason = check_view(cap.depth, cap.link_seg)
             if reason is not None:
                 skipped.append((v, reason))

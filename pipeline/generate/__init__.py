@@ -1,0 +1,1 @@
+"""Depth-conditioned image generation: a built-in offline generator and a ControlNet backend for local weights."""
