@@ -7,10 +7,10 @@ import logging
 import sys
 from pathlib import Path
 
-from bench import assets, dataset, generate, store_io
+from bench import assets, dataset, generate, scaleout, store_io
 
 SUITES = {"store": store_io.run, "assets": assets.run, "dataset": dataset.run,
-          "generate": generate.run}
+          "generate": generate.run, "scaleout": scaleout.run}
 
 
 def main(argv: list[str]) -> int:

@@ -14,8 +14,12 @@ upstream tasks from `upstream()`, and writes its arrays in `build(writer, inputs
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import json
 import logging
+import os
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -27,7 +31,17 @@ from tqdm.auto import tqdm
 
 from pipeline.skip import SkipObject
 from schemas import Profile, StageMeta, get_profile
-from stores import STAGE_TASKS, ObjectScratch, Store, StoreWriter, is_valid, layout, open_store, store_root
+from stores import (
+    STAGE_TASKS,
+    ObjectScratch,
+    Store,
+    StoreError,
+    StoreWriter,
+    is_valid,
+    layout,
+    open_store,
+    store_root,
+)
 from stores.config import REPO_ROOT
 from stores.fingerprint import code_digest, fingerprint
 from tasks.config import default_profile
@@ -37,6 +51,26 @@ log = logging.getLogger("disco.stages")
 
 STAGE_REGISTRY: dict[str, type[StageTask]] = {}
 __all__ = ["STAGE_REGISTRY", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks"]
+
+
+@contextlib.contextmanager
+def stage_lock(root: Path, stage: str, fp: str) -> Iterator[None]:
+    """An exclusive lock on (stage, fingerprint) for the whole run: a second run of the same stage on the same root
+    (another process, another Luigi worker) waits here, then finds the store committed and does nothing."""
+    d = layout.stage_dir(root, stage)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"{fp}.lock"
+    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            log.info("%s: %s is being built by another run; waiting for it", stage, fp)
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
 
 
 class StoreTarget(luigi.Target):
@@ -143,8 +177,23 @@ class StageTask(luigi.Task):
         raise NotImplementedError
 
     def run(self) -> None:
-        t0 = time.perf_counter()
         fp = self.fingerprint
+        with stage_lock(self.root, self.STAGE, fp):
+            if self.complete():  # another run of the same DAG built it while we waited for the lock
+                log.info("%s: %s was committed by a concurrent run; nothing to do", self.STAGE, fp)
+                return
+            try:
+                self._run_locked(fp)
+            except OSError as exc:
+                if exc.errno == errno.ENOSPC:
+                    raise StoreError(self.root / self.STAGE, f"{self.STAGE}: no space left on the device while "
+                                     "writing (nothing was committed; finished objects are kept)",
+                                     "free space (or point DISCO_STORE_ROOT elsewhere) and run again: it "
+                                     "resumes") from exc
+                raise
+
+    def _run_locked(self, fp: str) -> None:
+        t0 = time.perf_counter()
         removed = layout.clean_stale_temporaries(self.root, self.STAGE)
         if removed:
             log.info("%s: removed %d stale temporaries: %s", self.STAGE, len(removed), [p.name for p in removed])

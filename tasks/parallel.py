@@ -17,6 +17,7 @@ from stores.config import read_cfg
 
 log = logging.getLogger(__name__)
 _CLIENT: Any = None
+_OWN_CLUSTER = False
 
 
 def dask_mode() -> str:
@@ -41,12 +42,15 @@ def n_workers() -> int:
 
 def get_client() -> Any:
     """The process's Dask client (created on first use), or None in sync mode."""
-    global _CLIENT
+    global _CLIENT, _OWN_CLUSTER
     mode = dask_mode()
     if mode == "sync":
         return None
     if _CLIENT is not None and _CLIENT.status == "running":
-        return _CLIENT
+        want = dask_address()
+        if want is None or _CLIENT.scheduler.address == want:
+            return _CLIENT
+        reset_client()
     from distributed import Client, LocalCluster
 
     if mode == "distributed":
@@ -55,6 +59,7 @@ def get_client() -> Any:
             raise ValueError("[dask] mode = distributed needs [dask] scheduler_address or DISCO_DASK_ADDRESS")
         log.info("connecting to Dask scheduler at %s", addr)
         _CLIENT = Client(addr)
+        _OWN_CLUSTER = False
     else:
         workers = n_workers()
         log.info("starting a Dask LocalCluster with %d worker processes", workers)
@@ -67,7 +72,40 @@ def get_client() -> Any:
             if previous is None:
                 os.environ.pop("DISCO_DASK_WORKER", None)
         _CLIENT = Client(cluster)
+        _OWN_CLUSTER = True
     return _CLIENT
+
+
+def reset_client() -> None:
+    """Close the process's Dask client (and the LocalCluster it started); the next use makes a new one."""
+    global _CLIENT
+    if _CLIENT is not None:
+        cluster = _CLIENT.cluster if _OWN_CLUSTER else None
+        _CLIENT.close()
+        if cluster is not None:
+            cluster.close()
+        _CLIENT = None
+
+
+FAULT_ENV = "DISCO_FAULT_KILL_ONCE"
+"""Fault injection for the tests: "<marker file>" makes the first task that finds no marker create it and kill its
+own process with SIGKILL (a worker lost mid-stage). Unset in normal runs."""
+
+
+def _run_item(fn: Callable[..., Any], item: Any, *args: Any, **kwargs: Any) -> Any:
+    marker = os.environ.get(FAULT_ENV)
+    if marker:
+        try:
+            fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            pass
+        else:
+            os.close(fd)
+            import signal
+
+            log.warning("fault injection: killing worker process %d", os.getpid())
+            os.kill(os.getpid(), signal.SIGKILL)
+    return fn(item, *args, **kwargs)
 
 
 def map_unordered(
@@ -87,7 +125,8 @@ def map_unordered(
         return
     from distributed import as_completed
 
-    futures = {client.submit(fn, item, *args, pure=False, retries=2, **kwargs): i for i, item in enumerate(items)}
+    futures = {client.submit(_run_item, fn, item, *args, pure=False, retries=2, **kwargs): i
+               for i, item in enumerate(items)}
     for fut in as_completed(futures):
         i = futures[fut]
         try:

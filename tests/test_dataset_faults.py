@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -12,18 +11,14 @@ from pathlib import Path
 
 import luigi
 import numpy as np
+import pytest
+from store_helpers import chunk_checksums
 
 import stores
 from pipeline.assets.generate import write_generated
 from tasks import Annotate, Render
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-def _manifest_chunks(store: stores.Store) -> dict[str, list]:
-    """Checksums of every chunk, except metadata (it holds created_at) and `path` (the two roots differ)."""
-    entries = json.loads((store.path / "manifest.json").read_text())
-    return {k: v for k, v in entries.items() if not k.endswith("zarr.json") and not k.startswith("path/")}
 
 
 def test_killed_render_resumes_with_the_same_bytes(tmp_path: Path) -> None:
@@ -55,7 +50,7 @@ def test_killed_render_resumes_with_the_same_bytes(tmp_path: Path) -> None:
     a = stores.open_store("render", root=killed_root)
     b = stores.open_store("render", root=clean_root)
     assert a.fingerprint == b.fingerprint
-    assert _manifest_chunks(a) == _manifest_chunks(b), "the resumed store has the clean run's bytes"
+    assert chunk_checksums(a) == chunk_checksums(b), "the resumed store has the clean run's bytes"
     assert not list((killed_root / "render").glob("*.tmp-*")), "the killed run's temporary was cleaned"
 
 
@@ -78,3 +73,18 @@ def test_object_sapien_cannot_load_is_skipped(tmp_path: Path, store_root: Path) 
     assert "103" in {s.key for s in a.meta.skipped}, "downstream stores carry the upstream skip and its reason"
     assert a["sem"].shape[0] == r["rgb"].shape[0] - sum("/" in k for k in skipped)
     assert np.isin(a.read("inst_class"), np.arange(1, 10)).all()
+
+
+@pytest.mark.timeout(180)
+def test_rendering_goes_on_after_an_unreadable_mesh(tmp_path: Path) -> None:
+    """SAPIEN fails inside a picture on a mesh it cannot read; the next object, same camera size, still renders
+    (without the fix the process waited forever in take_picture)."""
+    from pipeline.render.object_views import RenderError, RenderSpec, render_object
+
+    bad = write_generated("Microwave", "bad", 1, tmp_path / "bad")
+    (bad / "textured_objs" / "link_0.obj").write_text("v 0 0 0\n")
+    good = write_generated("Bucket", "good", 2, tmp_path / "good")
+    with pytest.raises(RenderError, match="could not render"):
+        render_object(RenderSpec("bad", "Microwave", str(bad), 1, 96, 35.0, 0))
+    arrays, _ = render_object(RenderSpec("good", "Bucket", str(good), 2, 96, 35.0, 0))
+    assert (arrays["link_seg"] >= 0).any()

@@ -37,9 +37,12 @@ def generate_one(spec: tuple[str, str, int, str]) -> tuple[dict[str, np.ndarray]
     final = Path(objects_dir) / object_id
     tmp = Path(objects_dir) / f".{object_id}.tmp-{os.getpid()}-{uuid.uuid4().hex[:6]}"
     write_generated(category, object_id, seed, tmp)
-    if final.exists():
-        shutil.rmtree(final)
-    os.rename(tmp, final)
+    try:
+        os.rename(tmp, final)
+    except OSError:  # already there (a resumed or concurrent run wrote the same deterministic folder): keep it
+        if not (final / "mobility_annotation_gapartnet.urdf").is_file():
+            raise
+        shutil.rmtree(tmp, ignore_errors=True)
     try:
         return object_rows(final)
     except AssetError as exc:  # a generator bug: the written folder failed validation

@@ -12,7 +12,7 @@ import numpy as np
 from pipeline.assets.gapartnet_io import AssetError, read_object
 from pipeline.assets.urdf import URDF_NAME
 from pipeline.geometry.camera import intrinsics
-from pipeline.render.scene import get_camera, get_scene, load_articulation, remove_articulation
+from pipeline.render.scene import discard_camera, get_camera, get_scene, load_articulation, remove_articulation
 from pipeline.render.views import (
     AMBIENT_BASE,
     Capture,
@@ -99,6 +99,7 @@ def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, An
                 cap = capture(cam, T, id_to_link, Capture(arrays["rgb"][k], arrays["depth"][k],
                                                           arrays["link_seg"][k]))
             except RuntimeError as exc:  # SAPIEN loads meshes lazily: an unreadable mesh surfaces here
+                discard_camera(spec.size, spec.size, spec.fovy_deg)  # its next picture would never finish
                 raise RenderError(f"SAPIEN could not render the object: {exc}") from None
             reason = check_view(cap.depth, cap.link_seg)
             if reason is not None:

@@ -39,6 +39,17 @@ def get_camera(width: int, height: int, fovy_deg: float) -> Any:
     return cam
 
 
+def discard_camera(width: int, height: int, fovy_deg: float) -> None:
+    """Forget (and remove from the scene) the camera of this size: after SAPIEN failed in the middle of a picture
+    (e.g. a mesh it could not read), that camera waits forever on its next picture; a fresh one works."""
+    cam = _CAMERAS.pop((int(width), int(height), float(fovy_deg)), None)
+    if cam is not None:
+        try:
+            get_scene().remove_entity(cam.entity)
+        except Exception:  # noqa: BLE001 - best effort: the entity may already be gone
+            pass
+
+
 def load_articulation(urdf: str) -> Any:
     """Load a URDF with a fixed root into the process scene; raise RuntimeError if SAPIEN refuses it."""
     loader = get_scene().create_urdf_loader()
