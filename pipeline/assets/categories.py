@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from pipeline.assets.model import Link
 from pipeline.assets.parts import GAP, Kit, X, Y, Z
 
 Generator = Callable[[Kit], None]
@@ -127,21 +128,33 @@ def microwave(k: Kit) -> None:
                    int(k.rng.integers(0, 3)), mat, bm, ring)
 
 
-@register("Oven", "bottom-hinged hinge door with a line handle, hinge knobs on the control strip")
-def oven(k: Kit) -> None:
-    W, D, H, t = k.u(0.5, 0.75), k.u(0.5, 0.65), k.u(0.55, 0.9), 0.02
-    mat = k.mat(str(k.choice(["metal", "black", "white"])))
+def _bottom_door_appliance(k: Kit, W: float, D: float, H: float, strip_range: tuple[float, float],
+                           door_material: str, mat: str, shelf: bool) -> tuple[Link, float, float]:
+    """Carcass with a control strip across the top of its front and a bottom-hinged door with a line handle below
+    it (ovens, dishwashers). Returns the body, the strip's lower edge z and its height."""
+    t = 0.02
     body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
-    strip = k.u(0.1, 0.15)
+    strip = k.u(*strip_range)
     z_strip = H / 2 - t - strip
     body.prims.append(k.box([-D / 2 + t / 2, 0, z_strip + strip / 2], [t, W - 2 * t, strip], mat))
-    body.prims.append(k.box([-t / 2, 0, z_strip - t / 2], [D - t, W - 2 * t, t], mat))
+    door_top = z_strip - 0.003
+    if shelf:  # an oven closes its cavity under the strip with a shelf
+        body.prims.append(k.box([-t / 2, 0, z_strip - t / 2], [D - t, W - 2 * t, t], mat))
+        door_top -= t
     ov = t / 2 - 0.002
-    k.front_door(body, -W / 2 + t - ov, W / 2 - t + ov, -H / 2 + t - ov, z_strip - t - 0.003, -D / 2, 0.03,
-                 "bottom", k.mat("glass") if k.u(0, 1) < 0.5 else mat, "line")
+    k.front_door(body, -W / 2 + t - ov, W / 2 - t + ov, -H / 2 + t - ov, door_top, -D / 2, 0.03, "bottom",
+                 door_material, "line")
+    return body, z_strip, strip
+
+
+@register("Oven", "bottom-hinged hinge door with a line handle, hinge knobs on the control strip")
+def oven(k: Kit) -> None:
+    W, D, H = k.u(0.5, 0.75), k.u(0.5, 0.65), k.u(0.55, 0.9)
+    mat = k.mat(str(k.choice(["metal", "black", "white"])))
+    door_mat = k.mat("glass") if k.u(0, 1) < 0.5 else mat
+    body, z_strip, strip = _bottom_door_appliance(k, W, D, H, (0.1, 0.15), door_mat, mat, shelf=True)
     n_knobs = int(k.rng.integers(2, 5))
-    ys = np.linspace(-W / 2, W / 2, n_knobs + 2)[1:-1]
-    for y in ys:
+    for y in np.linspace(-W / 2, W / 2, n_knobs + 2)[1:-1]:
         k.knob(body, np.array([-D / 2, y, z_strip + strip / 2]), -X, Y, min(0.35 * strip, 0.025),
                k.u(0.012, 0.022), k.mat("dark_metal"))
 
@@ -150,13 +163,7 @@ def oven(k: Kit) -> None:
 def dishwasher(k: Kit) -> None:
     W, D, H, t = k.u(0.45, 0.6), k.u(0.5, 0.6), k.u(0.75, 0.85), 0.02
     mat = k.mat(str(k.choice(["metal", "white", "black"])))
-    body = k.body(k.carcass(np.zeros(3), D, W, H, t, mat))
-    strip = k.u(0.08, 0.11)
-    z_strip = H / 2 - t - strip
-    body.prims.append(k.box([-D / 2 + t / 2, 0, z_strip + strip / 2], [t, W - 2 * t, strip], mat))
-    ov = t / 2 - 0.002
-    k.front_door(body, -W / 2 + t - ov, W / 2 - t + ov, -H / 2 + t - ov, z_strip - 0.003, -D / 2, 0.03, "bottom",
-                 mat, "line")
+    body, z_strip, strip = _bottom_door_appliance(k, W, D, H, (0.08, 0.11), mat, mat, shelf=False)
     n = int(k.rng.integers(2, 6))
     bm, ring = k.mat("plastic"), k.mat("black")
     for y in np.linspace(-W / 2 + t, W / 2 - t, n + 2)[1:-1]:

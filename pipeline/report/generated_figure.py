@@ -15,6 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from pipeline.report.figures import save_figure  # noqa: E402
+
 log = logging.getLogger(__name__)
 
 
@@ -44,11 +46,7 @@ def save_generated_figure(views: list[int], out: Path, root: str | None = None) 
     cats, ids, vo = r.read("category"), r.read("object_id"), r.read("view_object")
     fig = generated_figure([r["rgb"][v] for v in views], [g["rgb"][v] for v in views],
                            [list(g["prompt"][v]) for v in views], [f"{cats[vo[v]]} {ids[vo[v]]}" for v in views])
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    log.info("wrote %s", out)
-    return out
+    return save_figure(fig, out)
 
 
 def main(argv: list[str] | None = None) -> int:

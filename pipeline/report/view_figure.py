@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from pipeline.assets.taxonomy import PART_NAMES  # noqa: E402
 from pipeline.report.assets_sheet import PART_COLOURS  # noqa: E402
+from pipeline.report.figures import save_figure  # noqa: E402
 
 log = logging.getLogger(__name__)
 EDGES = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
@@ -91,12 +92,7 @@ def view_figure(d: dict[str, Any]) -> Any:
 def save_view_figure(view: int, out: Path, root: str | None = None) -> Path:
     import stores
 
-    fig = view_figure(stores.view_data(view, root=root))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    log.info("wrote %s", out)
-    return out
+    return save_figure(view_figure(stores.view_data(view, root=root)), out)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,20 @@
+"""Saving matplotlib figures the same way everywhere."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+def save_figure(fig: Any, out: Path, dpi: int = 90) -> Path:
+    """Write `fig` to `out` (folders created), close it, log where it went; returns `out`."""
+    import matplotlib.pyplot as plt
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    log.info("wrote %s", out)
+    return out
