@@ -193,3 +193,14 @@ def test_root_from_env_and_cfg(store_root: Path, monkeypatch: pytest.MonkeyPatch
     assert stores.store_root() == store_root
     monkeypatch.delenv("DISCO_STORE_ROOT")
     assert stores.store_root().name == "stores" and stores.store_root().parent.name == "artifacts"
+
+
+def test_root_as_fsspec_url(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("DISCO_STORE_ROOT", f"file://{tmp_path}/urlroot")
+    assert stores.store_root() == tmp_path / "urlroot"
+    _write_toy(stores.store_root())
+    assert stores.open("toy").meta.n_objects == 6
+    assert (tmp_path / "urlroot" / "toy" / "f00d.zarr" / ".committed").is_file()
+    monkeypatch.setenv("DISCO_STORE_ROOT", "memory://nowhere")
+    with pytest.raises(ValueError, match="only local fsspec filesystems"):
+        stores.store_root()
