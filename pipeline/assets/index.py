@@ -65,16 +65,30 @@ def split_for(category: str, object_id: str, intra_fraction: float, seed: int) -
     return "intra_test" if h < intra_fraction else "train"
 
 
+_TREE_CACHE: dict[str, tuple[str, str]] = {}
+
+
 def tree_digest(root: Path) -> str:
-    """Digest of an imported tree: every file's relative path and size, and the content of URDF/JSON/text files."""
+    """Digest of an imported tree: every file's relative path and size, and the content of URDF/JSON/text files.
+
+    The fingerprint asks for it many times per run, so the content digest is cached behind a cheap signature of
+    the tree (paths, sizes, mtimes): an unchanged tree is only stat-ed, never re-read."""
+    files = sorted(p for p in Path(root).rglob("*") if p.is_file())
+    sig = hashlib.sha256()
+    for p in files:
+        st = p.stat()
+        sig.update(f"{p.relative_to(root).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    key, signature = str(Path(root).resolve()), sig.hexdigest()
+    cached = _TREE_CACHE.get(key)
+    if cached is not None and cached[0] == signature:
+        return cached[1]
     h = hashlib.sha256()
-    for p in sorted(Path(root).rglob("*")):
-        if not p.is_file():
-            continue
+    for p in files:
         rel = p.relative_to(root).as_posix()
         h.update(f"{rel}\0{p.stat().st_size}\n".encode())
         if p.suffix in (".urdf", ".json", ".txt"):
             h.update(hashlib.sha256(p.read_bytes()).digest())
+    _TREE_CACHE[key] = (signature, h.hexdigest())
     return h.hexdigest()
 
 
