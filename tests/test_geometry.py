@@ -117,3 +117,16 @@ def test_forward_kinematics_matches_sapien(tmp_path: Path) -> None:
         for name, T in sapien_poses.items():
             np.testing.assert_allclose(ours[name], T, atol=1e-5, err_msg=f"{cat}/{name}")
         remove_articulation(art)
+
+
+def test_public_functions_of_the_geometry_package() -> None:
+    import pipeline.geometry as g
+
+    depth = np.ones((4, 5))
+    assert g.backproject(depth, intrinsics(5, 4, 35.0)).shape == (4, 5, 3)
+    pts = np.random.default_rng(0).random((50, 3))
+    assert g.fps(pts, 5).dtype == np.int64 and g.fps(pts, 5, start=3)[0] == 3
+    for n_pts in (2, 3, 7, 50, 129):  # small clouds too (fpsample needs 2**height <= N)
+        small = np.random.default_rng(n_pts).random((n_pts, 3))
+        np.testing.assert_array_equal(g.fps(small, n_pts, start=1), fps_reference(small, n_pts, start=1))
+    assert g.npcs(pts, np.eye(3), np.zeros(3), np.ones(3)).shape == (50, 3)

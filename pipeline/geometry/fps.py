@@ -92,6 +92,7 @@ def fps(points: np.ndarray, n: int, start: int = 0, height: int = DEFAULT_HEIGHT
     _check(p, n, start)
     if n == 1:
         return np.array([start], dtype=np.int64)
+    height = max(1, min(height, int(np.log2(len(p)))))  # fpsample needs 2**height <= N
     order = tree_order(p, height)
     pos = int(np.flatnonzero(order == start)[0])
     out = np.asarray(fpsample.bucket_fps_kdline_sampling(p, n, h=height, start_idx=pos), dtype=np.int64)
