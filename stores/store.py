@@ -168,6 +168,11 @@ class StoreWriter:
         log.warning("%s: skipped %s: %s", self.stage, key, reason)
         self.skipped.append(SkippedObject(key=key, reason=reason))
 
+    def carry_skipped(self, upstream: Store) -> None:
+        """Record every object / view the upstream store skipped, with the same reason."""
+        for sk in upstream.meta.skipped:
+            self.skip(sk.key, sk.reason)
+
     # -- commit ------------------------------------------------------------------------------------------------
     def commit(
         self,

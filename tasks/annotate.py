@@ -22,7 +22,7 @@ from pipeline.geometry.labels import annotate_view
 from pipeline.skip import SkipObject
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
-from tasks.base import StageTask
+from tasks.base import StageTask, views_by_object
 from tasks.points import SamplePoints
 from tasks.render import Render
 
@@ -92,14 +92,13 @@ class Annotate(StageTask):
         from pipeline.assets.taxonomy import PART_NAMES
 
         p, r = inputs["points"], inputs["render"]
-        for sk in p.meta.skipped:
-            writer.skip(sk.key, sk.reason)
+        writer.carry_skipped(p)
         view_object = p.read("view_object")
         object_ids = list(r.read("object_id"))
         V, N = p["xyz"].shape[:2]
         jobs, keys = [], []
-        for o in sorted(set(int(x) for x in view_object)):
-            jobs.append((str(r.path), str(p.path), o, [int(v) for v in np.flatnonzero(view_object == o)]))
+        for o, views in views_by_object(view_object).items():
+            jobs.append((str(r.path), str(p.path), o, views))
             keys.append(str(object_ids[o]))
         results = self.map_objects(keys, annotate_object, jobs, desc="annotate")
         sem = writer.create("sem", (V, N), np.int8, ("view", "point"))

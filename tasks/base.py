@@ -50,7 +50,8 @@ from tasks.parallel import map_unordered
 log = logging.getLogger("disco.stages")
 
 STAGE_REGISTRY: dict[str, type[StageTask]] = {}
-__all__ = ["STAGE_REGISTRY", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks"]
+__all__ = ["STAGE_REGISTRY", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks",
+           "views_by_object"]
 
 
 @contextlib.contextmanager
@@ -203,7 +204,7 @@ class StageTask(luigi.Task):
         with StoreWriter(self.STAGE, fp, self.root) as writer:
             self._writer = writer
             stage_meta = self.build(writer, inputs)
-            n = self._n_objects or writer.attrs.pop("_n_objects", 0)
+            n = self._n_objects
             writer.commit(
                 stage_version=self.STAGE_VERSION,
                 code_digest=self.code_digest(),
@@ -304,6 +305,14 @@ class ObjectResults(Mapping[str, tuple[dict[str, np.ndarray], dict[str, Any]]]):
     def info(self, key: str) -> dict[str, Any]:
         """The object's info only (cheap)."""
         return self._scratch.load_info(key)
+
+
+def views_by_object(view_object: np.ndarray) -> dict[int, list[int]]:
+    """Object index -> its view indices (ascending), for objects that have views. One pass over (V,) indices."""
+    out: dict[int, list[int]] = {}
+    for v, o in enumerate(np.asarray(view_object).tolist()):
+        out.setdefault(int(o), []).append(v)
+    return dict(sorted(out.items()))
 
 
 def all_stage_tasks() -> dict[str, type[StageTask]]:

@@ -24,7 +24,7 @@ from pipeline.generate.prompts import make_prompt
 from pipeline.seeding import derive_seed
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
-from tasks.base import StageTask
+from tasks.base import StageTask, views_by_object
 from tasks.render import Render
 
 
@@ -102,16 +102,14 @@ class GenerateImages(StageTask):
         if self.backend == "controlnet":
             check_model_dir(str(self.controlnet_dir))  # fail now, with the setting's name, not in every worker
         r = inputs["render"]
-        for sk in r.meta.skipped:
-            writer.skip(sk.key, sk.reason)
+        writer.carry_skipped(r)
         k_var = self.prof.generated_variants
         V, H, W = r["depth"].shape
         view_object = r.read("view_object")
         object_ids = list(r.read("object_id"))
         jobs: list[dict[str, Any]] = []
         keys: list[str] = []
-        for o in sorted(set(int(x) for x in view_object)):
-            views = [int(v) for v in np.flatnonzero(view_object == o)]
+        for o, views in views_by_object(view_object).items():
             jobs.append({"render_path": str(r.path), "object": o, "views": views, "variants": k_var,
                          "backend": str(self.backend), "controlnet_dir": str(self.controlnet_dir),
                          "steps": int(self.steps), "seed": self.seed})

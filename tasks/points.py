@@ -19,7 +19,7 @@ from pipeline.geometry.sampling import sample_view
 from pipeline.skip import SkipObject
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
-from tasks.base import StageTask
+from tasks.base import StageTask, views_by_object
 from tasks.render import Render
 
 
@@ -69,15 +69,14 @@ class SamplePoints(StageTask):
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> StageMeta:
         r = inputs["render"]
         n = self.prof.n_points
-        for sk in r.meta.skipped:  # views and objects skipped upstream stay skipped, with the same reason
-            writer.skip(sk.key, sk.reason)
+        writer.carry_skipped(r)  # views and objects skipped upstream stay skipped, with the same reason
         view_object = r.read("view_object")
         view_index = r.read("view_index")
         object_ids = list(r.read("object_id"))
         jobs, keys = [], []
+        by_object = views_by_object(view_object)
         for o, oid in enumerate(object_ids):
-            views = [int(v) for v in np.flatnonzero(view_object == o)]
-            jobs.append((str(r.path), views, n))
+            jobs.append((str(r.path), by_object.get(o, []), n))
             keys.append(str(oid))
         results = self.map_objects(keys, sample_object, jobs, desc="sample points")
         infos = {k: results.info(k) for k in results}

@@ -91,9 +91,7 @@ class Render(StageTask):
             arrays, _ = results[k]
             for name, z in arr.items():
                 data = arrays[name]
-                if name == "qpos":
-                    z[v0:v0 + n, : data.shape[1]] = data
-                elif name == "link_pose":
+                if name in ("qpos", "link_pose"):  # padded to the largest object
                     z[v0:v0 + n, : data.shape[1]] = data
                 else:
                     z[v0:v0 + n] = data
