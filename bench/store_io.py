@@ -16,6 +16,7 @@ import zarr
 
 import stores
 from bench.common import best_of, best_of_pair, report
+from stores.fspath import StorePath
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -39,26 +40,26 @@ def _render_like(views: int = 32, size: int = 800, seed: int = 0) -> dict[str, n
 DIMS = {"rgb": ("view", "row", "col", "channel"), "depth": ("view", "row", "col"), "link_seg": ("view", "row", "col")}
 
 
-def _plain_write(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def _plain_write(path: Path | str, arrays: dict[str, np.ndarray]) -> None:
     g = zarr.open_group(str(path), mode="w")
     for name, a in arrays.items():
         z = g.create_array(name, shape=a.shape, dtype=a.dtype, chunks=(1, *a.shape[1:]), dimension_names=DIMS[name])
         z[...] = a
 
 
-def _plain_read(path: Path) -> int:
+def _plain_read(path: Path | str) -> int:
     g = zarr.open_group(str(path), mode="r")
     return sum(int(np.asarray(g[n][...]).nbytes) for n in ("rgb", "depth", "link_seg"))
 
 
-def _store_write(root: Path, arrays: dict[str, np.ndarray], fp: str) -> None:
+def _store_write(root: StorePath, arrays: dict[str, np.ndarray], fp: str) -> None:
     with stores.StoreWriter("bench", fp, root) as w:
         for name, a in arrays.items():
             w.write(name, a, dims=DIMS[name], chunks=(1, *a.shape[1:]))
         w.commit(stage_version=1, code_digest="x", params={}, upstream={})
 
 
-def _store_read(root: Path, fp: str, verify: str) -> int:
+def _store_read(root: StorePath, fp: str, verify: str) -> int:
     s = stores.open_store("bench", fp, root, verify=verify)  # type: ignore[arg-type]
     return sum(int(s.read(n).nbytes) for n in ("rgb", "depth", "link_seg"))
 
@@ -91,8 +92,39 @@ def run() -> list[dict[str, Any]]:
                            f"plain zarr {mb / tr_plain:.0f} MB/s", tr_plain / tr_store, ">= 0.9"))
         rows.append(report("store read throughput (open full checksum)", mb / tr_full, "MB/s",
                            f"plain zarr {mb / tr_plain:.0f} MB/s", tr_plain / tr_full))
+    rows += memory_root(arrays)
     rows.append(noop_rerun())
     return rows
+
+
+def memory_root(arrays: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """The same write and read on a `memory://` root (in-place commit, marker last) against plain zarr on the same
+    in-memory filesystem: the cost of the store layer where rename is not atomic."""
+    from stores.fspath import FsPath, rmtree
+
+    mb = sum(a.nbytes for a in arrays.values()) / 1e6
+    base = f"memory:///bench-store-io-{os.getpid()}"
+    root = stores.store_root(base)
+    assert isinstance(root, FsPath)
+
+    def plain_w() -> None:
+        rmtree(root / "plain.zarr")
+        _plain_write(f"{base}/plain.zarr", arrays)
+
+    def store_w() -> None:
+        rmtree(root / "bench")
+        _store_write(root, arrays, "mem")
+
+    try:
+        tw_plain, tw_store = best_of_pair(plain_w, store_w, repeats=3)
+        tr_plain, tr_store = best_of_pair(lambda: _plain_read(f"{base}/plain.zarr"),
+                                          lambda: _store_read(root, "mem", "quick"), repeats=3)
+    finally:
+        rmtree(root)
+    return [report("store write, memory:// root", mb / tw_store, "MB/s", f"plain zarr there {mb / tw_plain:.0f} MB/s",
+                   tw_plain / tw_store, ">= 0.9"),
+            report("store read, memory:// root (open quick)", mb / tr_store, "MB/s",
+                   f"plain zarr there {mb / tr_plain:.0f} MB/s", tr_plain / tr_store, ">= 0.9")]
 
 
 def noop_rerun() -> dict[str, Any]:

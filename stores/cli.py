@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import logging
-import shutil
 import sys
+from pathlib import Path
 
 from stores import layout
 from stores.config import store_root
+from stores.fspath import rmtree
+from stores.locks import clean_abandoned_partials
 from stores.notebook import list as list_stores
 
 log = logging.getLogger("stores.cli")
@@ -22,7 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("list", help="every store under the root")
     cs = sub.add_parser("clean-stage", help="delete every store of one stage (it is rebuilt on the next run)")
     cs.add_argument("stage")
-    sub.add_parser("clean-tmp", help="delete stale temporaries and work areas of crashed runs")
+    sub.add_parser("clean-tmp", help="delete what crashed runs left: stale temporaries, and on a non-local root "
+                   "partial in-place writes that no live run holds the lock of")
     args = ap.parse_args(argv)
     root = store_root(args.root)
 
@@ -36,19 +39,22 @@ def main(argv: list[str] | None = None) -> int:
         if not d.is_dir():
             log.info("nothing to clean: %s does not exist", d)
             return 0
-        if d.resolve().parent != root.resolve():
+        if isinstance(d, Path) and isinstance(root, Path) and d.resolve().parent != root.resolve():
             log.error("refusing to delete %s: not directly under the store root %s", d, root)
             return 2
-        shutil.rmtree(d)
+        if args.stage in ("", ".", "..") or "/" in args.stage:
+            log.error("refusing to delete %r: not a stage name", args.stage)
+            return 2
+        rmtree(d)
         log.info("deleted %s", d)
         return 0
     if args.cmd == "clean-tmp":
         n = 0
         for stage in layout.list_stages(root):
-            for p in layout.clean_stale_temporaries(root, stage):
+            for p in [*layout.clean_stale_temporaries(root, stage), *clean_abandoned_partials(root, stage)]:
                 log.info("deleted %s", p)
                 n += 1
-        log.info("%d stale temporaries deleted", n)
+        log.info("%d stale temporaries and partial writes deleted", n)
         return 0
     return 2
 

@@ -6,6 +6,8 @@ import configparser
 import os
 from pathlib import Path
 
+from stores.fspath import FsPath, StorePath, as_location
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_ROOT = "artifacts/stores"
 ENV_ROOT = "DISCO_STORE_ROOT"
@@ -26,24 +28,25 @@ def read_cfg(section: str, key: str, default: str | None = None) -> str | None:
     return parser.get(section, key, fallback=default)
 
 
-def store_root(root: str | os.PathLike[str] | None = None) -> Path:
+def store_root(root: str | os.PathLike[str] | FsPath | None = None) -> StorePath:
     """Resolve the store root. An explicit `root` wins, then $DISCO_STORE_ROOT, then luigi.cfg, then the default.
 
-    Relative paths are taken relative to the repository root, so the answer does not depend on the cwd. An fsspec
-    URL is accepted when it names a local filesystem (`file://...`, `local://...`); other protocols (object storage,
-    `memory://`) are refused with a clear error: the store layer needs POSIX rename, fsync and flock today.
+    Relative paths are taken relative to the repository root, so the answer does not depend on the cwd. A local
+    fsspec URL (`file://...`, `local://...`) gives a plain `Path`; any other fsspec URL (`memory://...`, object
+    storage such as `s3://bucket/prefix`) gives an `FsPath` (see `stores.fspath`).
     """
+    if isinstance(root, FsPath):
+        return root
     value = str(root) if root is not None else os.environ.get(ENV_ROOT) or read_cfg("stores", "root", DEFAULT_ROOT)
     assert value is not None
-    if "://" in value:
-        from fsspec.core import url_to_fs
-
-        fs, local = url_to_fs(value)
-        if not getattr(fs, "local_file", False):
-            raise ValueError(f"store root {value!r}: only local fsspec filesystems (file://, local://) are supported "
-                             "yet; mount remote storage and give its path instead")
-        value = local
-    path = Path(value).expanduser()
+    try:
+        loc = as_location(value)
+    except (ImportError, ValueError) as exc:  # unknown protocol, or its fsspec package is not installed
+        raise ValueError(f"store root {value!r}: fsspec cannot open it ({exc}); install the fsspec backend for "
+                         "that protocol (e.g. `pip install s3fs` for s3://) or give a local path") from exc
+    if isinstance(loc, FsPath):
+        return loc
+    path = loc.expanduser()
     if not path.is_absolute():
         path = REPO_ROOT / path
     return path

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import os
-import shutil
 import socket
 import time
 import uuid
 from pathlib import Path
+
+from stores.fspath import StorePath, local_mirror, rmtree
 
 STORE_SUFFIX = ".zarr"
 TMP_TAG = ".tmp-"
@@ -19,20 +20,21 @@ STALE_AFTER_S = 6 * 3600.0
 """A temporary of another host (or one we cannot attribute) older than this is stale."""
 
 
-def stage_dir(root: Path, stage: str) -> Path:
+def stage_dir(root: StorePath, stage: str) -> StorePath:
     return root / stage
 
 
-def store_path(root: Path, stage: str, fp: str) -> Path:
+def store_path(root: StorePath, stage: str, fp: str) -> StorePath:
     return root / stage / f"{fp}{STORE_SUFFIX}"
 
 
-def work_path(root: Path, stage: str, fp: str) -> Path:
-    """Per-object progress of an unfinished run (kept across crashes so a re-run resumes)."""
-    return root / stage / f"{fp}{WORK_SUFFIX}"
+def work_path(root: StorePath, stage: str, fp: str) -> Path:
+    """Per-object progress of an unfinished run (kept across crashes so a re-run resumes). Always on a local disk:
+    beside the store for a local root, in the root's local mirror (`stores.fspath.local_mirror`) otherwise."""
+    return local_mirror(root / stage) / f"{fp}{WORK_SUFFIX}"
 
 
-def tmp_path(root: Path, stage: str, fp: str) -> Path:
+def tmp_path(root: StorePath, stage: str, fp: str) -> StorePath:
     tag = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     return root / stage / f"{fp}{STORE_SUFFIX}{TMP_TAG}{tag}"
 
@@ -47,7 +49,7 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def is_stale_temporary(path: Path, now: float | None = None) -> bool:
+def is_stale_temporary(path: StorePath, now: float | None = None) -> bool:
     """True for a temporary whose writer is gone: same host and dead pid, or older than STALE_AFTER_S."""
     name = path.name
     if TMP_TAG not in name:
@@ -64,20 +66,20 @@ def is_stale_temporary(path: Path, now: float | None = None) -> bool:
     return age > STALE_AFTER_S
 
 
-def clean_stale_temporaries(root: Path, stage: str) -> list[Path]:
+def clean_stale_temporaries(root: StorePath, stage: str) -> list[StorePath]:
     """Remove temporaries of crashed writers under `<root>/<stage>`; return what was removed."""
     d = stage_dir(root, stage)
-    removed: list[Path] = []
+    removed: list[StorePath] = []
     if not d.is_dir():
         return removed
     for p in d.iterdir():
         if is_stale_temporary(p):
-            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+            rmtree(p)
             removed.append(p)
     return removed
 
 
-def read_latest(root: Path, stage: str) -> str | None:
+def read_latest(root: StorePath, stage: str) -> str | None:
     p = stage_dir(root, stage) / LATEST
     try:
         return p.read_text().strip() or None
@@ -85,22 +87,26 @@ def read_latest(root: Path, stage: str) -> str | None:
         return None
 
 
-def write_latest(root: Path, stage: str, fp: str) -> None:
-    """Point `latest` at `fp`, atomically (write a temporary, then os.replace)."""
+def write_latest(root: StorePath, stage: str, fp: str) -> None:
+    """Point `latest` at `fp`, atomically: a temporary then os.replace on a local disk; elsewhere one whole-object
+    write (atomic on object storage)."""
     d = stage_dir(root, stage)
     d.mkdir(parents=True, exist_ok=True)
+    if not isinstance(d, Path):
+        (d / LATEST).write_text(fp + "\n")
+        return
     tmp = d / f".{LATEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
     tmp.write_text(fp + "\n")
     os.replace(tmp, d / LATEST)
 
 
-def list_stages(root: Path) -> list[str]:
+def list_stages(root: StorePath) -> list[str]:
     if not root.is_dir():
         return []
     return sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("."))
 
 
-def list_fingerprints(root: Path, stage: str) -> list[str]:
+def list_fingerprints(root: StorePath, stage: str) -> list[str]:
     """Fingerprints of committed-looking stores of `stage` (those with the marker), newest first."""
     d = stage_dir(root, stage)
     if not d.is_dir():

@@ -7,12 +7,13 @@ from pathlib import Path
 
 import google_crc32c
 
+from stores.fspath import StorePath, file_sizes
 from stores.layout import MANIFEST, MARKER
 
 _SKIP = {MANIFEST, MARKER}
 
 
-def _digest(path: Path) -> str:
+def _digest(path: StorePath) -> str:
     """crc32c of the file (hardware-accelerated, ~5 GB/s): for finding corruption, not for security."""
     h = google_crc32c.Checksum()
     with path.open("rb") as f:
@@ -21,18 +22,16 @@ def _digest(path: Path) -> str:
     return h.hexdigest().decode()
 
 
-def _files(store: Path) -> list[Path]:
-    return sorted(p for p in store.rglob("*") if p.is_file() and p.relative_to(store).as_posix() not in _SKIP)
-
-
-def write_manifest(store: Path) -> dict[str, list[object]]:
+def write_manifest(store: StorePath) -> dict[str, list[object]]:
     """Write `manifest.json`: relative path -> [size, crc32c] for every file of the store."""
-    entries = {p.relative_to(store).as_posix(): [p.stat().st_size, _digest(p)] for p in _files(store)}
+    sizes = file_sizes(store)
+    entries: dict[str, list[object]] = {rel: [sizes[rel], _digest(store / rel)] for rel in sorted(sizes)
+                                        if rel not in _SKIP}
     (store / MANIFEST).write_text(json.dumps(entries, sort_keys=True, indent=0))
     return entries
 
 
-def check_manifest(store: Path, full: bool) -> str | None:
+def check_manifest(store: StorePath, full: bool) -> str | None:
     """Compare the store's files with its manifest. Returns None when intact, else a description of the first
     problem. `full=False` checks presence and sizes only (cheap); `full=True` also checks every checksum."""
     mpath = store / MANIFEST
@@ -42,14 +41,19 @@ def check_manifest(store: Path, full: bool) -> str | None:
         return f"manifest {MANIFEST} is missing"
     except json.JSONDecodeError as exc:
         return f"manifest {MANIFEST} is unreadable ({exc})"
+    listed = None if isinstance(store, Path) else file_sizes(store)  # one listing instead of a request per file
     for rel, (size, digest) in entries.items():
-        p = store / rel
-        try:
-            actual = p.stat().st_size
-        except FileNotFoundError:
+        if listed is None:
+            try:
+                actual = (store / rel).stat().st_size
+            except FileNotFoundError:
+                return f"file {rel} is missing"
+        elif rel not in listed:
             return f"file {rel} is missing"
+        else:
+            actual = listed[rel]
         if actual != size:
             return f"file {rel} has {actual} bytes, {size} expected (truncated or corrupt chunk)"
-        if full and _digest(p) != digest:
+        if full and _digest(store / rel) != digest:
             return f"file {rel} fails its checksum (corrupt chunk)"
     return None

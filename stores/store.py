@@ -1,9 +1,14 @@
 """Writing and opening versioned stores.
 
-Write: `StoreWriter` creates `<fp>.zarr.tmp-<host>-<pid>-<rand>`, the stage writes arrays into it, `commit()`
-validates the metadata, consolidates zarr metadata, writes a checksum manifest and the commit marker, then renames the
-temporary to `<fp>.zarr` (atomic on a local filesystem) and points `latest` at it. A crash at any point leaves no
-store under the final name; `clean_stale_temporaries` removes what the crash left.
+Write on a local root: `StoreWriter` creates `<fp>.zarr.tmp-<host>-<pid>-<rand>`, the stage writes arrays into it,
+`commit()` validates the metadata, consolidates zarr metadata, writes a checksum manifest and the commit marker, then
+renames the temporary to `<fp>.zarr` (atomic on a local filesystem) and points `latest` at it. A crash at any point
+leaves no store under the final name; `clean_stale_temporaries` removes what the crash left.
+
+Write on a root where rename is not atomic (object storage, `memory://`; see `stores.fspath`): the arrays go straight
+under the final name and the commit marker, written last (after the manifest), is what makes it a store. A crash
+leaves a folder without the marker, which `open_store` reports as partial and the next writer removes first. The
+stage lock (`stores.locks`) keeps two writers of one fingerprint apart.
 
 Open: `open_store` checks, in this order, that the store exists, carries the commit marker, has the current schema
 version, valid metadata and intact files, and raises one `StoreError` naming the path and the remedy otherwise.
@@ -31,6 +36,7 @@ from schemas import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta, stage_m
 from stores import layout
 from stores.config import store_root
 from stores.errors import StoreError
+from stores.fspath import FsPath, StorePath, move, rename_is_atomic, rmtree
 from stores.manifest import check_manifest, write_manifest
 
 log = logging.getLogger(__name__)
@@ -80,26 +86,42 @@ class StoreWriter:
     Leaving the block without `commit()` (or by an exception) deletes the temporary.
     """
 
-    def __init__(self, stage: str, fingerprint: str, root: str | os.PathLike[str] | None = None) -> None:
+    def __init__(self, stage: str, fingerprint: str, root: str | os.PathLike[str] | FsPath | None = None) -> None:
         self.stage = stage
         self.fingerprint = fingerprint
         self.root = store_root(root)
         self.final = layout.store_path(self.root, stage, fingerprint)
-        self.tmp = layout.tmp_path(self.root, stage, fingerprint)
+        self.atomic = rename_is_atomic(self.final)
+        """True: write a temporary and rename it; False: write in place, the marker last."""
+        self.tmp = layout.tmp_path(self.root, stage, fingerprint) if self.atomic else self.final
         self.skipped: list[SkippedObject] = []
         self.attrs: dict[str, Any] = {}
         self._group: zarr.Group | None = None
-        self.committed: Path | None = None
+        self.committed: StorePath | None = None
 
     # -- context -----------------------------------------------------------------------------------------------
     def __enter__(self) -> StoreWriter:
         self.tmp.parent.mkdir(parents=True, exist_ok=True)
+        if not self.atomic and self.final.exists():
+            self._clear_final_for_in_place_write()
         self._group = zarr.open_group(str(self.tmp), mode="w-", zarr_format=3)
         return self
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if self.committed is None and self.tmp.exists():
-            shutil.rmtree(self.tmp, ignore_errors=True)
+            rmtree(self.tmp)
+
+    def _clear_final_for_in_place_write(self) -> None:
+        """Before writing in place: remove a partial write (no marker) left by a crash; move a committed store
+        aside (it is being rebuilt, so it was found unusable or is being replaced on purpose)."""
+        if not (self.final / layout.MARKER).exists():
+            log.info("%s: removing the partial write %s left by an interrupted run", self.stage, self.final)
+            rmtree(self.final)
+            return
+        aside = self.final.with_name(self.final.name + f".replaced-{int(time.time())}")
+        log.warning("%s: moving the existing store %s aside to %s before rewriting it", self.stage, self.final,
+                    aside.name)
+        move(self.final, aside)
 
     @property
     def group(self) -> zarr.Group:
@@ -108,8 +130,8 @@ class StoreWriter:
         return self._group
 
     @property
-    def path(self) -> Path:
-        """Where the data is being written now (the temporary)."""
+    def path(self) -> StorePath:
+        """Where the data is being written now (the temporary, or the final place on a non-atomic root)."""
         return self.tmp
 
     # -- writing -----------------------------------------------------------------------------------------------
@@ -184,7 +206,7 @@ class StoreWriter:
         seed: int | None = None,
         n_objects: int = 0,
         stage_meta: StageMeta | None = None,
-    ) -> Path:
+    ) -> StorePath:
         """Validate metadata, consolidate, checksum, mark and rename into place. Returns the committed path."""
         meta = StoreMeta(
             stage=self.stage,
@@ -210,7 +232,14 @@ class StoreWriter:
         self.group.attrs.update(attrs)
         zarr.consolidate_metadata(str(self.tmp))
         write_manifest(self.tmp)
-        (self.tmp / layout.MARKER).write_text(json.dumps({"fingerprint": self.fingerprint, "time": time.time()}))
+        marker = json.dumps({"fingerprint": self.fingerprint, "time": time.time()})
+        if not self.atomic:  # in place: the marker, written last, is the commit
+            (self.final / layout.MARKER).write_text(marker)
+            self.committed = self.final
+            layout.write_latest(self.root, self.stage, self.fingerprint)
+            return self.final
+        assert isinstance(self.tmp, Path) and isinstance(self.final, Path)
+        (self.tmp / layout.MARKER).write_text(marker)
         _fsync_tree(self.tmp)
         if self.final.exists():
             problem = _validate(self.final, self.stage, "quick")
@@ -248,7 +277,7 @@ def _fsync_tree(path: Path) -> None:
 class Store:
     """A committed, validated store opened read-only: a zarr group plus its validated metadata."""
 
-    def __init__(self, path: Path, group: zarr.Group, meta: StoreMeta, stage_meta: dict[str, Any] | None) -> None:
+    def __init__(self, path: StorePath, group: zarr.Group, meta: StoreMeta, stage_meta: dict[str, Any] | None) -> None:
         self.path = path
         self.group = group
         self.meta = meta
@@ -292,21 +321,24 @@ def _walk_arrays(group: zarr.Group, prefix: str) -> Iterator[tuple[str, zarr.Arr
             yield from _walk_arrays(node, path + "/")
 
 
-def _read_root_attrs(path: Path) -> dict[str, Any]:
+def _read_root_attrs(path: StorePath) -> dict[str, Any]:
     doc = json.loads((path / "zarr.json").read_text())
     attrs: dict[str, Any] = dict(doc.get("attributes", {}))
     return attrs
 
 
-def _validate(path: Path, stage: str, verify: Verify) -> tuple[str, str] | None:
+def _validate(path: StorePath, stage: str, verify: Verify) -> tuple[str, str] | None:
     """Return (problem, remedy) for an unusable store, or None if it is fine at the requested depth."""
     if not path.is_dir():
-        partial = sorted(path.parent.glob(path.name + layout.TMP_TAG + "*")) if path.parent.is_dir() else []
+        partial = sorted(p.name for p in path.parent.glob(path.name + layout.TMP_TAG + "*")) \
+            if path.parent.is_dir() else []
         if partial:
-            return (f"store is missing; only a partial write exists ({partial[0].name}), from an interrupted run",
+            return (f"store is missing; only a partial write exists ({partial[0]}), from an interrupted run",
                     _remedy_run(stage))
         return "store is missing", _remedy_run(stage)
     if not (path / layout.MARKER).is_file():
+        if not rename_is_atomic(path):  # written in place: the next run of the stage replaces it
+            return "store is partial (no commit marker): an interrupted write", _remedy_run(stage)
         return "store is partial (no commit marker): an interrupted or foreign write", _remedy_rebuild(stage)
     try:
         attrs = _read_root_attrs(path)
@@ -339,7 +371,8 @@ def _validate(path: Path, stage: str, verify: Verify) -> tuple[str, str] | None:
     return None
 
 
-def resolve(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str] | None = None) -> Path:
+def resolve(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str] | FsPath | None = None
+            ) -> StorePath:
     """The path of store `stage`/`fingerprint` ('latest' follows the `latest` pointer). Raises StoreError."""
     r = store_root(root)
     if fingerprint == "latest":
@@ -351,7 +384,7 @@ def resolve(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str
     return layout.store_path(r, stage, fingerprint)
 
 
-def is_valid(stage: str, fingerprint: str, root: str | os.PathLike[str] | None = None,
+def is_valid(stage: str, fingerprint: str, root: str | os.PathLike[str] | FsPath | None = None,
              verify: Verify = "quick") -> bool:
     """True if the store exists and passes validation at depth `verify` (never raises for a bad store)."""
     return _validate(resolve(stage, fingerprint, root), stage, verify) is None
@@ -360,7 +393,7 @@ def is_valid(stage: str, fingerprint: str, root: str | os.PathLike[str] | None =
 def open_store(
     stage: str,
     fingerprint: str = "latest",
-    root: str | os.PathLike[str] | None = None,
+    root: str | os.PathLike[str] | FsPath | None = None,
     verify: Verify = "full",
 ) -> Store:
     """Open a committed store read-only after validating it; raise StoreError naming the path and remedy."""

@@ -10,7 +10,6 @@ camera frame, metres (undo nothing: the points store keeps the unit-ball centre 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import luigi
@@ -22,6 +21,7 @@ from pipeline.geometry.labels import annotate_view
 from pipeline.skip import SkipObject
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
+from stores.fspath import materialise
 from tasks.base import StageTask, views_by_object
 from tasks.points import SamplePoints
 from tasks.render import Render
@@ -44,7 +44,7 @@ def annotate_object(job: tuple[str, str, int, list[int]]) -> tuple[dict[str, np.
     r: Any = zarr.open_group(render_path, mode="r")
     pts: Any = zarr.open_group(points_path, mode="r")
     try:
-        info = read_object(Path(str(r["path"][obj])))
+        info = read_object(materialise(str(r["path"][obj])))
     except AssetError as exc:
         raise SkipObject(str(exc)) from None
     link_names = [str(s) for s in r["link_names"][obj] if s]

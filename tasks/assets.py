@@ -19,6 +19,7 @@ from pipeline.assets.taxonomy import CATEGORIES, SEEN_CATEGORIES, UNSEEN_CATEGOR
 from pipeline.seeding import derive_seed
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
+from stores.fspath import as_location, local_mirror, publish
 from tasks.base import StageTask
 
 ASSETS_CODE = ("pipeline/assets", "pipeline/seeding.py", "tasks/assets.py")
@@ -68,12 +69,29 @@ class _AssetsBase(StageTask):
         return AssetsMeta(source=source, objects_dir=objects_dir, categories=cats, parts=parts)
 
 
+def generate_object(spec: tuple[str, str, int, str]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Worker: (category, object_id, seed, objects location) -> the object's rows. On a non-local store root the
+    folder is generated into the local mirror, then uploaded beside the store, and `path` names the uploaded copy
+    (stages on other machines download it on first use: `stores.fspath.materialise`)."""
+    category, object_id, seed, objects = spec
+    if isinstance(as_location(objects), Path):
+        return generate_one(spec)
+    mirror = local_mirror(objects)
+    mirror.mkdir(parents=True, exist_ok=True)
+    arrays, row = generate_one((category, object_id, seed, str(mirror)))
+    location = f"{objects.rstrip('/')}/{object_id}"
+    publish(mirror / object_id, location)
+    row["path"] = location
+    return arrays, row
+
+
 class GenerateAssets(_AssetsBase):
     """Procedural objects of all 23 categories in GAPartNet format, sized by the profile.
 
     Per seen category `objects_per_category` objects (the last `intra_test_per_category` are intra-test), per
     unseen category `objects_per_unseen_category` (outer-test). Folders live beside the store in
-    `<root>/assets/<fingerprint>.objects/<object_id>/`. Seeds derive from (root seed, 'assets', object id).
+    `<root>/assets/<fingerprint>.objects/<object_id>/` (for a non-local root: uploaded there, and kept in the local
+    mirror). Seeds derive from (root seed, 'assets', object id).
     """
 
     def object_specs(self) -> list[tuple[str, str, str]]:
@@ -95,7 +113,7 @@ class GenerateAssets(_AssetsBase):
         specs = self.object_specs()
         keys = [oid for _, oid, _ in specs]
         items = [(cat, oid, derive_seed(self.seed, "assets", oid), str(objects_dir)) for cat, oid, _ in specs]
-        results = self.map_objects(keys, generate_one, items, desc="generate assets")
+        results = self.map_objects(keys, generate_object, items, desc="generate assets")
         splits = {oid: split for _, oid, split in specs}
         return self._write(writer, results, splits, "procedural", str(objects_dir))
 

@@ -14,12 +14,9 @@ upstream tasks from `upstream()`, and writes its arrays in `build(writer, inputs
 
 from __future__ import annotations
 
-import contextlib
 import errno
-import fcntl
 import json
 import logging
-import os
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -44,6 +41,8 @@ from stores import (
 )
 from stores.config import REPO_ROOT
 from stores.fingerprint import code_digest, fingerprint
+from stores.fspath import StorePath, is_process_local
+from stores.locks import stage_lock
 from tasks.config import default_profile
 from tasks.parallel import map_unordered
 
@@ -52,26 +51,6 @@ log = logging.getLogger("disco.stages")
 STAGE_REGISTRY: dict[str, type[StageTask]] = {}
 __all__ = ["STAGE_REGISTRY", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks",
            "views_by_object"]
-
-
-@contextlib.contextmanager
-def stage_lock(root: Path, stage: str, fp: str) -> Iterator[None]:
-    """An exclusive lock on (stage, fingerprint) for the whole run: a second run of the same stage on the same root
-    (another process, another Luigi worker) waits here, then finds the store committed and does nothing."""
-    d = layout.stage_dir(root, stage)
-    d.mkdir(parents=True, exist_ok=True)
-    path = d / f"{fp}.lock"
-    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            log.info("%s: %s is being built by another run; waiting for it", stage, fp)
-            fcntl.flock(fd, fcntl.LOCK_EX)
-        yield
-    finally:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        os.close(fd)
 
 
 class StoreTarget(luigi.Target):
@@ -83,7 +62,7 @@ class StoreTarget(luigi.Target):
         self.root = store_root(root or None)
 
     @property
-    def path(self) -> Path:
+    def path(self) -> StorePath:
         return layout.store_path(self.root, self.stage, self.fingerprint)
 
     def exists(self) -> bool:
@@ -122,7 +101,7 @@ class StageTask(luigi.Task):
         return get_profile(self.profile_name)
 
     @property
-    def root(self) -> Path:
+    def root(self) -> StorePath:
         return store_root(str(self.store_root) or None)
 
     def upstream(self) -> dict[str, StageTask]:
@@ -253,7 +232,11 @@ class StageTask(luigi.Task):
                    dynamic_ncols=True, leave=False)
         done = len(keys) - len(todo)
         try:
-            for j, result, err in map_unordered(fn, [items[i] for i in todo], *args):
+            if is_process_local(self.root):
+                log.info("%s: the store root %s is visible to this process only; running per-object work here, "
+                         "not on Dask workers", self.STAGE, self.root)
+            for j, result, err in map_unordered(fn, [items[i] for i in todo], *args,
+                                                sync=is_process_local(self.root)):
                 key = keys[todo[j]]
                 if isinstance(err, SkipObject):
                     scratch.save(key, {}, {"__skipped__": str(err)})

@@ -24,6 +24,7 @@ from pipeline.generate.prompts import make_prompt
 from pipeline.seeding import derive_seed
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
+from stores.fspath import materialise
 from tasks.base import StageTask, views_by_object
 from tasks.render import Render
 
@@ -39,7 +40,7 @@ class GeneratedMeta(StageMeta):
 
 def link_classes(folder: str, link_names: list[str]) -> np.ndarray:
     """(L,) GAPart class id of each link in `link_names` order (0 = not a part)."""
-    info = read_object(Path(folder))
+    info = read_object(materialise(folder))
     cls = np.zeros(len(link_names), np.int64)
     for part in info.parts:
         if part.link in link_names:

@@ -109,13 +109,14 @@ def _run_item(fn: Callable[..., Any], item: Any, *args: Any, **kwargs: Any) -> A
 
 
 def map_unordered(
-    fn: Callable[..., Any], items: Sequence[Any], *args: Any, **kwargs: Any
+    fn: Callable[..., Any], items: Sequence[Any], *args: Any, sync: bool = False, **kwargs: Any
 ) -> Iterator[tuple[int, Any, BaseException | None]]:
     """Apply `fn(item, *args, **kwargs)` to every item; yield (index, result, error) as each finishes.
 
-    An error raised by one item is yielded, not raised, so one bad object never takes down the others.
+    An error raised by one item is yielded, not raised, so one bad object never takes down the others. `sync=True`
+    runs in this process whatever the mode (for work that needs something only this process has).
     """
-    client = get_client()
+    client = None if sync else get_client()
     if client is None:
         for i, item in enumerate(items):
             try:

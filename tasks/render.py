@@ -11,7 +11,9 @@ Skipped: objects SAPIEN cannot load, views with NaN depth or the object out of f
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
+from typing import Any
 
 import luigi
 import numpy as np
@@ -20,6 +22,7 @@ from pipeline.render.object_views import RenderSpec, render_object_or_skip
 from pipeline.seeding import derive_seed
 from schemas import StageMeta, register_stage_meta
 from stores import Store, StoreWriter
+from stores.fspath import materialise
 from tasks.assets import assets_task
 from tasks.base import StageTask
 
@@ -31,6 +34,11 @@ class RenderMeta(StageMeta):
     fov_deg: float
     views_per_object: int
     n_views: int
+
+
+def render_one(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Worker: one object's views, its folder first fetched to the local mirror when it lives in a remote root."""
+    return render_object_or_skip(dataclasses.replace(spec, folder=str(materialise(spec.folder))))
 
 
 def _pad_str(rows: list[list[str]], width: int) -> np.ndarray:
@@ -58,7 +66,7 @@ class Render(StageTask):
         p = self.prof
         specs = [RenderSpec(str(o), str(c), str(f), p.views_per_object, p.image_size, p.fov_deg,
                             derive_seed(self.seed, "render", str(o))) for o, c, f in zip(ids, cats, paths, strict=True)]
-        results = self.map_objects([str(o) for o in ids], render_object_or_skip, specs, desc="render")
+        results = self.map_objects([str(o) for o in ids], render_one, specs, desc="render")
         keys = list(results)
         infos = {k: results.info(k) for k in keys}
         for k in keys:

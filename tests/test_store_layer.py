@@ -201,6 +201,6 @@ def test_root_as_fsspec_url(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
     _write_toy(stores.store_root())
     assert stores.open("toy").meta.n_objects == 6
     assert (tmp_path / "urlroot" / "toy" / "f00d.zarr" / ".committed").is_file()
-    monkeypatch.setenv("DISCO_STORE_ROOT", "memory://nowhere")
-    with pytest.raises(ValueError, match="only local fsspec filesystems"):
+    monkeypatch.setenv("DISCO_STORE_ROOT", "nosuchprotocol://bucket/prefix")
+    with pytest.raises(ValueError, match="nosuchprotocol://bucket/prefix.*fsspec cannot open it"):
         stores.store_root()

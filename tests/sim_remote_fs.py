@@ -1,0 +1,37 @@
+"""`simremote://`: a folder on the local disk that the store layer must treat like object storage (fsspec says it
+is not a local filesystem), so the in-place commit, the lease lock and the object-folder mirrors are exercised with
+real Dask worker processes, which a `memory://` root (visible to one process only) cannot do."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fsspec.implementations.local import LocalFileSystem
+
+PROTOCOL = "simremote"
+
+
+class SimRemoteFS(LocalFileSystem):
+    protocol = (PROTOCOL,)
+    local_file = False
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("auto_mkdir", True)  # like object storage: writing a key needs no directory first
+        super().__init__(*args, **kwargs)
+
+    @classmethod
+    def _strip_protocol(cls, path: Any) -> str:
+        text = str(path)
+        if text.startswith(f"{PROTOCOL}://"):
+            text = text[len(PROTOCOL) + 3:]
+        return str(super()._strip_protocol(text))
+
+    def unstrip_protocol(self, name: str) -> str:
+        return f"{PROTOCOL}://{self._strip_protocol(name)}"
+
+
+def register() -> None:
+    """Make `simremote://` known to fsspec in this process (call it in every Dask worker too)."""
+    import fsspec
+
+    fsspec.register_implementation(PROTOCOL, SimRemoteFS, clobber=True)
