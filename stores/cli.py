@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import shutil
 import sys
 from pathlib import Path
 
@@ -45,7 +46,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.stage in ("", ".", "..") or "/" in args.stage:
             log.error("refusing to delete %r: not a stage name", args.stage)
             return 2
-        rmtree(d)
+        if isinstance(d, Path):
+            shutil.rmtree(d)  # errors (permissions, a busy mount) are reported, not swallowed
+        else:
+            rmtree(d)
         log.info("deleted %s", d)
         return 0
     if args.cmd == "clean-tmp":

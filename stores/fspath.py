@@ -60,7 +60,7 @@ class FsPath:
 
     def __init__(self, fs: Any, path: str) -> None:
         self.fs = fs
-        self.path = str(fs._strip_protocol(str(path))).rstrip("/") or "/"
+        self.path = str(fs._strip_protocol(str(path))).rstrip("/") or str(fs.root_marker)
 
     @classmethod
     def from_url(cls, url: str) -> FsPath:
@@ -96,7 +96,7 @@ class FsPath:
 
     @property
     def parent(self) -> FsPath:
-        return FsPath(self.fs, posixpath.dirname(self.path) or "/")
+        return FsPath(self.fs, posixpath.dirname(self.path) or str(self.fs.root_marker))
 
     def with_name(self, name: str) -> FsPath:
         return self.parent / name

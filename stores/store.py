@@ -22,7 +22,7 @@ import os
 import shutil
 import time
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Literal
@@ -86,8 +86,11 @@ class StoreWriter:
     Leaving the block without `commit()` (or by an exception) deletes the temporary.
     """
 
-    def __init__(self, stage: str, fingerprint: str, root: str | os.PathLike[str] | FsPath | None = None) -> None:
+    def __init__(self, stage: str, fingerprint: str, root: str | os.PathLike[str] | FsPath | None = None,
+                 before_commit: Callable[[], None] | None = None) -> None:
         self.stage = stage
+        self.before_commit = before_commit
+        """Called just before the commit becomes visible; raising there commits nothing (the stage lock's check)."""
         self.fingerprint = fingerprint
         self.root = store_root(root)
         self.final = layout.store_path(self.root, stage, fingerprint)
@@ -98,6 +101,7 @@ class StoreWriter:
         self.attrs: dict[str, Any] = {}
         self._group: zarr.Group | None = None
         self.committed: StorePath | None = None
+        self._aside: StorePath | None = None
 
     # -- context -----------------------------------------------------------------------------------------------
     def __enter__(self) -> StoreWriter:
@@ -110,6 +114,10 @@ class StoreWriter:
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if self.committed is None and self.tmp.exists():
             rmtree(self.tmp)
+        if self.committed is None and self._aside is not None:  # the rebuild failed: put the old store back
+            log.warning("%s: rebuilding %s failed; restoring the previous store", self.stage, self.final)
+            move(self._aside, self.final)
+            self._aside = None
 
     def _clear_final_for_in_place_write(self) -> None:
         """Before writing in place: remove a partial write (no marker) left by a crash; move a committed store
@@ -122,6 +130,7 @@ class StoreWriter:
         log.warning("%s: moving the existing store %s aside to %s before rewriting it", self.stage, self.final,
                     aside.name)
         move(self.final, aside)
+        self._aside = aside
 
     @property
     def group(self) -> zarr.Group:
@@ -196,6 +205,10 @@ class StoreWriter:
             self.skip(sk.key, sk.reason)
 
     # -- commit ------------------------------------------------------------------------------------------------
+    def _check_still_ours(self) -> None:
+        if self.before_commit is not None:
+            self.before_commit()
+
     def commit(
         self,
         *,
@@ -231,14 +244,18 @@ class StoreWriter:
         attrs.update(self.attrs)
         self.group.attrs.update(attrs)
         zarr.consolidate_metadata(str(self.tmp))
+        self._check_still_ours()  # the manifest must describe only this writer's files
         write_manifest(self.tmp)
         marker = json.dumps({"fingerprint": self.fingerprint, "time": time.time()})
         if not self.atomic:  # in place: the marker, written last, is the commit
+            self._check_still_ours()
             (self.final / layout.MARKER).write_text(marker)
             self.committed = self.final
+            self._aside = None  # kept, like a local root's `.broken-*`, until `make clean-stage`
             layout.write_latest(self.root, self.stage, self.fingerprint)
             return self.final
         assert isinstance(self.tmp, Path) and isinstance(self.final, Path)
+        self._check_still_ours()
         (self.tmp / layout.MARKER).write_text(marker)
         _fsync_tree(self.tmp)
         if self.final.exists():

@@ -158,12 +158,12 @@ class StageTask(luigi.Task):
 
     def run(self) -> None:
         fp = self.fingerprint
-        with stage_lock(self.root, self.STAGE, fp):
+        with stage_lock(self.root, self.STAGE, fp) as still_held:
             if self.complete():  # another run of the same DAG built it while we waited for the lock
                 log.info("%s: %s was committed by a concurrent run; nothing to do", self.STAGE, fp)
                 return
             try:
-                self._run_locked(fp)
+                self._run_locked(fp, still_held)
             except OSError as exc:
                 if exc.errno == errno.ENOSPC:
                     raise StoreError(self.root / self.STAGE, f"{self.STAGE}: no space left on the device while "
@@ -172,7 +172,7 @@ class StageTask(luigi.Task):
                                      "resumes") from exc
                 raise
 
-    def _run_locked(self, fp: str) -> None:
+    def _run_locked(self, fp: str, still_held: Callable[[], None]) -> None:
         t0 = time.perf_counter()
         removed = layout.clean_stale_temporaries(self.root, self.STAGE)
         if removed:
@@ -180,7 +180,7 @@ class StageTask(luigi.Task):
         inputs = {name: task.output().open(verify="full") for name, task in self.upstream().items()}
         self._scratch = ObjectScratch(layout.work_path(self.root, self.STAGE, fp))
         self._n_objects = 0
-        with StoreWriter(self.STAGE, fp, self.root) as writer:
+        with StoreWriter(self.STAGE, fp, self.root, before_commit=still_held) as writer:
             self._writer = writer
             stage_meta = self.build(writer, inputs)
             n = self._n_objects

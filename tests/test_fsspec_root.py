@@ -26,7 +26,7 @@ import stores
 from stores import StoreError, StoreWriter, layout
 from stores.fspath import FsPath, _mtime, as_location, file_sizes, local_mirror, materialise, rmtree
 from stores.locks import LeaseLock
-from tasks import GenerateAssets, MakeDataset, Render, parallel
+from tasks import GenerateAssets, MakeDataset, Render, RunBenchmark, parallel
 
 MEM = fsspec.filesystem("memory")
 
@@ -176,8 +176,10 @@ def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: FsPath, tmp_path:
     parallel.reset_client()
     monkeypatch.setenv("DISCO_DASK_MODE", "local")
     try:
-        assert _build(MakeDataset(profile="smoke", store_root=str(mem_root)))
+        assert _build(RunBenchmark(profile="smoke", store_root=str(mem_root)))
         assert parallel._CLIENT is None
+        assert stores.is_valid("report", RunBenchmark(profile="smoke", store_root=str(mem_root)).fingerprint,
+                               mem_root)
     finally:
         parallel.reset_client()
     for stage in STAGES:
@@ -357,3 +359,99 @@ def test_clean_tmp_removes_abandoned_partial_writes_only(mem_root: FsPath) -> No
     assert cli(["--root", str(mem_root), "clean-tmp"]) == 0  # its lock released: now it is abandoned too
     assert sorted(p.name for p in (mem_root / "toy").glob("*.zarr")) == ["done.zarr"]
     assert stores.is_valid("toy", "done", mem_root)
+
+
+def test_failed_rebuild_restores_the_previous_store(mem_root: FsPath) -> None:
+    _write(mem_root, "cafe", n=2)
+    with pytest.raises(RuntimeError, match="boom"):
+        with StoreWriter("toy", "cafe", mem_root) as w:
+            w.write("x", np.zeros(3), dims=("i",))
+            raise RuntimeError("boom")
+    s = stores.open_store("toy", "cafe", mem_root)
+    assert s.meta.n_objects == 2 and s.read("x").shape == (2, 100)
+    assert not list((mem_root / "toy").glob("cafe.zarr.replaced-*"))
+
+
+def test_a_writer_that_lost_its_lease_commits_nothing(mem_root: FsPath) -> None:
+    lock_path = mem_root / "toy" / "lost.lock"
+    lease = LeaseLock(lock_path, heartbeat_s=60)
+    with lease:
+        with pytest.raises(StoreError, match="lost its lock"):
+            with StoreWriter("toy", "lost", mem_root, before_commit=lease.assert_held) as w:
+                w.write("x", np.ones(4), dims=("i",))
+                # another run judged the lease stale and took it over
+                lock_path.write_text(json.dumps({"host": "elsewhere", "pid": 1, "token": "theirs",
+                                                 "time": time.time()}))
+                w.commit(stage_version=1, code_digest="c0de", params={}, upstream={})
+        assert not (mem_root / "toy" / "lost.zarr" / layout.MARKER).exists()
+        assert json.loads(lock_path.read_text())["token"] == "theirs"  # release leaves their lease alone
+    assert lock_path.exists()
+
+
+def test_lease_heartbeat_survives_transient_errors(mem_root: FsPath, monkeypatch: pytest.MonkeyPatch) -> None:
+    """One failed renewal (a network error) must not stop the heartbeat: the lease stays fresh and nobody takes
+    it over, though it is held for several times `stale_after_s`."""
+    lock_path = mem_root / "toy" / "beat.lock"
+    real = FsPath.write_bytes
+    failures = {"left": 2}
+
+    def flaky(self: FsPath, data: bytes) -> None:
+        if self == lock_path and failures["left"] > 0:
+            failures["left"] -= 1
+            raise OSError("503 Slow Down")
+        real(self, data)
+
+    monkeypatch.setattr(FsPath, "write_bytes", flaky)
+    got = threading.Event()
+    with LeaseLock(lock_path, stale_after_s=1.0, heartbeat_s=0.1) as held:
+        def other() -> None:
+            with LeaseLock(lock_path, stale_after_s=1.0, heartbeat_s=0.1, poll_s=0.05):
+                got.set()
+
+        t = threading.Thread(target=other)
+        t.start()
+        time.sleep(3.0)
+        assert failures["left"] == 0 and not got.is_set()
+        held.assert_held()
+    t.join(10)
+    assert got.is_set()
+
+
+def test_many_waiters_on_a_stale_lease_enter_one_at_a_time(mem_root: FsPath) -> None:
+    lock_path = mem_root / "toy" / "crowd.lock"
+    lock_path.write_text(json.dumps({"host": "elsewhere", "pid": 1, "token": "dead", "time": time.time() - 999}))
+    inside: list[int] = []
+    overlaps: list[int] = []
+    order: list[int] = []
+
+    def waiter(i: int) -> None:
+        with LeaseLock(lock_path, stale_after_s=60, heartbeat_s=0.05, poll_s=0.01):
+            inside.append(i)
+            if len(inside) > 1:
+                overlaps.append(i)
+            time.sleep(0.1)
+            order.append(i)
+            inside.remove(i)
+
+    threads = [threading.Thread(target=waiter, args=(i,)) for i in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert sorted(order) == list(range(6)) and overlaps == []
+    assert not lock_path.exists() and not list((mem_root / "toy").glob("crowd.lock.takeover-*"))
+
+
+def test_a_filesystem_without_exclusive_create_is_refused(tmp_path: Path) -> None:
+    from fsspec.implementations.memory import MemoryFileSystem
+
+    class NoExclusive(MemoryFileSystem):
+        protocol = ("noexcl",)
+
+        def _open(self, path: str, mode: str = "rb", **kwargs: object) -> object:
+            return super()._open(path, mode.replace("x", "w"), **kwargs)
+
+    d = FsPath(NoExclusive(), f"/noexcl-{uuid.uuid4().hex[:6]}")
+    with pytest.raises(StoreError, match="does not honour exclusive create"):
+        LeaseLock(d / "x.lock").acquire()
+    rmtree(d)
