@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.common import report
+from bench.common import best_of, report
 from pipeline.assets.generate import write_generated
 from pipeline.geometry.camera import backproject
 from pipeline.geometry.fps import fps
@@ -66,22 +66,24 @@ def bench_render(tmp: Path, size: int = 800, views: int = 32) -> dict[str, Any]:
 
     folder = write_generated("StorageFurniture", "r", 3, tmp / "render_obj")
     spec = RenderSpec("r", "StorageFurniture", str(folder), views, size, 35.0, 1)
-    render_object(spec)  # warm-up: shader compile, camera creation
-    t0 = time.perf_counter()
-    arrays, _ = render_object(spec)
-    t_ours = time.perf_counter() - t0
+    arrays, _ = render_object(spec)  # warm-up: shader compile, camera creation; the views the bare loop redraws
+    # best of 3 each: one-shot timings of a few seconds moved by +-10 % between runs here. Not alternated: Render
+    # loads (and removes) its own articulation, which must not share the scene with the bare loop's.
+    t_ours = best_of(lambda: render_object(spec), repeats=3)
     # the bare loop draws exactly the same pictures: same joint positions, same cameras, same buffers
     art = load_articulation(str(folder / "mobility_annotation_gapartnet.urdf"))
     cam = get_camera(size, size, 35.0)
-    t0 = time.perf_counter()
-    for q, T in zip(arrays["qpos"], arrays["cam2world"], strict=True):
-        art.set_qpos(q.astype(np.float32))
-        cam.entity.set_pose(sapien.Pose(cv_to_sapien_pose(T)))
-        cam.entity.scene.update_render()
-        cam.take_picture()
-        for buf in ("Color", "Position", "Segmentation"):
-            cam.get_picture(buf)
-    t_bare = time.perf_counter() - t0
+
+    def bare() -> None:
+        for q, T in zip(arrays["qpos"], arrays["cam2world"], strict=True):
+            art.set_qpos(q.astype(np.float32))
+            cam.entity.set_pose(sapien.Pose(cv_to_sapien_pose(T)))
+            cam.entity.scene.update_render()
+            cam.take_picture()
+            for buf in ("Color", "Position", "Segmentation"):
+                cam.get_picture(buf)
+
+    t_bare = best_of(bare, repeats=3)
     remove_articulation(art)
     return report(f"Render views/s ({size}x{size}, {views} views per object, incl. URDF load)", views / t_ours,
                   "views/s",
