@@ -6,7 +6,7 @@ import hashlib
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -66,19 +66,66 @@ def expand_code_paths(paths: Iterable[str | os.PathLike[str]], base: Path) -> li
     return sorted(out)
 
 
-def code_digest(paths: Iterable[str | os.PathLike[str]], base: Path) -> str:
-    """sha256 over (relative path, content digest) of every declared source file. Content, not mtime, counts."""
-    h = hashlib.sha256()
+def code_file_digests(paths: Iterable[str | os.PathLike[str]], base: Path) -> dict[str, str]:
+    """Relative path -> content digest of every declared source file, in sorted order."""
+    out: dict[str, str] = {}
     for f in expand_code_paths(paths, base):
         try:
             rel = f.relative_to(base).as_posix()
         except ValueError:
             rel = f.as_posix()
+        out[rel] = _file_digest(f)
+    return out
+
+
+def combine_file_digests(files: Mapping[str, str]) -> str:
+    """The code digest of a `code_file_digests` result."""
+    h = hashlib.sha256()
+    for rel, digest in files.items():
         h.update(rel.encode())
         h.update(b"\0")
-        h.update(_file_digest(f).encode())
+        h.update(digest.encode())
         h.update(b"\n")
     return h.hexdigest()
+
+
+def code_digest(paths: Iterable[str | os.PathLike[str]], base: Path) -> str:
+    """sha256 over (relative path, content digest) of every declared source file. Content, not mtime, counts."""
+    return combine_file_digests(code_file_digests(paths, base))
+
+
+_SNAPSHOTS: dict[tuple[tuple[str, ...], str], dict[str, str]] = {}
+
+
+def code_snapshot(paths: Iterable[str | os.PathLike[str]], base: Path) -> dict[str, str]:
+    """`code_file_digests` as this process first saw them. Python keeps running the code it imported, so a
+    process's fingerprints describe its code as of then, however the files change later (see `changed_code`)."""
+    key = (tuple(str(p) for p in paths), str(base))
+    snap = _SNAPSHOTS.get(key)
+    if snap is None:
+        snap = _SNAPSHOTS[key] = code_file_digests(key[0], base)
+    return snap
+
+
+def changed_code(paths: Iterable[str | os.PathLike[str]], base: Path) -> list[str]:
+    """Declared source files whose content differs now from this process's snapshot (added and removed ones too)."""
+    key = tuple(str(p) for p in paths)
+    snap = code_snapshot(key, base)
+    try:
+        now = code_file_digests(key, base)
+    except FileNotFoundError as exc:
+        return [str(exc)]
+    return sorted(k for k in set(snap) | set(now) if snap.get(k) != now.get(k))
+
+
+def forget_code_snapshots() -> None:
+    """Drop the snapshots, as a new process would (after `importlib.reload`, or in tests that edit sources)."""
+    _SNAPSHOTS.clear()
+    for hook in _FORGET_HOOKS:
+        hook()
+
+
+_FORGET_HOOKS: list[Callable[[], None]] = []
 
 
 def fingerprint(

@@ -40,7 +40,7 @@ from stores import (
     store_root,
 )
 from stores.config import REPO_ROOT
-from stores.fingerprint import code_digest, fingerprint
+from stores.fingerprint import _FORGET_HOOKS, changed_code, code_snapshot, combine_file_digests, fingerprint
 from stores.fspath import StorePath, is_process_local
 from stores.locks import stage_lock
 from tasks.config import default_profile
@@ -49,8 +49,14 @@ from tasks.parallel import map_unordered
 log = logging.getLogger("disco.stages")
 
 STAGE_REGISTRY: dict[str, type[StageTask]] = {}
-__all__ = ["STAGE_REGISTRY", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks",
+_WARNED_CHANGED: set[str] = set()
+_FORGET_HOOKS.append(_WARNED_CHANGED.clear)
+__all__ = ["STAGE_REGISTRY", "CodeChangedError", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks",
            "views_by_object"]
+
+
+class CodeChangedError(RuntimeError):
+    """A stage's source files changed during the run that is building it."""
 
 
 class StoreTarget(luigi.Target):
@@ -131,7 +137,20 @@ class StageTask(luigi.Task):
         return params
 
     def code_digest(self) -> str:
-        return code_digest(self.CODE, self.CODE_BASE)
+        """Digest of the stage's declared code as this process first read it (`stores.fingerprint.code_snapshot`),
+        so a fingerprint never changes in the middle of a run."""
+        return combine_file_digests(code_snapshot(self.CODE, self.CODE_BASE))
+
+    def check_code_unchanged(self) -> None:
+        """Raise if the stage's source files changed since this process read them: its results would be stored
+        under a fingerprint that names other code (the process runs what it imported; Dask workers may import the
+        new files). Called when the stage starts and again just before it commits."""
+        changed = changed_code(self.CODE, self.CODE_BASE)
+        if changed:
+            raise CodeChangedError(
+                f"{self.STAGE}: its source changed while this run was going ({', '.join(changed[:5])}"
+                f"{' …' if len(changed) > 5 else ''}); nothing was committed. Run again (a new process) to build it "
+                "with the new code; finished upstream stores are kept")
 
     def upstream_fingerprints(self) -> dict[str, str]:
         return {name: task.fingerprint for name, task in sorted(self.upstream().items())}
@@ -149,6 +168,11 @@ class StageTask(luigi.Task):
         return StoreTarget(self.STAGE, self.fingerprint, str(self.store_root) or None)
 
     def complete(self) -> bool:
+        if self.STAGE not in _WARNED_CHANGED and changed_code(self.CODE, self.CODE_BASE):
+            _WARNED_CHANGED.add(self.STAGE)
+            log.warning("%s: its source changed since this process read it; this process keeps the fingerprints of "
+                        "the code it imported and will not build the stage: start a new process (restart the "
+                        "kernel) to build it with the new code", self.STAGE)
         return self.output().exists()
 
     # -- running -----------------------------------------------------------------------------------------------
@@ -158,6 +182,7 @@ class StageTask(luigi.Task):
 
     def run(self) -> None:
         fp = self.fingerprint
+        self.check_code_unchanged()
         with stage_lock(self.root, self.STAGE, fp) as still_held:
             if self.complete():  # another run of the same DAG built it while we waited for the lock
                 log.info("%s: %s was committed by a concurrent run; nothing to do", self.STAGE, fp)
@@ -180,7 +205,11 @@ class StageTask(luigi.Task):
         inputs = {name: task.output().open(verify="full") for name, task in self.upstream().items()}
         self._scratch = ObjectScratch(layout.work_path(self.root, self.STAGE, fp))
         self._n_objects = 0
-        with StoreWriter(self.STAGE, fp, self.root, before_commit=still_held) as writer:
+        def before_commit() -> None:
+            self.check_code_unchanged()
+            still_held()
+
+        with StoreWriter(self.STAGE, fp, self.root, before_commit=before_commit) as writer:
             self._writer = writer
             stage_meta = self.build(writer, inputs)
             n = self._n_objects

@@ -14,6 +14,8 @@ import toy_stages
 from toy_stages import RUNS, ToyA, ToyB
 
 import stores
+from stores.fingerprint import forget_code_snapshots
+from tasks.base import CodeChangedError
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -49,10 +51,14 @@ def test_dag_caching_and_invalidation(toy: Path, store_root: Path) -> None:
     assert RUNS == {"toy_a": 1, "toy_b": 1}
 
     (toy / "a_src.py").write_text("A = 2  # upstream edit\n")
+    _build()  # this process still runs the code it imported: its fingerprints stay; nothing is rebuilt
+    assert RUNS == {"toy_a": 1, "toy_b": 1}
+    forget_code_snapshots()  # as a new process would
     _build()
     assert RUNS == {"toy_a": 2, "toy_b": 2}
 
     (toy / "b_src.py").write_text("B = 2  # downstream edit\n")
+    forget_code_snapshots()
     _build()
     assert RUNS == {"toy_a": 2, "toy_b": 3}
     # older stores stay in place
@@ -135,3 +141,39 @@ def test_status_table(store_root: Path) -> None:
     rows = status_rows("smoke")
     assert any(r["stage"] == "report" and r["cached"] == "no" for r in rows)
     assert "fingerprint" in format_table(rows)
+
+
+def test_source_edited_during_a_run(toy: Path, store_root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An edit while a run is going never labels results with a fingerprint that names other code: a stage whose
+    source changed before it started is refused at its start, one whose source changed while it ran is refused
+    before its commit; nothing of theirs is committed, and a new process builds them with the new code."""
+    real = toy_stages._square
+
+    def editing(item: int, offset: int):  # while toy_a runs, someone edits both stages' sources
+        if item == 2:
+            (toy / "b_src.py").write_text("B = 5  # edited mid-run\n")
+        return real(item, offset)
+
+    monkeypatch.setattr(toy_stages, "_square", editing)
+    assert not luigi.build([ToyB()], local_scheduler=True, log_level="CRITICAL")
+    assert RUNS == {"toy_a": 1, "toy_b": 0}  # toy_a committed; toy_b refused at its start
+    assert stores.open("toy_a").meta.n_objects == 4
+    assert not (store_root / "toy_b").exists() or not list((store_root / "toy_b").glob("*.zarr"))
+
+    def editing_own(item: int, offset: int):
+        if item == 2:
+            (toy / "a_src.py").write_text("A = 7  # edited while toy_a runs\n")
+        return real(item, offset)
+
+    monkeypatch.setattr(toy_stages, "_square", editing_own)
+    forget_code_snapshots()
+    with pytest.raises(CodeChangedError, match="its source changed while this run was going"):
+        ToyA(n=6).run()  # not built yet; its own source changes while it runs: its commit is refused
+    assert len(list((store_root / "toy_a").glob("*.zarr"))) == 1  # only the first one
+
+    monkeypatch.setattr(toy_stages, "_square", real)
+    forget_code_snapshots()  # a new process: the new code, new fingerprints
+    _build()
+    assert RUNS == {"toy_a": 3, "toy_b": 1}
+    b = stores.open("toy_b")
+    assert b.meta.upstream == {"toy_a": stores.open("toy_a").fingerprint}
