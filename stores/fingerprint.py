@@ -6,7 +6,7 @@ import hashlib
 import json
 import math
 import os
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -118,14 +118,24 @@ def changed_code(paths: Iterable[str | os.PathLike[str]], base: Path) -> list[st
     return sorted(k for k in set(snap) | set(now) if snap.get(k) != now.get(k))
 
 
+def newly_changed_code(paths: Iterable[str | os.PathLike[str]], base: Path) -> list[str]:
+    """`changed_code`, but reported once per snapshot: [] after the first non-empty answer (for warnings)."""
+    key = (tuple(str(p) for p in paths), str(base))
+    if key in _REPORTED:
+        return []
+    changed = changed_code(key[0], base)
+    if changed:
+        _REPORTED.add(key)
+    return changed
+
+
+_REPORTED: set[tuple[tuple[str, ...], str]] = set()
+
+
 def forget_code_snapshots() -> None:
     """Drop the snapshots, as a new process would (after `importlib.reload`, or in tests that edit sources)."""
     _SNAPSHOTS.clear()
-    for hook in _FORGET_HOOKS:
-        hook()
-
-
-_FORGET_HOOKS: list[Callable[[], None]] = []
+    _REPORTED.clear()
 
 
 def fingerprint(

@@ -39,7 +39,8 @@ def tmp_path(root: StorePath, stage: str, fp: str) -> StorePath:
     return root / stage / f"{fp}{STORE_SUFFIX}{TMP_TAG}{tag}"
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """True if process `pid` exists on this host (also when it belongs to another user)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -62,7 +63,7 @@ def is_stale_temporary(path: StorePath, now: float | None = None) -> bool:
     except FileNotFoundError:
         return False
     if len(parts) == 3 and parts[0] == socket.gethostname() and parts[1].isdigit():
-        return not _pid_alive(int(parts[1])) or age > STALE_AFTER_S
+        return not pid_alive(int(parts[1])) or age > STALE_AFTER_S
     return age > STALE_AFTER_S
 
 

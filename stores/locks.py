@@ -34,16 +34,6 @@ LEASE_STALE_AFTER_S = 120.0
 LEASE_HEARTBEAT_S = 20.0
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 @contextlib.contextmanager
 def file_lock(path: Path, what: str) -> Iterator[None]:
     """An exclusive flock on `path` for the block; logs once if it has to wait."""
@@ -133,7 +123,7 @@ class LeaseLock:
         if time.time() - float(holder.get("time", 0.0)) > self.stale_after_s:
             return True
         pid = holder.get("pid")
-        return holder.get("host") == socket.gethostname() and isinstance(pid, int) and not _pid_alive(pid)
+        return holder.get("host") == socket.gethostname() and isinstance(pid, int) and not layout.pid_alive(pid)
 
     def _try_create(self) -> bool:
         try:

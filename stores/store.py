@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import shutil
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -263,7 +262,7 @@ class StoreWriter:
             if problem is None:
                 # Another run committed the same fingerprint first: same inputs, same store. Keep theirs.
                 log.info("%s: %s already committed by another run; keeping it", self.stage, self.final.name)
-                shutil.rmtree(self.tmp, ignore_errors=True)
+                rmtree(self.tmp)
                 self.committed = self.final
                 layout.write_latest(self.root, self.stage, self.fingerprint)
                 return self.final

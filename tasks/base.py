@@ -40,7 +40,7 @@ from stores import (
     store_root,
 )
 from stores.config import REPO_ROOT
-from stores.fingerprint import _FORGET_HOOKS, changed_code, code_snapshot, combine_file_digests, fingerprint
+from stores.fingerprint import changed_code, code_snapshot, combine_file_digests, fingerprint, newly_changed_code
 from stores.fspath import StorePath, is_process_local
 from stores.locks import stage_lock
 from tasks.config import default_profile
@@ -49,8 +49,6 @@ from tasks.parallel import map_unordered
 log = logging.getLogger("disco.stages")
 
 STAGE_REGISTRY: dict[str, type[StageTask]] = {}
-_WARNED_CHANGED: set[str] = set()
-_FORGET_HOOKS.append(_WARNED_CHANGED.clear)
 __all__ = ["STAGE_REGISTRY", "CodeChangedError", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks",
            "views_by_object"]
 
@@ -168,8 +166,7 @@ class StageTask(luigi.Task):
         return StoreTarget(self.STAGE, self.fingerprint, str(self.store_root) or None)
 
     def complete(self) -> bool:
-        if self.STAGE not in _WARNED_CHANGED and changed_code(self.CODE, self.CODE_BASE):
-            _WARNED_CHANGED.add(self.STAGE)
+        if newly_changed_code(self.CODE, self.CODE_BASE):
             log.warning("%s: its source changed since this process read it; this process keeps the fingerprints of "
                         "the code it imported and will not build the stage: start a new process (restart the "
                         "kernel) to build it with the new code", self.STAGE)
@@ -261,11 +258,11 @@ class StageTask(luigi.Task):
                    dynamic_ncols=True, leave=False)
         done = len(keys) - len(todo)
         try:
-            if is_process_local(self.root):
+            here_only = is_process_local(self.root)
+            if here_only:
                 log.info("%s: the store root %s is visible to this process only; running per-object work here, "
                          "not on Dask workers", self.STAGE, self.root)
-            for j, result, err in map_unordered(fn, [items[i] for i in todo], *args,
-                                                sync=is_process_local(self.root)):
+            for j, result, err in map_unordered(fn, [items[i] for i in todo], *args, sync=here_only):
                 key = keys[todo[j]]
                 if isinstance(err, SkipObject):
                     scratch.save(key, {}, {"__skipped__": str(err)})
