@@ -34,13 +34,13 @@ dataset: setup ## build the data half of the DAG for the profile (PROFILE=smoke|
 	$(LUIGI) MakeDataset $(PROFILE_ARG)
 
 assets-sheet: setup ## one PNG: a SAPIEN render of one object per category, parts coloured by class
-	$(PY) -m pipeline.report.assets_sheet --grey-others --out artifacts/figures/assets_sheet.png
+	$(PY) -m tasks.figures_cli assets-sheet --grey-others --out artifacts/figures/assets_sheet.png
 
 show-view: setup ## figure of one annotated view: make show-view VIEW=3 (writes artifacts/figures/view_3.png)
-	$(PY) -m pipeline.report.view_figure --view $(or $(VIEW),0)
+	$(PY) -m tasks.figures_cli show-view --view $(or $(VIEW),0)
 
 show-generated: setup ## the rendered views and their generated images with prompts: make show-generated VIEWS="0 9 40"
-	$(PY) -m pipeline.report.generated_figure --views $(or $(VIEWS),0 1 2 3)
+	$(PY) -m tasks.figures_cli show-generated --views $(or $(VIEWS),0 1 2 3)
 
 benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark)
 	$(LUIGI) RunBenchmark $(PROFILE_ARG)

@@ -1,23 +1,29 @@
-"""Pydantic models: profiles, store metadata, asset annotations."""
+"""Pydantic models: profiles, store metadata, and the contract of every stage's store (the one stage registry)."""
 
+from schemas.contracts import ArraySpec, StageContract, all_contracts, contract, register, stage_meta_model, task_name
 from schemas.profile import PROFILES, Profile, get_profile
-from schemas.store_meta import (
-    SCHEMA_VERSION,
-    SkippedObject,
-    StageMeta,
-    StoreMeta,
-    register_stage_meta,
-    stage_meta_model,
-)
+from schemas.stages import AnnotateMeta, AssetsMeta, GeneratedMeta, PointsMeta, RenderMeta, ReportMeta
+from schemas.store_meta import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta
 
 __all__ = [
     "PROFILES",
-    "Profile",
-    "get_profile",
     "SCHEMA_VERSION",
+    "AnnotateMeta",
+    "ArraySpec",
+    "AssetsMeta",
+    "GeneratedMeta",
+    "PointsMeta",
+    "Profile",
+    "RenderMeta",
+    "ReportMeta",
     "SkippedObject",
+    "StageContract",
     "StageMeta",
     "StoreMeta",
-    "register_stage_meta",
+    "all_contracts",
+    "contract",
+    "get_profile",
+    "register",
     "stage_meta_model",
+    "task_name",
 ]

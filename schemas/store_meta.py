@@ -1,7 +1,7 @@
 """Metadata every store carries in its root attributes, and the pattern for per-stage metadata.
 
-`StoreMeta` is common to all stages. A stage that records more defines a subclass of `StageMeta` and registers it
-with `register_stage_meta`; the store layer validates both on commit and on open.
+`StoreMeta` is common to all stages. A stage that records more defines a subclass of `StageMeta` and names it in
+its contract (`schemas/stages.py`); the store layer validates both on commit and on open.
 """
 
 from __future__ import annotations
@@ -46,24 +46,9 @@ class StoreMeta(BaseModel):
 class StageMeta(BaseModel):
     """Base of per-stage metadata, stored under the root attribute key `stage_meta`.
 
-    Subclasses set `STAGE` and add their fields, then call `register_stage_meta`.
+    Subclasses set `STAGE` and add their fields; the stage's contract (`schemas.contracts.StageContract.meta`)
+    names the model, and the store layer validates it on commit and on open.
     """
 
     model_config = ConfigDict(extra="forbid")
     STAGE: ClassVar[str] = ""
-
-
-_STAGE_META: dict[str, type[StageMeta]] = {}
-
-
-def register_stage_meta(cls: type[StageMeta]) -> type[StageMeta]:
-    """Class decorator: make `cls` the metadata model of stage `cls.STAGE`."""
-    if not cls.STAGE:
-        raise ValueError(f"{cls.__name__} must set STAGE")
-    _STAGE_META[cls.STAGE] = cls
-    return cls
-
-
-def stage_meta_model(stage: str) -> type[StageMeta] | None:
-    """The registered metadata model of `stage`, or None if the stage has none."""
-    return _STAGE_META.get(stage)

@@ -4,7 +4,7 @@
     python scripts/store_checksums.py compare OLD.json NEW.json [--old-root R1 --new-root R2 --rtol 1e-9]
 
 Arrays are hashed decoded (dtype, shape and the C-order bytes), so a change of chunking or compression does not
-count, a change of one value does. Fingerprints (64 hex digits) inside string arrays are replaced by `<fp>` and the
+count, a change of one value does. Fingerprints (16 hex digits) inside string arrays are replaced by `<fp>` and the
 root's own path by `<root>`, since they change whenever any code a stage reads changes. Generated object folders
 (`assets/<fp>.objects`) are hashed file by file too.
 
@@ -27,7 +27,7 @@ import numpy as np
 import zarr
 
 log = logging.getLogger("store_checksums")
-FP = re.compile(r"[0-9a-f]{64}")
+FP = re.compile(r"(?<![0-9a-f])[0-9a-f]{16}(?![0-9a-f])")
 
 
 def _normalise(text: str, root: str) -> str:

@@ -8,7 +8,7 @@ import time
 import uuid
 from pathlib import Path
 
-from stores.fspath import StorePath, local_mirror, rmtree
+from stores.fspath import StorePath, local_mirror, mtime, rmtree
 
 STORE_SUFFIX = ".zarr"
 TMP_TAG = ".tmp-"
@@ -35,8 +35,7 @@ def work_path(root: StorePath, stage: str, fp: str) -> Path:
 
 
 def tmp_path(root: StorePath, stage: str, fp: str) -> StorePath:
-    tag = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    return root / stage / f"{fp}{STORE_SUFFIX}{TMP_TAG}{tag}"
+    return root / stage / f"{fp}{STORE_SUFFIX}{TMP_TAG}{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
 
 
 def pid_alive(pid: int) -> bool:
@@ -50,40 +49,31 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
-def is_stale_temporary(path: StorePath, now: float | None = None) -> bool:
+def is_stale_temporary(path: StorePath) -> bool:
     """True for a temporary whose writer is gone: same host and dead pid, or older than STALE_AFTER_S."""
-    name = path.name
-    if TMP_TAG not in name:
+    if TMP_TAG not in path.name:
         return False
-    tag = name.split(TMP_TAG, 1)[1]
-    parts = tag.rsplit("-", 2)
-    now = time.time() if now is None else now
+    parts = path.name.split(TMP_TAG, 1)[1].rsplit("-", 2)
     try:
-        age = now - path.stat().st_mtime
+        old = time.time() - mtime(path) > STALE_AFTER_S
     except FileNotFoundError:
         return False
-    if len(parts) == 3 and parts[0] == socket.gethostname() and parts[1].isdigit():
-        return not pid_alive(int(parts[1])) or age > STALE_AFTER_S
-    return age > STALE_AFTER_S
+    mine = len(parts) == 3 and parts[0] == socket.gethostname() and parts[1].isdigit()
+    return old or (mine and not pid_alive(int(parts[1])))
 
 
 def clean_stale_temporaries(root: StorePath, stage: str) -> list[StorePath]:
     """Remove temporaries of crashed writers under `<root>/<stage>`; return what was removed."""
     d = stage_dir(root, stage)
-    removed: list[StorePath] = []
-    if not d.is_dir():
-        return removed
-    for p in d.iterdir():
-        if is_stale_temporary(p):
-            rmtree(p)
-            removed.append(p)
+    removed = [p for p in (d.iterdir() if d.is_dir() else ()) if is_stale_temporary(p)]
+    for p in removed:
+        rmtree(p)
     return removed
 
 
 def read_latest(root: StorePath, stage: str) -> str | None:
-    p = stage_dir(root, stage) / LATEST
     try:
-        return p.read_text().strip() or None
+        return (stage_dir(root, stage) / LATEST).read_text().strip() or None
     except FileNotFoundError:
         return None
 
@@ -93,25 +83,19 @@ def write_latest(root: StorePath, stage: str, fp: str) -> None:
     write (atomic on object storage)."""
     d = stage_dir(root, stage)
     d.mkdir(parents=True, exist_ok=True)
-    if not isinstance(d, Path):
-        (d / LATEST).write_text(fp + "\n")
-        return
-    tmp = d / f".{LATEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
+    tmp = d / f".{LATEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}" if isinstance(d, Path) else d / LATEST
     tmp.write_text(fp + "\n")
-    os.replace(tmp, d / LATEST)
+    if tmp != d / LATEST:
+        os.replace(tmp, d / LATEST)
 
 
 def list_stages(root: StorePath) -> list[str]:
-    if not root.is_dir():
-        return []
-    return sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("."))
+    return sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")) if root.is_dir() else []
 
 
 def list_fingerprints(root: StorePath, stage: str) -> list[str]:
     """Fingerprints of committed-looking stores of `stage` (those with the marker), newest first."""
     d = stage_dir(root, stage)
-    if not d.is_dir():
-        return []
-    found = [p for p in d.iterdir() if p.name.endswith(STORE_SUFFIX) and (p / MARKER).is_file()]
-    found.sort(key=lambda p: (p / MARKER).stat().st_mtime, reverse=True)
+    found = [p for p in (d.iterdir() if d.is_dir() else ()) if p.name.endswith(STORE_SUFFIX) and (p / MARKER).is_file()]
+    found.sort(key=lambda p: mtime(p / MARKER), reverse=True)
     return [p.name[: -len(STORE_SUFFIX)] for p in found]

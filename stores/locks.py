@@ -1,18 +1,17 @@
 """The per-(stage, fingerprint) lock that keeps two runs from building one store at the same time.
 
-On a local root it is an `flock` on `<root>/<stage>/<fp>.lock` (released by the kernel when the holder dies). Where
-there is no flock (object storage, `memory://`) it is a lease: the file `<fp>.lock` created with exclusive create
-(`open(..., "xb")`; a filesystem that does not honour it is refused), holding the owner's host, pid, a token and a
-heartbeat time that a thread refreshes. A waiter takes the lease over when its holder is gone: the heartbeat is older
-than `stale_after_s`, or the holder ran on this host and its pid is dead; only one waiter breaks a given stale lease.
-A holder checks that the lease is still its own just before it commits. Either way the waiter then finds the store
-committed and does nothing.
+On a local root it is a `filelock.FileLock` (an flock, released by the kernel when the holder dies) on
+`<root>/<stage>/<fp>.lock`. Where there is no flock (object storage, `memory://`) it is a lease: the file `<fp>.lock`
+created with exclusive create (`open(..., "xb")`; a filesystem that does not honour it is refused), holding the
+owner's host, pid, a token and a heartbeat time that a thread refreshes. A waiter takes the lease over when its holder
+is gone: the heartbeat is older than `stale_after_s` (`DISCO_LEASE_STALE_S`, default 120 s), or the holder ran on
+this host and its pid is dead; only one waiter breaks a given stale lease. A holder checks that the lease is still its
+own just before it commits. Either way the waiter then finds the store committed and does nothing.
 """
 
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import logging
 import os
@@ -24,44 +23,27 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from filelock import FileLock, Timeout
+from upath import UPath
+
 from stores import layout
 from stores.errors import StoreError
-from stores.fspath import FsPath, StorePath, rmtree
+from stores.fspath import StorePath, mtime, rmtree
 
 log = logging.getLogger(__name__)
 
+ENV_LEASE_STALE_S = "DISCO_LEASE_STALE_S"
 LEASE_STALE_AFTER_S = 120.0
 LEASE_HEARTBEAT_S = 20.0
+_EXCLUSIVE_OK: set[Any] = set()  # filesystems whose exclusive create was checked
 
 
-@contextlib.contextmanager
-def file_lock(path: Path, what: str) -> Iterator[None]:
-    """An exclusive flock on `path` for the block; logs once if it has to wait."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            log.info("%s is being built by another run; waiting for it", what)
-            fcntl.flock(fd, fcntl.LOCK_EX)
-        yield
-    finally:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        os.close(fd)
-
-
-_EXCLUSIVE_OK: set[tuple[str, int]] = set()
-
-
-def check_exclusive_create(directory: FsPath) -> None:
+def check_exclusive_create(directory: UPath) -> None:
     """Refuse filesystems where `open(path, "xb")` is not exclusive (e.g. s3fs releases before mid-2025 treat it as
     "wb"): a lease there would exclude no one. Probed once per filesystem object and process."""
-    key = (directory.protocol, id(directory.fs))
-    if key in _EXCLUSIVE_OK:
+    if directory.fs in _EXCLUSIVE_OK:
         return
     probe = directory / f".exclusive-create-probe-{uuid.uuid4().hex[:8]}"
-    directory.mkdir()
     try:
         with probe.open("xb") as f:
             f.write(b"1")
@@ -69,7 +51,7 @@ def check_exclusive_create(directory: FsPath) -> None:
             with probe.open("xb") as f:
                 f.write(b"2")
         except FileExistsError:
-            _EXCLUSIVE_OK.add(key)
+            _EXCLUSIVE_OK.add(directory.fs)
             return
         raise StoreError(directory, "this filesystem does not honour exclusive create (open mode 'xb'), so two runs "
                          "could build one store at once", "upgrade its fsspec backend (s3fs >= 2025.5) or use a "
@@ -89,16 +71,13 @@ class LeaseLock:
     lease before breaking it, so a lease taken meanwhile is never broken.
     """
 
-    def __init__(self, path: FsPath, what: str = "", stale_after_s: float = LEASE_STALE_AFTER_S,
-                 heartbeat_s: float = LEASE_HEARTBEAT_S, poll_s: float = 0.5) -> None:
-        self.path = path
-        self.what = what or str(path)
-        self.stale_after_s = stale_after_s
-        self.heartbeat_s = heartbeat_s
-        self.poll_s = poll_s
+    def __init__(self, path: UPath, what: str = "", stale_after_s: float | None = None,
+                 heartbeat_s: float | None = None, poll_s: float = 0.5) -> None:
+        self.path, self.what, self.poll_s = path, what or str(path), poll_s
+        self.stale_after_s = stale_after_s or float(os.environ.get(ENV_LEASE_STALE_S) or LEASE_STALE_AFTER_S)
+        self.heartbeat_s = heartbeat_s or min(LEASE_HEARTBEAT_S, self.stale_after_s / 6)
         self.token = uuid.uuid4().hex
-        self._stop = threading.Event()
-        self._lost = threading.Event()
+        self._stop, self._lost = threading.Event(), threading.Event()
         self._thread: threading.Thread | None = None
 
     def _record(self) -> bytes:
@@ -108,14 +87,14 @@ class LeaseLock:
     def _holder(self) -> dict[str, Any] | None:
         try:
             data = json.loads(self.path.read_bytes())
+            return data if isinstance(data, dict) else {"time": 0.0}
         except FileNotFoundError:
             return None
         except (ValueError, OSError):  # being written right now, or garbage: judge it by its age
             try:
-                return {"time": self.path.stat().st_mtime}
+                return {"time": mtime(self.path)}
             except FileNotFoundError:
                 return None
-        return data if isinstance(data, dict) else {"time": 0.0}
 
     def _is_stale(self, holder: dict[str, Any]) -> bool:
         """Heartbeat older than `stale_after_s` (by this machine's clock: keep clocks in sync), or a holder on this
@@ -125,9 +104,9 @@ class LeaseLock:
         pid = holder.get("pid")
         return holder.get("host") == socket.gethostname() and isinstance(pid, int) and not layout.pid_alive(pid)
 
-    def _try_create(self) -> bool:
+    def _create(self, path: UPath) -> bool:
         try:
-            with self.path.open("xb") as f:
+            with path.open("xb") as f:
                 f.write(self._record())
         except FileExistsError:
             return False
@@ -136,10 +115,7 @@ class LeaseLock:
     def _try_take_over(self, holder: dict[str, Any]) -> None:
         """Break the stale lease `holder` if this process wins the right to (see the class docstring)."""
         claim = self.path.with_name(f"{self.path.name}.takeover-{holder.get('token', 'unknown')}")
-        try:
-            with claim.open("xb") as f:
-                f.write(self._record())
-        except FileExistsError:
+        if not self._create(claim):
             return  # another waiter is breaking it
         try:
             again = self._holder()
@@ -151,32 +127,21 @@ class LeaseLock:
 
     def try_acquire(self) -> bool:
         """One attempt (breaking a stale lease if need be); True if the lease is now ours."""
-        self.path.parent.mkdir()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         check_exclusive_create(self.path.parent)
-        for _ in range(2):
-            if self._try_create():
-                self._start_heartbeat()
+        for _ in range(3):
+            if self._create(self.path):
+                self._stop.clear()
+                self._lost.clear()
+                self._thread = threading.Thread(target=self._beat, name=f"lease {self.path.name}", daemon=True)
+                self._thread.start()
                 return True
             holder = self._holder()
-            if holder is None or not self._is_stale(holder):
-                return holder is None and self._try_create() and self._start_heartbeat()
-            self._try_take_over(holder)
+            if holder is not None:
+                if not self._is_stale(holder):
+                    return False
+                self._try_take_over(holder)
         return False
-
-    def acquire(self) -> None:
-        waited = False
-        while not self.try_acquire():
-            if not waited:
-                log.info("%s is being built by another run; waiting for it", self.what)
-                waited = True
-            time.sleep(self.poll_s)
-
-    def _start_heartbeat(self) -> bool:
-        self._stop.clear()
-        self._lost.clear()
-        self._thread = threading.Thread(target=self._beat, name=f"lease {self.path.name}", daemon=True)
-        self._thread.start()
-        return True
 
     def _beat(self) -> None:
         """Renew the lease every `heartbeat_s`; a failed renewal (a network error) is retried at the next beat."""
@@ -208,16 +173,20 @@ class LeaseLock:
         if holder is not None and holder.get("token") == self.token:
             self.path.unlink(missing_ok=True)
 
+    def acquire(self) -> None:
+        waited = False
+        while not self.try_acquire():
+            if not waited:
+                log.info("%s is being built by another run; waiting for it", self.what)
+                waited = True
+            time.sleep(self.poll_s)
+
     def __enter__(self) -> LeaseLock:
         self.acquire()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.release()
-
-
-def _no_check() -> None:
-    return None
 
 
 @contextlib.contextmanager
@@ -228,15 +197,23 @@ def stage_lock(root: StorePath, stage: str, fp: str) -> Iterator[Callable[[], No
     Yields a check to call just before committing: it raises StoreError if a lease was lost meanwhile (a flock
     cannot be lost; its check does nothing). On a non-local root the filesystem's listing cache is dropped once
     the lock is held, so what the run then sees of the store is current."""
-    d = layout.stage_dir(root, stage)
-    what = f"{stage}: {fp}"
-    if isinstance(d, Path):
-        with file_lock(d / f"{fp}.lock", what):
-            yield _no_check
-    else:
+    d, what = layout.stage_dir(root, stage), f"{stage}: {fp}"
+    if not isinstance(d, Path):
         with LeaseLock(d / f"{fp}.lock", what) as lease:
             d.fs.invalidate_cache()
             yield lease.assert_held
+        return
+    d.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(d / f"{fp}.lock")
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        log.info("%s is being built by another run; waiting for it", what)
+        lock.acquire()
+    try:
+        yield lambda: None
+    finally:
+        lock.release()
 
 
 def clean_abandoned_partials(root: StorePath, stage: str) -> list[StorePath]:
@@ -252,13 +229,12 @@ def clean_abandoned_partials(root: StorePath, stage: str) -> list[StorePath]:
         if not p.name.endswith(layout.STORE_SUFFIX) or (p / layout.MARKER).exists():
             continue
         lease = LeaseLock(d / f"{p.name[: -len(layout.STORE_SUFFIX)]}.lock", f"clean-tmp {p.name}")
-        if not lease.try_acquire():
-            continue
-        try:
-            d.fs.invalidate_cache()
-            if not (p / layout.MARKER).exists():
-                rmtree(p)
-                removed.append(p)
-        finally:
-            lease.release()
+        if lease.try_acquire():
+            try:
+                d.fs.invalidate_cache()
+                if not (p / layout.MARKER).exists():
+                    rmtree(p)
+                    removed.append(p)
+            finally:
+                lease.release()
     return removed

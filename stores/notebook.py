@@ -3,21 +3,20 @@
 from __future__ import annotations
 
 import builtins
-import os
 from typing import Any
 
 from stores import layout
 from stores.config import store_root
-from stores.fspath import FsPath
+from stores.fspath import Location
 from stores.store import Store, _validate, open_store, resolve
 
 
-def open(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str] | FsPath | None = None) -> Store:  # noqa: A001
+def open(stage: str, fingerprint: str = "latest", root: Location | None = None) -> Store:  # noqa: A001
     """Open a committed store read-only, fully verified (checksums included)."""
     return open_store(stage, fingerprint, root, verify="full")
 
 
-def summary(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str] | FsPath | None = None) -> str:
+def summary(stage: str, fingerprint: str = "latest", root: Location | None = None) -> str:
     """A human-readable description: metadata, skipped objects, and every array's shape, dtype and dimensions."""
     s = open_store(stage, fingerprint, root, verify="quick")
     m = s.meta
@@ -40,7 +39,7 @@ def summary(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str
     return "\n".join(lines)
 
 
-def as_xarray(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str] | FsPath | None = None) -> Any:
+def as_xarray(stage: str, fingerprint: str = "latest", root: Location | None = None) -> Any:
     """The store's top-level arrays as a lazily loaded (dask-backed) `xarray.Dataset`."""
     import xarray as xr
 
@@ -50,7 +49,7 @@ def as_xarray(stage: str, fingerprint: str = "latest", root: str | os.PathLike[s
     return ds
 
 
-def list(root: str | os.PathLike[str] | FsPath | None = None) -> builtins.list[dict[str, Any]]:  # noqa: A001
+def list(root: Location | None = None) -> builtins.list[dict[str, Any]]:  # noqa: A001
     """One row per store under the root: stage, fingerprint, latest?, valid?, created_at, objects, skipped."""
     r = store_root(root)
     rows: builtins.list[dict[str, Any]] = []
@@ -70,7 +69,7 @@ def list(root: str | os.PathLike[str] | FsPath | None = None) -> builtins.list[d
     return rows
 
 
-def view_data(view: int, root: str | os.PathLike[str] | FsPath | None = None) -> dict[str, Any]:
+def view_data(view: int, root: Location | None = None) -> dict[str, Any]:
     """Everything about annotated view `view` (its index in the points / annotate stores) as numpy arrays:
     rgb, depth, link_seg, K, cam2world (render); xyz, pixel, center, radius (points); sem, ins, npcs and the view's
     instances: inst_class, inst_bbox, inst_link, inst_joint_type/axis/origin (annotate); object_id, category."""

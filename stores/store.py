@@ -31,11 +31,11 @@ import zarr
 from pydantic import ValidationError
 from zarr.codecs import ZstdCodec
 
-from schemas import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta, stage_meta_model
+from schemas import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta, stage_meta_model, task_name
 from stores import layout
 from stores.config import store_root
 from stores.errors import StoreError
-from stores.fspath import FsPath, StorePath, move, rename_is_atomic, rmtree
+from stores.fspath import Location, StorePath, rename_is_atomic, rmtree
 from stores.manifest import check_manifest, write_manifest
 
 log = logging.getLogger(__name__)
@@ -44,14 +44,13 @@ Verify = Literal["full", "quick", "none"]
 META_KEY = "disco"
 STAGE_META_KEY = "stage_meta"
 
-# Which Luigi task makes each stage; filled in by tasks/ so that error messages can say what to run.
-STAGE_TASKS: dict[str, str] = {}
-
 warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part", category=UserWarning)
 
 
 def _remedy_run(stage: str) -> str:
-    task = STAGE_TASKS.get(stage, "RunBenchmark")
+    task = task_name(stage)  # from the stage's contract in schemas/: no need to import tasks
+    if task is None:
+        return f"run the task that builds stage {stage!r} (or `make benchmark`) to (re)build it"
     return f"run `luigi --module tasks {task}` (or `make dataset` / `make benchmark`) to (re)build it"
 
 
@@ -85,7 +84,7 @@ class StoreWriter:
     Leaving the block without `commit()` (or by an exception) deletes the temporary.
     """
 
-    def __init__(self, stage: str, fingerprint: str, root: str | os.PathLike[str] | FsPath | None = None,
+    def __init__(self, stage: str, fingerprint: str, root: Location | None = None,
                  before_commit: Callable[[], None] | None = None) -> None:
         self.stage = stage
         self.before_commit = before_commit
@@ -115,7 +114,7 @@ class StoreWriter:
             rmtree(self.tmp)
         if self.committed is None and self._aside is not None:  # the rebuild failed: put the old store back
             log.warning("%s: rebuilding %s failed; restoring the previous store", self.stage, self.final)
-            move(self._aside, self.final)
+            self._aside.rename(self.final)
             self._aside = None
 
     def _clear_final_for_in_place_write(self) -> None:
@@ -128,7 +127,7 @@ class StoreWriter:
         aside = self.final.with_name(self.final.name + f".replaced-{int(time.time())}")
         log.warning("%s: moving the existing store %s aside to %s before rewriting it", self.stage, self.final,
                     aside.name)
-        move(self.final, aside)
+        self.final.rename(aside)
         self._aside = aside
 
     @property
@@ -156,23 +155,12 @@ class StoreWriter:
         if len(dims) != len(shape):
             raise ValueError(f"{name}: {len(dims)} dimension names for a {len(shape)}-d array")
         is_str = dtype is str or np.dtype(dtype).kind in "UO"
-        kwargs: dict[str, Any] = {}
-        if is_str:
-            dtype = str
-            kwargs["compressors"] = [ZstdCodec(level=1, checksum=True)]
-        else:
-            kwargs["compressors"] = default_compressors()
         if chunks is None:
             chunks = default_chunks(shape, 16 if is_str else np.dtype(dtype).itemsize)
-        return self.group.create_array(
-            name,
-            shape=tuple(int(s) for s in shape),
-            dtype=dtype,
-            chunks=tuple(int(c) for c in chunks) if shape else "auto",
-            dimension_names=tuple(dims),
-            fill_value=fill_value,
-            **kwargs,
-        )
+        return self.group.create_array(name, shape=tuple(int(s) for s in shape), dtype=str if is_str else dtype,
+                                       chunks=tuple(int(c) for c in chunks) if shape else "auto",
+                                       dimension_names=tuple(dims), fill_value=fill_value,
+                                       compressors=default_compressors())
 
     def write(
         self,
@@ -220,60 +208,44 @@ class StoreWriter:
         stage_meta: StageMeta | None = None,
     ) -> StorePath:
         """Validate metadata, consolidate, checksum, mark and rename into place. Returns the committed path."""
-        meta = StoreMeta(
-            stage=self.stage,
-            stage_version=stage_version,
-            fingerprint=self.fingerprint,
-            params=dict(params),
-            upstream=dict(upstream),
-            code_digest=code_digest,
-            seed=seed,
-            created_at=datetime.now(timezone.utc),
-            skipped=self.skipped,
-            n_objects=n_objects,
-        )
-        attrs: dict[str, Any] = {META_KEY: meta.model_dump(mode="json")}
+        meta = StoreMeta(stage=self.stage, stage_version=stage_version, fingerprint=self.fingerprint,
+                         params=dict(params), upstream=dict(upstream), code_digest=code_digest, seed=seed,
+                         created_at=datetime.now(timezone.utc), skipped=self.skipped, n_objects=n_objects)
         model = stage_meta_model(self.stage)
-        if model is not None:
-            if not isinstance(stage_meta, model):
-                raise TypeError(f"stage {self.stage!r} must commit a {model.__name__}, got {type(stage_meta).__name__}")
+        if model is not None and not isinstance(stage_meta, model):
+            raise TypeError(f"stage {self.stage!r} must commit a {model.__name__}, got {type(stage_meta).__name__}")
+        attrs: dict[str, Any] = {META_KEY: meta.model_dump(mode="json")}
+        if stage_meta is not None:
             attrs[STAGE_META_KEY] = stage_meta.model_dump(mode="json")
-        elif stage_meta is not None:
-            attrs[STAGE_META_KEY] = stage_meta.model_dump(mode="json")
-        attrs.update(self.attrs)
-        self.group.attrs.update(attrs)
+        self.group.attrs.update({**attrs, **self.attrs})
         zarr.consolidate_metadata(str(self.tmp))
         self._check_still_ours()  # the manifest must describe only this writer's files
         write_manifest(self.tmp)
-        marker = json.dumps({"fingerprint": self.fingerprint, "time": time.time()})
-        if not self.atomic:  # in place: the marker, written last, is the commit
-            self._check_still_ours()
-            (self.final / layout.MARKER).write_text(marker)
-            self.committed = self.final
-            self._aside = None  # kept, like a local root's `.broken-*`, until `make clean-stage`
-            layout.write_latest(self.root, self.stage, self.fingerprint)
-            return self.final
-        assert isinstance(self.tmp, Path) and isinstance(self.final, Path)
         self._check_still_ours()
-        (self.tmp / layout.MARKER).write_text(marker)
+        # the marker, written last, is the commit where the store is written in place; elsewhere the rename is
+        (self.tmp / layout.MARKER).write_text(json.dumps({"fingerprint": self.fingerprint, "time": time.time()}))
+        if self.atomic:
+            self._rename_into_place()
+        self.committed, self._aside = self.final, None  # an aside store is kept until `make clean-stage`
+        layout.write_latest(self.root, self.stage, self.fingerprint)
+        return self.final
+
+    def _rename_into_place(self) -> None:
+        """Rename the temporary to the final name. A valid store already there (another run committed the same
+        fingerprint: same inputs, same store) is kept; an unusable one is moved aside to `.broken-<time>`."""
+        assert isinstance(self.tmp, Path) and isinstance(self.final, Path)
         _fsync_tree(self.tmp)
         if self.final.exists():
             problem = _validate(self.final, self.stage, "quick")
             if problem is None:
-                # Another run committed the same fingerprint first: same inputs, same store. Keep theirs.
                 log.info("%s: %s already committed by another run; keeping it", self.stage, self.final.name)
                 rmtree(self.tmp)
-                self.committed = self.final
-                layout.write_latest(self.root, self.stage, self.fingerprint)
-                return self.final
+                return
             aside = self.final.with_name(self.final.name + f".broken-{int(time.time())}")
             log.warning("%s: replacing unusable store %s (%s); old one kept as %s", self.stage, self.final,
                         problem[0], aside.name)
             os.rename(self.final, aside)
         os.rename(self.tmp, self.final)
-        self.committed = self.final
-        layout.write_latest(self.root, self.stage, self.fingerprint)
-        return self.final
 
 
 def _fsync_tree(path: Path) -> None:
@@ -315,7 +287,8 @@ class Store:
 
     def arrays(self) -> Iterator[tuple[str, zarr.Array]]:
         """(path, array) for every array, sub-groups included."""
-        yield from _walk_arrays(self.group, "")
+        nodes = sorted(self.group.members(max_depth=None), key=lambda kv: kv[0].split("/"))
+        yield from ((k, v) for k, v in nodes if isinstance(v, zarr.Array))
 
     def read(self, name: str) -> np.ndarray:
         """The whole array `name` as numpy (strings come back as a str array)."""
@@ -328,30 +301,16 @@ class Store:
         return f"Store({self.stage}/{self.fingerprint}, {len(list(self.arrays()))} arrays, {self.path})"
 
 
-def _walk_arrays(group: zarr.Group, prefix: str) -> Iterator[tuple[str, zarr.Array]]:
-    for name, node in sorted(group.members(), key=lambda kv: kv[0]):
-        path = f"{prefix}{name}"
-        if isinstance(node, zarr.Array):
-            yield path, node
-        else:
-            yield from _walk_arrays(node, path + "/")
-
-
 def _read_root_attrs(path: StorePath) -> dict[str, Any]:
-    doc = json.loads((path / "zarr.json").read_text())
-    attrs: dict[str, Any] = dict(doc.get("attributes", {}))
-    return attrs
+    return dict(json.loads((path / "zarr.json").read_text()).get("attributes", {}))
 
 
 def _validate(path: StorePath, stage: str, verify: Verify) -> tuple[str, str] | None:
     """Return (problem, remedy) for an unusable store, or None if it is fine at the requested depth."""
     if not path.is_dir():
-        partial = sorted(p.name for p in path.parent.glob(path.name + layout.TMP_TAG + "*")) \
-            if path.parent.is_dir() else []
-        if partial:
-            return (f"store is missing; only a partial write exists ({partial[0]}), from an interrupted run",
-                    _remedy_run(stage))
-        return "store is missing", _remedy_run(stage)
+        partial = sorted(p.name for p in path.parent.glob(path.name + layout.TMP_TAG + "*"))
+        return ("store is missing" + (f"; only a partial write exists ({partial[0]}), from an interrupted run"
+                                      if partial else ""), _remedy_run(stage))
     if not (path / layout.MARKER).is_file():
         if not rename_is_atomic(path):  # written in place: the next run of the stage replaces it
             return "store is partial (no commit marker): an interrupted write", _remedy_run(stage)
@@ -370,8 +329,8 @@ def _validate(path: StorePath, stage: str, verify: Verify) -> tuple[str, str] | 
     try:
         meta = StoreMeta.model_validate(raw)
     except ValidationError as exc:
-        return f"store metadata is invalid ({exc.error_count()} errors: {exc.errors()[0]['msg']})", _remedy_rebuild(
-            stage)
+        return (f"store metadata is invalid ({exc.error_count()} errors: {exc.errors()[0]['msg']})",
+                _remedy_rebuild(stage))
     if meta.stage != stage:
         return f"store belongs to stage {meta.stage!r}, not {stage!r}", _remedy_rebuild(stage)
     model = stage_meta_model(stage)
@@ -387,8 +346,7 @@ def _validate(path: StorePath, stage: str, verify: Verify) -> tuple[str, str] | 
     return None
 
 
-def resolve(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str] | FsPath | None = None
-            ) -> StorePath:
+def resolve(stage: str, fingerprint: str = "latest", root: Location | None = None) -> StorePath:
     """The path of store `stage`/`fingerprint` ('latest' follows the `latest` pointer). Raises StoreError."""
     r = store_root(root)
     if fingerprint == "latest":
@@ -400,18 +358,13 @@ def resolve(stage: str, fingerprint: str = "latest", root: str | os.PathLike[str
     return layout.store_path(r, stage, fingerprint)
 
 
-def is_valid(stage: str, fingerprint: str, root: str | os.PathLike[str] | FsPath | None = None,
-             verify: Verify = "quick") -> bool:
+def is_valid(stage: str, fingerprint: str, root: Location | None = None, verify: Verify = "quick") -> bool:
     """True if the store exists and passes validation at depth `verify` (never raises for a bad store)."""
     return _validate(resolve(stage, fingerprint, root), stage, verify) is None
 
 
-def open_store(
-    stage: str,
-    fingerprint: str = "latest",
-    root: str | os.PathLike[str] | FsPath | None = None,
-    verify: Verify = "full",
-) -> Store:
+def open_store(stage: str, fingerprint: str = "latest", root: Location | None = None, verify: Verify = "full"
+               ) -> Store:
     """Open a committed store read-only after validating it; raise StoreError naming the path and remedy."""
     path = resolve(stage, fingerprint, root)
     problem = _validate(path, stage, verify)

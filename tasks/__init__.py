@@ -5,23 +5,25 @@ Every task is exported here so that Luigi finds it by name.
 
 from tasks.annotate import Annotate
 from tasks.assets import GenerateAssets, ImportGAPartNet
-from tasks.base import STAGE_REGISTRY, SkipObject, StageTask, StoreTarget, all_stage_tasks
+from tasks.base import SkipObject, StageTask, StoreTarget, all_stage_tasks
 from tasks.config import pipeline, setup_run_log
 from tasks.dataset import MakeDataset
 from tasks.generate import GenerateImages
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.report import RunBenchmark
+from tasks.runner import Item, PerItemStage
 
 setup_run_log()
 
 __all__ = [
     "Annotate",
-    "STAGE_REGISTRY",
     "GenerateAssets",
     "GenerateImages",
     "ImportGAPartNet",
+    "Item",
     "MakeDataset",
+    "PerItemStage",
     "Render",
     "RunBenchmark",
     "SamplePoints",

@@ -1,15 +1,17 @@
-"""The base of every stage: fingerprinted output, validated completeness, resumable per-object work.
+"""The base of every stage: shared parameters, fingerprinted output, validated completeness, locked commit.
 
-A stage subclasses `StageTask`, sets `STAGE`, `STAGE_VERSION` and `CODE` (the source files and folders its output
-depends on, relative to the repository root), lists the profile fields it reads in `PROFILE_FIELDS`, returns its
-upstream tasks from `upstream()`, and writes its arrays in `build(writer, inputs)`. Everything else is here:
+A stage sets `STAGE` and `STAGE_VERSION`, lists the profile fields it reads in `PROFILE_FIELDS`, returns its upstream
+tasks from `upstream()` (`self.clone(Task)` passes the shared parameters on) and either writes its arrays in
+`build(writer, inputs)` (a whole-store stage) or is a `tasks.runner.PerItemStage` (a per-item stage). Here:
 
-- `fingerprint` = hash(stage, STAGE_VERSION, digest of CODE, significant params, upstream fingerprints);
+- shared parameters, declared once: `profile`, `store_root`, `assets_root`;
+- `fingerprint` = hash(stage, STAGE_VERSION, digest of the code, significant params, upstream fingerprints), where
+  the code is the task's module and every repository module it imports, transitively (`tasks.code_deps`), or an
+  explicit `CODE` list (files or folders) where a stage sets one;
 - `output()` is a `StoreTarget` over the committed store; `complete()` validates it (cheap checks);
-- `run()` opens every upstream store fully verified, cleans stale temporaries, calls `build`, commits atomically and
-  logs one JSON line (stage, fingerprint, seconds, objects, skipped);
-- `map_objects()` fans per-object work out (sync or Dask), shows a tqdm bar, reports progress to the Luigi
-  scheduler, and keeps each finished object in a work area so that a crashed run resumes.
+- `run()` takes the stage lock, opens every upstream store fully verified *before any work*, cleans stale
+  temporaries, calls `build`, commits atomically and logs one JSON line (stage, fingerprint, seconds, objects,
+  skipped, computed, reused).
 """
 
 from __future__ import annotations
@@ -24,33 +26,20 @@ from typing import Any, ClassVar
 
 import luigi
 import numpy as np
-from tqdm.auto import tqdm
 
 from pipeline.skip import SkipObject
-from schemas import Profile, StageMeta, get_profile
-from stores import (
-    STAGE_TASKS,
-    ObjectScratch,
-    Store,
-    StoreError,
-    StoreWriter,
-    is_valid,
-    layout,
-    open_store,
-    store_root,
-)
+from schemas import Profile, StageMeta, all_contracts, get_profile
+from stores import Store, StoreError, StoreWriter, is_valid, layout, open_store, store_root
 from stores.config import REPO_ROOT
 from stores.fingerprint import changed_code, code_snapshot, combine_file_digests, fingerprint, newly_changed_code
-from stores.fspath import StorePath, is_process_local
+from stores.fspath import StorePath
 from stores.locks import stage_lock
+from tasks.code_deps import module_closure
 from tasks.config import default_profile
-from tasks.parallel import map_unordered
 
 log = logging.getLogger("disco.stages")
 
-STAGE_REGISTRY: dict[str, type[StageTask]] = {}
-__all__ = ["STAGE_REGISTRY", "CodeChangedError", "ObjectResults", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks",
-           "views_by_object"]
+__all__ = ["CodeChangedError", "SkipObject", "StageTask", "StoreTarget", "all_stage_tasks", "views_by_object"]
 
 
 class CodeChangedError(RuntimeError):
@@ -81,19 +70,18 @@ class StageTask(luigi.Task):
 
     STAGE: ClassVar[str] = ""
     STAGE_VERSION: ClassVar[int] = 1
-    CODE: ClassVar[Sequence[str]] = ()
+    CODE: ClassVar[Sequence[str] | None] = None
+    """None: derived from the imports of the task's module (`tasks.code_deps`); else files/folders under CODE_BASE"""
     CODE_BASE: ClassVar[Path] = REPO_ROOT
     PROFILE_FIELDS: ClassVar[Sequence[str]] = ()
     SEEDED: ClassVar[bool] = True
+    SHARED: ClassVar[frozenset[str]] = frozenset({"profile", "store_root", "assets_root"})
+    """parameters every stage has; they enter the fingerprint through the profile fields and the upstream stores"""
 
     profile = luigi.Parameter(default="", description="smoke | quick | paper (default: luigi.cfg [pipeline])")
     store_root = luigi.Parameter(default="", significant=False, description="override the store root")
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if cls.STAGE and not cls.__name__.startswith("_"):
-            STAGE_REGISTRY.setdefault(cls.STAGE, cls)
-            STAGE_TASKS.setdefault(cls.STAGE, cls.__name__)
+    assets_root = luigi.Parameter(default="", description="empty: procedural objects; a folder of GAPartNet-format "
+                                  "objects: import those (ImportGAPartNet)")
 
     # -- identity ----------------------------------------------------------------------------------------------
     @property
@@ -115,11 +103,19 @@ class StageTask(luigi.Task):
     def requires(self) -> dict[str, StageTask]:
         return self.upstream()
 
+    def assets(self) -> StageTask:
+        """The assets stage for this task's `--assets-root`: GenerateAssets, or ImportGAPartNet of that folder."""
+        from tasks.assets import GenerateAssets, ImportGAPartNet
+
+        if self.assets_root:
+            return ImportGAPartNet(root_dir=self.assets_root, profile=self.profile, store_root=self.store_root)
+        return self.clone(GenerateAssets)
+
     def own_params(self) -> dict[str, Any]:
-        """Significant Luigi parameters other than profile/store_root (which enter through their values)."""
+        """Significant Luigi parameters other than the shared ones (which enter through their values)."""
         out: dict[str, Any] = {}
         for name, param in self.get_params():
-            if name in {"profile", "store_root"} or not param.significant:
+            if name in self.SHARED or not param.significant:
                 continue
             value = getattr(self, name)
             out[name] = list(value) if isinstance(value, tuple) else value
@@ -134,16 +130,26 @@ class StageTask(luigi.Task):
             params["seed"] = prof.seed
         return params
 
+    @classmethod
+    def code_files(cls) -> tuple[str, ...]:
+        """The source files (or folders) the stage's output depends on: `CODE`, else the task's module and every
+        repository module it imports, transitively, the stage's function included."""
+        if cls.CODE is not None:
+            return tuple(cls.CODE)
+        fn = getattr(cls, "function", None)
+        start = (cls.__module__, *((fn.__module__,) if fn is not None else ()))
+        return module_closure(start, cls.CODE_BASE)
+
     def code_digest(self) -> str:
-        """Digest of the stage's declared code as this process first read it (`stores.fingerprint.code_snapshot`),
-        so a fingerprint never changes in the middle of a run."""
-        return combine_file_digests(code_snapshot(self.CODE, self.CODE_BASE))
+        """Digest of the stage's code as this process first read it (`stores.fingerprint.code_snapshot`), so a
+        fingerprint never changes in the middle of a run."""
+        return combine_file_digests(code_snapshot(self.code_files(), self.CODE_BASE))
 
     def check_code_unchanged(self) -> None:
         """Raise if the stage's source files changed since this process read them: its results would be stored
         under a fingerprint that names other code (the process runs what it imported; Dask workers may import the
         new files). Called when the stage starts and again just before it commits."""
-        changed = changed_code(self.CODE, self.CODE_BASE)
+        changed = changed_code(self.code_files(), self.CODE_BASE)
         if changed:
             raise CodeChangedError(
                 f"{self.STAGE}: its source changed while this run was going ({', '.join(changed[:5])}"
@@ -166,7 +172,7 @@ class StageTask(luigi.Task):
         return StoreTarget(self.STAGE, self.fingerprint, str(self.store_root) or None)
 
     def complete(self) -> bool:
-        if newly_changed_code(self.CODE, self.CODE_BASE):
+        if newly_changed_code(self.code_files(), self.CODE_BASE):
             log.warning("%s: its source changed since this process read it; this process keeps the fingerprints of "
                         "the code it imported and will not build the stage: start a new process (restart the "
                         "kernel) to build it with the new code", self.STAGE)
@@ -199,9 +205,11 @@ class StageTask(luigi.Task):
         removed = layout.clean_stale_temporaries(self.root, self.STAGE)
         if removed:
             log.info("%s: removed %d stale temporaries: %s", self.STAGE, len(removed), [p.name for p in removed])
+        # every upstream checksum is verified before any work starts: a corrupt chunk stops the stage here
         inputs = {name: task.output().open(verify="full") for name, task in self.upstream().items()}
-        self._scratch = ObjectScratch(layout.work_path(self.root, self.STAGE, fp))
         self._n_objects = 0
+        self.computed = self.reused = 0
+
         def before_commit() -> None:
             self.check_code_unchanged()
             still_held()
@@ -219,10 +227,14 @@ class StageTask(luigi.Task):
                 n_objects=n,
                 stage_meta=stage_meta,
             )
-        self._scratch.clear()
+        self.after_commit()
         record = {"stage": self.STAGE, "fingerprint": fp, "seconds": round(time.perf_counter() - t0, 3),
-                  "objects": n, "skipped": len(writer.skipped), "profile": self.profile_name}
+                  "objects": n, "skipped": len(writer.skipped), "computed": self.computed, "reused": self.reused,
+                  "profile": self.profile_name}
         log.info(json.dumps(record))
+
+    def after_commit(self) -> None:
+        """Called once the store is committed (the per-item runner removes its work area here)."""
 
     def report_progress(self, done: int, total: int, message: str = "") -> None:
         """Tell the Luigi scheduler how far the stage is (no-op outside a Luigi worker)."""
@@ -230,90 +242,6 @@ class StageTask(luigi.Task):
             self.set_progress_percentage(round(100.0 * done / max(total, 1), 1))
         if message and callable(getattr(self, "set_status_message", None)):
             self.set_status_message(message)
-
-    def map_objects(
-        self,
-        keys: Sequence[str],
-        fn: Callable[..., tuple[dict[str, np.ndarray], dict[str, Any]]],
-        items: Sequence[Any] | None = None,
-        *args: Any,
-        desc: str | None = None,
-    ) -> ObjectResults:
-        """Run `fn(item, *args) -> (arrays, info)` for every object, resumably; return key -> result in key order
-        (skipped objects left out), loaded lazily from the work area.
-
-        `items` (default: `keys`) are what `fn` receives; they must be picklable for Dask. A `SkipObject` raised by
-        `fn` records the object in the store's `skipped` list; any other error fails the stage after every other
-        object has finished and been kept, so a re-run redoes only the failed ones.
-        """
-        items = list(keys) if items is None else list(items)
-        if len(items) != len(keys):
-            raise ValueError("keys and items differ in length")
-        scratch: ObjectScratch = self._scratch
-        todo = [i for i, k in enumerate(keys) if not scratch.has(k)]
-        if len(todo) < len(keys):
-            log.info("%s: resuming, %d of %d objects already done", self.STAGE, len(keys) - len(todo), len(keys))
-        failures: list[tuple[str, BaseException]] = []
-        bar = tqdm(total=len(keys), initial=len(keys) - len(todo), desc=desc or self.STAGE, unit="obj",
-                   dynamic_ncols=True, leave=False)
-        done = len(keys) - len(todo)
-        try:
-            here_only = is_process_local(self.root)
-            if here_only:
-                log.info("%s: the store root %s is visible to this process only; running per-object work here, "
-                         "not on Dask workers", self.STAGE, self.root)
-            for j, result, err in map_unordered(fn, [items[i] for i in todo], *args, sync=here_only):
-                key = keys[todo[j]]
-                if isinstance(err, SkipObject):
-                    scratch.save(key, {}, {"__skipped__": str(err)})
-                elif err is not None:
-                    log.error("%s: object %s failed: %r", self.STAGE, key, err)
-                    failures.append((key, err))
-                else:
-                    arrays, info = result
-                    scratch.save(key, arrays, info)
-                done += 1
-                bar.update(1)
-                self.report_progress(done, len(keys), f"{self.STAGE}: {done}/{len(keys)} objects")
-        finally:
-            bar.close()
-        if failures:
-            key, err = failures[0]
-            raise RuntimeError(f"{self.STAGE}: {len(failures)} object(s) failed, first {key}: {err!r}; "
-                               f"finished objects are kept, re-run to retry the failed ones") from err
-        done_keys = []
-        for k in keys:
-            info = scratch.load_info(k)
-            if "__skipped__" in info:
-                self._writer.skip(k, info["__skipped__"])
-            else:
-                done_keys.append(k)
-        self._n_objects = len(done_keys)
-        return ObjectResults(scratch, done_keys)
-
-
-class ObjectResults(Mapping[str, tuple[dict[str, np.ndarray], dict[str, Any]]]):
-    """Per-object results of `map_objects`, in key order, loaded from the work area only when asked for, so a
-    stage can stream large outputs (renders) into its store one object at a time."""
-
-    def __init__(self, scratch: ObjectScratch, keys: list[str]) -> None:
-        self._scratch = scratch
-        self._keys = keys
-
-    def __getitem__(self, key: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        if key not in self._keys:
-            raise KeyError(key)
-        return self._scratch.load(key)
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._keys)
-
-    def __len__(self) -> int:
-        return len(self._keys)
-
-    def info(self, key: str) -> dict[str, Any]:
-        """The object's info only (cheap)."""
-        return self._scratch.load_info(key)
 
 
 def views_by_object(view_object: np.ndarray) -> dict[int, list[int]]:
@@ -325,5 +253,8 @@ def views_by_object(view_object: np.ndarray) -> dict[int, list[int]]:
 
 
 def all_stage_tasks() -> dict[str, type[StageTask]]:
-    """Every registered stage, in registration (DAG) order."""
-    return dict(STAGE_REGISTRY)
+    """Every stage of the contract registry (schemas/) -> the Luigi task class that builds it, in DAG order."""
+    import tasks  # noqa: F401 - every task module is imported there
+
+    registry = luigi.task_register.Register
+    return {stage: registry.get_task_cls(c.task) for stage, c in all_contracts().items()}

@@ -1,12 +1,14 @@
 """`simremote://`: a folder on the local disk that the store layer must treat like object storage (fsspec says it
 is not a local filesystem), so the in-place commit, the lease lock and the object-folder mirrors are exercised with
-real Dask worker processes, which a `memory://` root (visible to one process only) cannot do."""
+real processes (Dask workers, killed or paused writers), which a `memory://` root (visible to one process only)
+cannot do."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from fsspec.implementations.local import LocalFileSystem
+from upath import UPath
 
 PROTOCOL = "simremote"
 
@@ -30,8 +32,15 @@ class SimRemoteFS(LocalFileSystem):
         return f"{PROTOCOL}://{self._strip_protocol(name)}"
 
 
+class SimRemotePath(UPath):
+    """The `UPath` of a `simremote://` location (importable, so it pickles to Dask workers)."""
+
+
 def register() -> None:
-    """Make `simremote://` known to fsspec in this process (call it in every Dask worker too)."""
+    """Make `simremote://` known to fsspec and universal_pathlib in this process (call it in every Dask worker too)."""
     import fsspec
+    from upath.registry import get_upath_class, register_implementation
 
     fsspec.register_implementation(PROTOCOL, SimRemoteFS, clobber=True)
+    register_implementation(PROTOCOL, SimRemotePath, clobber=True)
+    get_upath_class.cache_clear()

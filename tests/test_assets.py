@@ -1,4 +1,4 @@
-"""Generated objects of every category, checked against GAPART.md on the written files and in SAPIEN."""
+"""Generated objects of every category, checked against docs/conventions.md on the written files and in SAPIEN."""
 
 from __future__ import annotations
 
@@ -101,7 +101,7 @@ def _rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 def test_joint_recipes_reproduce_the_urdf_joints_and_positive_motion_opens(objects: dict[str, list[Path]]) -> None:
-    """GAPART.md §2 recipes on the annotated box give the URDF joint (axis within 0.1°, origin within 1 mm of the
+    """docs/conventions.md §4 recipes on the annotated box give the URDF joint (axis within 0.1°, origin within 1 mm of the
     joint line), and SAPIEN moving the joint by +q moves the part exactly as the recipe says (so + opens)."""
     checked: set[str] = set()
     for folder in _all(objects):

@@ -16,7 +16,6 @@ from pipeline.report.assets_sheet import (
     PART_COLOURS,
     TINT,
     camera_pose,
-    main,
     make_assets_sheet,
     render_object_tile,
     tint,
@@ -127,8 +126,22 @@ def test_make_assets_sheet_writes_a_readable_png(folders: list[Path], tmp_path: 
 def test_main_writes_the_full_sheet(tmp_path: Path) -> None:
     from PIL import Image
 
+    from tasks.figures_cli import main
+
     out = tmp_path / "all.png"
-    assert main(["--out", str(out), "--size", "64", "--seed", "3"]) == 0
+    assert main(["assets-sheet", "--out", str(out), "--size", "64", "--seed", "3"]) == 0
     with Image.open(out) as im:
         w, h = im.size
     assert w >= 6 * 64 and h >= 4 * 64
+
+
+def test_tile_leaves_the_scene_as_it_found_it(folders: list[Path], tiles: list[np.ndarray]) -> None:
+    """The tile removes its object again, and another user's ambient light (the render sets its own per view)
+    does not change the tile."""
+    from pipeline.sim.sapien_scene import get_scene, set_ambient
+
+    before = len(get_scene().entities)
+    set_ambient(0.05)
+    again = render_object_tile(folders[0], SIZE)
+    assert len(get_scene().entities) == before
+    np.testing.assert_array_equal(again, tiles[0])

@@ -13,7 +13,7 @@ from pipeline.assets.model import ArticulatedObject, Link, Prim
 from pipeline.assets.urdf import URDF_NAME, write_folder
 from pipeline.geometry.boxes import points_in_box
 from pipeline.geometry.camera import intrinsics, look_at
-from pipeline.geometry.labels import annotate_view
+from pipeline.annotate.view_labels import annotate_view
 from pipeline.geometry.sampling import sample_view
 from pipeline.render.scene import get_camera, load_articulation, remove_articulation
 from pipeline.render.views import capture, check_view

@@ -24,25 +24,26 @@ from store_helpers import chunk_checksums
 
 import stores
 from stores import StoreError, StoreWriter, layout
-from stores.fspath import FsPath, _mtime, as_location, file_sizes, local_mirror, materialise, rmtree
+from stores.fspath import as_location, file_sizes, local_mirror, materialise, mtime, rmtree
 from stores.locks import LeaseLock
 from tasks import GenerateAssets, MakeDataset, Render, RunBenchmark, parallel
+from upath import UPath
 
 MEM = fsspec.filesystem("memory")
 
 
 @pytest.fixture()
-def mem_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[FsPath]:
+def mem_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[UPath]:
     """A fresh `memory://` store root (removed afterwards) and a private local mirror directory."""
     monkeypatch.setenv("DISCO_LOCAL_DIR", str(tmp_path / "local"))
     name = f"/disco-test-{uuid.uuid4().hex[:8]}"
     root = stores.store_root(f"memory://{name}")
-    assert isinstance(root, FsPath)
+    assert isinstance(root, UPath) and not isinstance(root, Path)
     yield root
     rmtree(root)
 
 
-def _write(root: FsPath, fp: str = "f00d", n: int = 4, extra: str | None = None) -> None:
+def _write(root: UPath, fp: str = "f00d", n: int = 4, extra: str | None = None) -> None:
     with StoreWriter("toy", fp, root) as w:
         w.write("x", np.arange(n * 100, dtype=np.float32).reshape(n, 100), dims=("view", "point"), chunks=(1, 100))
         if extra:
@@ -50,8 +51,8 @@ def _write(root: FsPath, fp: str = "f00d", n: int = 4, extra: str | None = None)
         w.commit(stage_version=1, code_digest="c0de", params={"n": n}, upstream={}, seed=1, n_objects=n)
 
 
-def test_fspath_behaves_like_a_path(mem_root: FsPath) -> None:
-    assert str(mem_root).startswith("memory:///disco-test-")
+def test_a_non_local_location_is_a_upath(mem_root: UPath) -> None:
+    assert str(mem_root).startswith("memory://") and mem_root.path.startswith("/disco-test-")
     assert as_location(str(mem_root)) == mem_root
     assert isinstance(as_location("file:///tmp/x"), Path) and isinstance(as_location("/tmp/x"), Path)
     d = mem_root / "a" / "b"
@@ -61,7 +62,7 @@ def test_fspath_behaves_like_a_path(mem_root: FsPath) -> None:
     (d / "sub" / "g.bin").write_bytes(b"\0" * 10)
     assert d.is_dir() and (d / "f.txt").is_file() and not (d / "f.txt").is_dir()
     assert (d / "f.txt").read_text() == "hello" and (d / "f.txt").stat().st_size == 5
-    assert abs((d / "f.txt").stat().st_mtime - time.time()) < 60
+    assert abs(mtime(d / "f.txt") - time.time()) < 60
     assert [p.name for p in d.iterdir()] == ["f.txt", "sub"]
     assert [p.name for p in d.glob("*.txt")] == ["f.txt"]
     assert file_sizes(d) == {"f.txt": 5, "sub/g.bin": 10}
@@ -76,10 +77,9 @@ def test_fspath_behaves_like_a_path(mem_root: FsPath) -> None:
     rmtree(d)
     assert not d.exists()
     rmtree(d)  # already gone: nothing happens
-    assert _mtime({"created": 5.0}) == 5.0 and _mtime({"LastModified": "1970-01-01T00:00:10Z"}) == 10.0
 
 
-def test_commit_on_memory_root_marker_last(mem_root: FsPath) -> None:
+def test_commit_on_memory_root_marker_last(mem_root: UPath) -> None:
     _write(mem_root)
     s = stores.open("toy", root=mem_root)
     assert s.path == mem_root / "toy" / "f00d.zarr" and str(s.path).startswith("memory://")
@@ -87,8 +87,7 @@ def test_commit_on_memory_root_marker_last(mem_root: FsPath) -> None:
     assert layout.read_latest(mem_root, "toy") == "f00d"
     # written in place: no temporaries; the marker is the newest file of the store
     assert sorted(p.name for p in (mem_root / "toy").iterdir()) == ["f00d.zarr", "latest"]
-    infos = MEM.find((s.path).path, detail=True)
-    times = {Path(k).name if k.endswith(layout.MARKER) else k: _mtime(v) for k, v in infos.items()}
+    times = {p.relative_to(s.path).as_posix(): mtime(p) for p in s.path.rglob("*") if p.is_file()}
     marker_time = times.pop(layout.MARKER)
     assert times and all(t <= marker_time for t in times.values())
     assert stores.is_valid("toy", "f00d", mem_root)
@@ -99,21 +98,21 @@ def test_commit_on_memory_root_marker_last(mem_root: FsPath) -> None:
     assert ds["x"].shape == (4, 100)
 
 
-def test_interrupted_in_place_write_is_partial_then_replaced(mem_root: FsPath) -> None:
+def test_interrupted_in_place_write_is_partial_then_replaced(mem_root: UPath) -> None:
     w = StoreWriter("toy", "beef", mem_root)
     w.__enter__()  # a writer that dies before commit (its process is gone: no __exit__)
     w.write("stale", np.ones(5), dims=("i",))
     assert (mem_root / "toy" / "beef.zarr").is_dir()
     with pytest.raises(StoreError, match="partial \\(no commit marker\\)") as err:
         stores.open_store("toy", "beef", mem_root)
-    assert "memory:///disco-test-" in str(err.value) and "luigi --module tasks" in str(err.value)
+    assert f"memory:/{mem_root.path}/toy/beef.zarr" in str(err.value) and "luigi --module tasks" in str(err.value)
     assert not stores.is_valid("toy", "beef", mem_root)
     _write(mem_root, "beef")  # the next writer removes the partial write first
     s = stores.open_store("toy", "beef", mem_root)
     assert "stale" not in s and "x" in s
 
 
-def test_exception_inside_in_place_writer_leaves_nothing(mem_root: FsPath) -> None:
+def test_exception_inside_in_place_writer_leaves_nothing(mem_root: UPath) -> None:
     with pytest.raises(RuntimeError):
         with StoreWriter("toy", "dead", mem_root) as w:
             w.write("x", np.zeros(10), dims=("i",))
@@ -121,7 +120,7 @@ def test_exception_inside_in_place_writer_leaves_nothing(mem_root: FsPath) -> No
     assert not (mem_root / "toy" / "dead.zarr").exists()
 
 
-def test_rewriting_a_committed_store_keeps_the_old_one_aside(mem_root: FsPath) -> None:
+def test_rewriting_a_committed_store_keeps_the_old_one_aside(mem_root: UPath) -> None:
     _write(mem_root, "cafe", n=2)
     _write(mem_root, "cafe", n=3, extra="y")
     s = stores.open_store("toy", "cafe", mem_root)
@@ -129,7 +128,7 @@ def test_rewriting_a_committed_store_keeps_the_old_one_aside(mem_root: FsPath) -
     assert [p.name for p in (mem_root / "toy").glob("cafe.zarr.replaced-*")]
 
 
-def test_corrupt_and_truncated_chunks_on_memory_root(mem_root: FsPath) -> None:
+def test_corrupt_and_truncated_chunks_on_memory_root(mem_root: UPath) -> None:
     _write(mem_root)
     chunk = mem_root / "toy" / "f00d.zarr" / "x" / "c" / "2" / "0"
     good = chunk.read_bytes()
@@ -145,7 +144,7 @@ def test_corrupt_and_truncated_chunks_on_memory_root(mem_root: FsPath) -> None:
         stores.open_store("toy", "f00d", mem_root, verify="quick")
 
 
-def test_materialise_and_publish(mem_root: FsPath, tmp_path: Path) -> None:
+def test_materialise_and_publish(mem_root: UPath, tmp_path: Path) -> None:
     src = tmp_path / "obj"
     (src / "textured_objs").mkdir(parents=True)
     (src / "mobility.urdf").write_text("<robot/>")
@@ -168,7 +167,7 @@ def _build(task: luigi.Task) -> bool:
 STAGES = ("assets", "render", "points", "annotate", "generated")
 
 
-def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: FsPath, tmp_path: Path,
+def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: UPath, tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
     plain = tmp_path / "plain"
     assert _build(MakeDataset(profile="smoke", store_root=str(plain)))
@@ -210,9 +209,9 @@ def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: FsPath, tmp_path:
 
 
 # -- the lease lock ------------------------------------------------------------------------------------------------
-def _file_fspath(path: Path) -> FsPath:
+def _file_fspath(path: Path) -> UPath:
     """A lease on the local disk through fsspec, so that several processes can share it in a test."""
-    return FsPath(fsspec.filesystem("file"), str(path))
+    return UPath(path, protocol="file")
 
 
 def _hold(lock_path: str, log_path: str, name: str, hold_s: float) -> None:
@@ -284,7 +283,7 @@ def test_dask_workers_share_a_non_local_root(tmp_path: Path, monkeypatch: pytest
     plain = tmp_path / "plain"
     assert _build(MakeDataset(profile="smoke", store_root=str(plain)))
     root = stores.store_root(f"simremote://{tmp_path}/remote")
-    assert isinstance(root, FsPath)
+    assert isinstance(root, UPath) and not isinstance(root, Path)
     worker_local, driver_local = tmp_path / "worker-local", tmp_path / "driver-local"
     parallel.reset_client()
     monkeypatch.setenv("DISCO_DASK_MODE", "local")
@@ -344,7 +343,7 @@ def test_two_concurrent_runs_on_a_non_local_root(tmp_path: Path) -> None:
         chunk_checksums(stores.open_store("render", root=plain))
 
 
-def test_clean_tmp_removes_abandoned_partial_writes_only(mem_root: FsPath) -> None:
+def test_clean_tmp_removes_abandoned_partial_writes_only(mem_root: UPath) -> None:
     from stores.cli import main as cli
 
     _write(mem_root, "done")
@@ -361,7 +360,7 @@ def test_clean_tmp_removes_abandoned_partial_writes_only(mem_root: FsPath) -> No
     assert stores.is_valid("toy", "done", mem_root)
 
 
-def test_failed_rebuild_restores_the_previous_store(mem_root: FsPath) -> None:
+def test_failed_rebuild_restores_the_previous_store(mem_root: UPath) -> None:
     _write(mem_root, "cafe", n=2)
     with pytest.raises(RuntimeError, match="boom"):
         with StoreWriter("toy", "cafe", mem_root) as w:
@@ -372,7 +371,7 @@ def test_failed_rebuild_restores_the_previous_store(mem_root: FsPath) -> None:
     assert not list((mem_root / "toy").glob("cafe.zarr.replaced-*"))
 
 
-def test_a_writer_that_lost_its_lease_commits_nothing(mem_root: FsPath) -> None:
+def test_a_writer_that_lost_its_lease_commits_nothing(mem_root: UPath) -> None:
     lock_path = mem_root / "toy" / "lost.lock"
     lease = LeaseLock(lock_path, heartbeat_s=60)
     with lease:
@@ -388,20 +387,21 @@ def test_a_writer_that_lost_its_lease_commits_nothing(mem_root: FsPath) -> None:
     assert lock_path.exists()
 
 
-def test_lease_heartbeat_survives_transient_errors(mem_root: FsPath, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_lease_heartbeat_survives_transient_errors(mem_root: UPath, monkeypatch: pytest.MonkeyPatch) -> None:
     """One failed renewal (a network error) must not stop the heartbeat: the lease stays fresh and nobody takes
     it over, though it is held for several times `stale_after_s`."""
     lock_path = mem_root / "toy" / "beat.lock"
-    real = FsPath.write_bytes
+    kind = type(lock_path)
+    real = kind.write_bytes
     failures = {"left": 2}
 
-    def flaky(self: FsPath, data: bytes) -> None:
+    def flaky(self: UPath, data: bytes) -> None:
         if self == lock_path and failures["left"] > 0:
             failures["left"] -= 1
             raise OSError("503 Slow Down")
         real(self, data)
 
-    monkeypatch.setattr(FsPath, "write_bytes", flaky)
+    monkeypatch.setattr(kind, "write_bytes", flaky)
     got = threading.Event()
     with LeaseLock(lock_path, stale_after_s=1.0, heartbeat_s=0.1) as held:
         def other() -> None:
@@ -417,7 +417,7 @@ def test_lease_heartbeat_survives_transient_errors(mem_root: FsPath, monkeypatch
     assert got.is_set()
 
 
-def test_many_waiters_on_a_stale_lease_enter_one_at_a_time(mem_root: FsPath) -> None:
+def test_many_waiters_on_a_stale_lease_enter_one_at_a_time(mem_root: UPath) -> None:
     lock_path = mem_root / "toy" / "crowd.lock"
     lock_path.write_text(json.dumps({"host": "elsewhere", "pid": 1, "token": "dead", "time": time.time() - 999}))
     inside: list[int] = []
@@ -451,7 +451,8 @@ def test_a_filesystem_without_exclusive_create_is_refused(tmp_path: Path) -> Non
         def _open(self, path: str, mode: str = "rb", **kwargs: object) -> object:
             return super()._open(path, mode.replace("x", "w"), **kwargs)
 
-    d = FsPath(NoExclusive(), f"/noexcl-{uuid.uuid4().hex[:6]}")
+    fsspec.register_implementation("noexcl", NoExclusive, clobber=True)
+    d = UPath(f"noexcl:///noexcl-{uuid.uuid4().hex[:6]}")
     with pytest.raises(StoreError, match="does not honour exclusive create"):
         LeaseLock(d / "x.lock").acquire()
     rmtree(d)

@@ -142,7 +142,7 @@ def test_generate_images_stage(tmp_path: Path, store_root: Path, tiny_model: Pat
     assert luigi.build([task], local_scheduler=True, log_level="WARNING")
     c = stores.open("generated")
     assert c.group.attrs["backend"] == "controlnet" and c["rgb"].shape == g["rgb"].shape
-    from pipeline.report.generated_figure import save_generated_figure
+    from tasks.figures_cli import save_generated_figure
 
     out = save_generated_figure([0, 1], tmp_path / "fig.png")
     assert out.stat().st_size > 10_000

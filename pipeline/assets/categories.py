@@ -237,7 +237,7 @@ def box(k: Kit) -> None:
         k.top_hinge_lid(body, -D / 2, D / 2, -W / 2, W / 2, H / 2, t, mat)
     else:
         c = np.array([0, 0, H / 2 + GAP + t / 2])
-        from pipeline.assets.model import frame_xy
+        from pipeline.geometry.boxes import frame_xy
 
         R = frame_xy(X, Y)
         lid = k.obj.add_link(prims=[k.box(c, [D, W, t], mat)], parent=body.name, joint_type="prismatic",
@@ -374,7 +374,7 @@ def coffee_machine(k: Kit) -> None:
     if k.u(0, 1) < 0.6:
         k.top_hinge_lid(body, D / 2 - 0.4 * D, D / 2, -W / 2 + 0.01, W / 2 - 0.01, H / 2, 0.015, mat)
     else:
-        from pipeline.assets.model import frame_xy
+        from pipeline.geometry.boxes import frame_xy
 
         c = np.array([D / 4, 0, H / 2 + GAP + 0.0075])
         k.obj.add_link(prims=[k.box(c, [0.35 * D, 0.6 * W, 0.015], k.mat("plastic"))], parent=body.name,
@@ -469,7 +469,7 @@ def trash_can(k: Kit) -> None:
     if k.u(0, 1) < 0.6:
         k.top_hinge_lid(body, -D / 2, D / 2, -W / 2, W / 2, H / 2, 0.015, mat, max_angle=1.6)
     else:
-        from pipeline.assets.model import frame_xy
+        from pipeline.geometry.boxes import frame_xy
 
         c = np.array([0, 0, H / 2 + GAP + 0.01])
         lid = k.obj.add_link(prims=[k.box(c, [D, W, 0.02], mat)], parent=body.name, joint_type="prismatic",

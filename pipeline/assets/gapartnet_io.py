@@ -1,40 +1,37 @@
 """Read and validate a GAPartNet-format object folder (generated here or from the real dataset).
 
-`read_object(folder)` parses the URDF (links, joints, meshes), the annotations and `meta.json`, computes every
-link's rest pose in the world, and raises `AssetError` with a one-line reason for anything unusable: the importer
-records that reason in the store's `skipped` list and goes on with the other objects.
+`read_object(folder)` reads the URDF with yourdfpy (links, joints, meshes), the annotations and `meta.json`,
+computes every link's rest pose in the world (`pipeline.geometry.kinematics`, yourdfpy's forward kinematics), and
+raises `AssetError` with a one-line reason for anything unusable: the importer records that reason in the store's
+`skipped` list and goes on with the other objects. The GAPartNet-format checks that yourdfpy does not make
+(well-formed XML, named links, joints naming known links, supported joint types, three numbers per vector) are
+made on the XML before yourdfpy reads it. Meshes are read with trimesh (`mesh_vertices`).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from pipeline.assets.model import box_pose
 from pipeline.assets.taxonomy import CATEGORIES, PART_BY_NAME
 from pipeline.assets.urdf import ANNOTATION_NAME, META_NAME, URDF_NAME
+from pipeline.geometry.boxes import box_pose
+from pipeline.geometry.kinematics import JOINT_TYPES, Joint, JointChain, link_poses
 
 
 class AssetError(ValueError):
     """An object folder that cannot be used, with the reason."""
 
 
-@dataclass
-class JointInfo:
-    """A URDF joint. `origin` (4,4) parent-link -> child-link transform at q = 0; `axis` (3,) in the child frame."""
-
-    name: str
-    type: str
-    parent: str
-    child: str
-    origin: np.ndarray
-    axis: np.ndarray
-    limit: tuple[float, float]
+JointInfo = Joint
+"""A URDF joint (`pipeline.geometry.kinematics.Joint`): name, type, parent, child, `origin` (4,4) parent-link ->
+child-link transform at q = 0, `axis` (3,) in the child frame, `limit`."""
 
 
 @dataclass
@@ -51,7 +48,7 @@ class GAPart:
 
 @dataclass
 class ObjectInfo:
-    """A parsed object folder."""
+    """A parsed object folder (a `pipeline.geometry.kinematics.KinematicTree`: `links` and `joints`)."""
 
     path: Path
     object_id: str
@@ -74,40 +71,27 @@ class ObjectInfo:
         return axis / np.linalg.norm(axis), T[:3, 3].copy()
 
 
-def _floats(text: str | None, n: int, default: float = 0.0) -> np.ndarray:
+def _check_floats(text: str | None, n: int) -> None:
+    """The GAPartNet-format check of a vector attribute: absent, or exactly `n` numbers."""
     if text is None:
-        return np.full(n, default)
-    vals = [float(v) for v in text.split()]
+        return
+    try:
+        vals = [float(v) for v in text.split()]
+    except ValueError:
+        raise AssetError(f"expected {n} numbers, got {text!r}") from None
     if len(vals) != n:
         raise AssetError(f"expected {n} numbers, got {text!r}")
-    return np.array(vals)
 
 
-def _origin(el: ET.Element | None) -> np.ndarray:
-    T = np.eye(4)
+def _check_origin(el: ET.Element | None) -> None:
     if el is not None:
-        T[:3, :3] = Rotation.from_euler("xyz", _floats(el.get("rpy"), 3)).as_matrix()
-        T[:3, 3] = _floats(el.get("xyz"), 3)
-    return T
+        _check_floats(el.get("rpy"), 3)
+        _check_floats(el.get("xyz"), 3)
 
 
-def parse_visuals(path: Path) -> dict[str, list[tuple[Path, np.ndarray, np.ndarray]]]:
-    """link -> [(visual mesh file, (4,4) origin in the link frame, (3,) scale)] of a URDF (assumed parseable)."""
-    out: dict[str, list[tuple[Path, np.ndarray, np.ndarray]]] = {}
-    for lk in ET.parse(path).getroot().findall("link"):
-        items = []
-        for vis in lk.findall("visual"):
-            mesh = vis.find("geometry/mesh")
-            if mesh is None:
-                continue
-            items.append((path.parent / mesh.get("filename", ""), _origin(vis.find("origin")),
-                          _floats(mesh.get("scale"), 3, 1.0)))
-        out[str(lk.get("name"))] = items
-    return out
-
-
-def parse_urdf(path: Path) -> tuple[list[str], dict[str, JointInfo], dict[str, list[Path]]]:
-    """Links, joints (by child) and each link's mesh files (visual and collision) of a URDF."""
+def _check_urdf_xml(path: Path) -> tuple[bytes, set[str]]:
+    """Make the format checks yourdfpy does not make, on the XML; return the document for yourdfpy and the names
+    of the joints whose <axis> has no xyz (GAPartNet reads that as a zero axis, yourdfpy as x)."""
     try:
         root = ET.parse(path).getroot()
     except FileNotFoundError:
@@ -116,53 +100,124 @@ def parse_urdf(path: Path) -> tuple[list[str], dict[str, JointInfo], dict[str, l
         raise AssetError(f"malformed URDF {path.name}: {exc}") from None
     if root.tag != "robot":
         raise AssetError(f"malformed URDF {path.name}: root element is <{root.tag}>, not <robot>")
-    links, meshes = [], {}
+    links = []
     for lk in root.findall("link"):
         name = lk.get("name")
         if not name:
             raise AssetError("malformed URDF: a <link> without a name")
         links.append(name)
-        meshes[name] = [path.parent / m.get("filename", "") for m in lk.findall("./*/geometry/mesh")]
-    joints = {}
+    no_xyz = set()
     for j in root.findall("joint"):
-        try:
-            parent = j.find("parent").get("link")  # type: ignore[union-attr]
-            child = j.find("child").get("link")  # type: ignore[union-attr]
-        except AttributeError:
-            raise AssetError(f"malformed URDF: joint {j.get('name')!r} lacks parent or child") from None
-        if parent not in links or child not in links:
+        parent, child = j.find("parent"), j.find("child")
+        if parent is None or child is None:
+            raise AssetError(f"malformed URDF: joint {j.get('name')!r} lacks parent or child")
+        if parent.get("link") not in links or child.get("link") not in links:
             raise AssetError(f"malformed URDF: joint {j.get('name')!r} names an unknown link")
-        ax = j.find("axis")
-        lim = j.find("limit")
         jt = j.get("type", "")
-        if jt not in ("fixed", "revolute", "prismatic", "continuous"):
+        if jt not in JOINT_TYPES:
             raise AssetError(f"unsupported joint type {jt!r} in joint {j.get('name')!r}")
-        limit = (float(lim.get("lower", 0)), float(lim.get("upper", 0))) if lim is not None else (0.0, 0.0)
-        if jt == "continuous":
-            limit = (-np.pi, np.pi)
-        joints[str(child)] = JointInfo(str(j.get("name")), jt, str(parent), str(child), _origin(j.find("origin")),
-                                       _floats(ax.get("xyz") if ax is not None else None, 3, 0.0) if ax is not None
-                                       else np.array([1.0, 0.0, 0.0]), limit)
-    return links, joints, meshes
+        if not j.get("name"):
+            raise AssetError("malformed URDF: a <joint> without a name")
+        _check_origin(j.find("origin"))
+        ax = j.find("axis")
+        if ax is not None:
+            _check_floats(ax.get("xyz"), 3)
+            if ax.get("xyz") is None:
+                no_xyz.add(str(j.get("name")))
+    for lk in root.findall("link"):
+        for vis in lk.findall("visual"):
+            mesh = vis.find("geometry/mesh")
+            if mesh is not None:
+                _check_origin(vis.find("origin"))
+                _check_floats(mesh.get("scale"), 3)
+    if root.get("name") is None:
+        root.set("name", "")  # yourdfpy needs the attribute
+    return ET.tostring(root), no_xyz
+
+
+def _mesh_file(folder: Path, mesh: Any) -> Path:
+    return folder / (mesh.filename or "")
+
+
+def _visual_item(folder: Path, vis: Any) -> tuple[Path, np.ndarray, np.ndarray]:
+    origin = np.eye(4) if vis.origin is None else np.array(vis.origin, dtype=np.float64)
+    scale = np.ones(3) if vis.geometry.mesh.scale is None else np.array(vis.geometry.mesh.scale, dtype=np.float64)
+    return _mesh_file(folder, vis.geometry.mesh), origin, scale
+
+
+def load_urdf(path: Path) -> Any:
+    """The URDF at `path` as a yourdfpy model (`yourdfpy.URDF`, no scene graph, no meshes), after the
+    GAPartNet-format checks; raises AssetError."""
+    return _load(path)[0]
+
+
+def _load(path: Path) -> tuple[Any, set[str]]:
+    import yourdfpy
+
+    data, no_xyz = _check_urdf_xml(path)
+    try:
+        urdf = yourdfpy.URDF.load(io.BytesIO(data), build_scene_graph=False, load_meshes=False)
+    except Exception as exc:  # noqa: BLE001 - any reason yourdfpy cannot read it makes the folder unusable
+        raise AssetError(f"malformed URDF {path.name}: {type(exc).__name__}: {exc}") from None
+    return urdf, no_xyz
+
+
+def _joint(j: Any, no_xyz: set[str]) -> JointInfo:
+    if j.type == "continuous":
+        limit = (-np.pi, np.pi)
+    elif j.limit is None:
+        limit = (0.0, 0.0)
+    else:
+        limit = (float(j.limit.lower or 0.0), float(j.limit.upper or 0.0))
+    axis = np.zeros(3) if j.name in no_xyz else np.array(j.axis, dtype=np.float64)
+    origin = np.eye(4) if j.origin is None else np.array(j.origin, dtype=np.float64)
+    return JointInfo(str(j.name), str(j.type), str(j.parent), str(j.child), origin, axis, limit)
+
+
+def parse_urdf(path: Path) -> tuple[list[str], dict[str, JointInfo], dict[str, list[Path]]]:
+    """Links, joints (by child) and each link's mesh files (visual, then collision) of a URDF."""
+    urdf, no_xyz = _load(path)
+    return _model(path, urdf, no_xyz)[:3]
+
+
+def _model(path: Path, urdf: Any, no_xyz: set[str]) -> tuple[list[str], dict[str, JointInfo], dict[str, list[Path]],
+                                                            dict[str, list[tuple[Path, np.ndarray, np.ndarray]]]]:
+    folder = path.parent
+    links = [str(lk.name) for lk in urdf.robot.links]
+    meshes: dict[str, list[Path]] = {}
+    visuals: dict[str, list[tuple[Path, np.ndarray, np.ndarray]]] = {}
+    for lk in urdf.robot.links:
+        meshes[lk.name] = [_mesh_file(folder, g.geometry.mesh) for g in [*lk.visuals, *lk.collisions]
+                           if g.geometry is not None and g.geometry.mesh is not None]
+        visuals[lk.name] = [_visual_item(folder, v) for v in lk.visuals
+                            if v.geometry is not None and v.geometry.mesh is not None]
+    joints = {str(j.child): _joint(j, no_xyz) for j in urdf.robot.joints}
+    return links, joints, meshes, visuals
+
+
+def parse_visuals(path: Path) -> dict[str, list[tuple[Path, np.ndarray, np.ndarray]]]:
+    """link -> [(visual mesh file, (4,4) origin in the link frame, (3,) scale)] of a URDF."""
+    urdf, no_xyz = _load(path)
+    return _model(path, urdf, no_xyz)[3]
 
 
 def rest_poses(links: list[str], joints: dict[str, JointInfo]) -> dict[str, np.ndarray]:
-    """Every link's (4,4) world transform at q = 0 (roots at identity)."""
-    out: dict[str, np.ndarray] = {}
+    """Every link's (4,4) world transform at q = 0 (roots at identity), metres."""
+    try:
+        return link_poses(JointChain(list(links), dict(joints)), {})
+    except ValueError as exc:
+        raise AssetError(f"malformed URDF: {exc}") from None
 
-    def pose(name: str, depth: int = 0) -> np.ndarray:
-        if name in out:
-            return out[name]
-        if depth > len(links):
-            raise AssetError("malformed URDF: the joints form a cycle")
-        j = joints.get(name)
-        T = np.eye(4) if j is None else pose(j.parent, depth + 1) @ j.origin
-        out[name] = T
-        return T
 
-    for lk in links:
-        pose(lk)
-    return out
+def mesh_vertices(path: Path) -> np.ndarray:
+    """(V,3) float64 vertices of a mesh file (OBJ here), in the file's unit (metres), read with trimesh.
+
+    trimesh keeps the file's vertex order within one material; a file with several `usemtl` materials comes back
+    grouped by material (the same vertices, another order)."""
+    import trimesh
+
+    mesh = trimesh.load(Path(path), force="mesh", process=False)
+    return np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3)
 
 
 def read_object(folder: Path, check_meshes: bool = True) -> ObjectInfo:
@@ -177,7 +232,8 @@ def read_object(folder: Path, check_meshes: bool = True) -> ObjectInfo:
     category = meta.get("model_cat")
     if category not in CATEGORIES:
         raise AssetError(f"unknown object category {category!r} in {META_NAME}")
-    links, joints, meshes = parse_urdf(folder / URDF_NAME)
+    urdf, no_xyz = _load(folder / URDF_NAME)
+    links, joints, meshes, visuals = _model(folder / URDF_NAME, urdf, no_xyz)
     if check_meshes:
         for lk, files in meshes.items():
             for f in files:
@@ -220,5 +276,5 @@ def read_object(folder: Path, check_meshes: bool = True) -> ObjectInfo:
         raise AssetError("no GAParts annotated")
     info = ObjectInfo(folder, str(meta.get("object_id", folder.name)), str(category), links, joints, meshes, parts)
     info.rest_pose = rest_poses(links, joints)
-    info.visuals = parse_visuals(folder / URDF_NAME)
+    info.visuals = visuals
     return info

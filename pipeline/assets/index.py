@@ -13,27 +13,32 @@ import numpy as np
 
 from pipeline.assets.gapartnet_io import AssetError, read_object
 from pipeline.assets.generate import write_generated
-from pipeline.assets.taxonomy import PART_BY_NAME, is_seen
+from pipeline.assets.taxonomy import PART_BY_NAME, SEEN_CATEGORIES, UNSEEN_CATEGORIES, is_seen
 from pipeline.skip import SkipObject
 
 
 def object_rows(folder: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Validate `folder` and return its part table (arrays) and its object row (info). Raises AssetError."""
+    """Validate `folder`; return its row of the assets store (object_id, category, path, n_links, n_joints: one
+    each) and its part table (part_link, part_class 1-9, part_bbox (P,8,3) world metres at rest). Raises
+    AssetError."""
     info = read_object(folder)
     arrays = {
+        # the folder name is the id (GAPartNet names folders by id): unique within a tree, whatever meta.json says
+        "object_id": np.array([Path(folder).name]), "category": np.array([info.category]),
+        "path": np.array([str(Path(folder).resolve())]),
+        "n_links": np.array([len(info.links)], np.int32),
+        "n_joints": np.array([sum(j.type != "fixed" for j in info.joints.values())], np.int32),
         "part_link": np.array([p.link for p in info.parts]),
         "part_class": np.array([PART_BY_NAME[p.cls].id for p in info.parts], dtype=np.int8),
         "part_bbox": np.stack([p.bbox for p in info.parts]).astype(np.float64),
     }
-    # the folder name is the id (GAPartNet names folders by id): unique within a tree, whatever meta.json says
-    row = {"object_id": Path(folder).name, "category": info.category, "path": str(Path(folder).resolve()),
-           "n_links": len(info.links), "n_joints": sum(j.type != "fixed" for j in info.joints.values())}
-    return arrays, row
+    return arrays, {}
 
 
-def generate_one(spec: tuple[str, str, int, str]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Dask-friendly: (category, object_id, seed, objects_dir) -> write the folder atomically, return its rows."""
-    category, object_id, seed, objects_dir = spec
+def generate_one(category: str, object_id: str, seed: int, objects_dir: str) -> tuple[dict[str, np.ndarray],
+                                                                                    dict[str, Any]]:
+    """Write the object's folder under `objects_dir` atomically (kept if a resumed run already wrote the same
+    deterministic folder) and return its rows (`object_rows`); a folder failing validation raises SkipObject."""
     final = Path(objects_dir) / object_id
     tmp = Path(objects_dir) / f".{object_id}.tmp-{os.getpid()}-{uuid.uuid4().hex[:6]}"
     write_generated(category, object_id, seed, tmp)
@@ -49,12 +54,30 @@ def generate_one(spec: tuple[str, str, int, str]) -> tuple[dict[str, np.ndarray]
         raise SkipObject(f"generated folder failed validation: {exc}") from None
 
 
-def import_one(folder: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Dask-friendly: validate one user folder and return its rows; an unusable folder raises SkipObject."""
+def import_one(folder: str, intra_fraction: float, seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Validate one user folder and return its rows with its split (`split_for`); an unusable folder raises
+    SkipObject with the reason."""
     try:
-        return object_rows(Path(folder))
+        arrays, info = object_rows(Path(folder))
     except AssetError as exc:
         raise SkipObject(str(exc)) from None
+    arrays["split"] = np.array([split_for(str(arrays["category"][0]), str(arrays["object_id"][0]), intra_fraction,
+                                          seed)])
+    return arrays, info
+
+
+def object_specs(per_category: int, intra_test_per_category: int, per_unseen_category: int
+                 ) -> list[tuple[str, str, str]]:
+    """(category, object_id, split) of every procedural object: per seen category `per_category` objects, the last
+    `intra_test_per_category` of them intra-test, the others train; per unseen category `per_unseen_category`
+    objects, all outer-test."""
+    specs = []
+    for cat in SEEN_CATEGORIES:
+        for i in range(per_category):
+            split = "intra_test" if i >= per_category - intra_test_per_category else "train"
+            specs.append((cat, f"{cat}-{i:03d}", split))
+    specs += [(cat, f"{cat}-{i:03d}", "outer_test") for cat in UNSEEN_CATEGORIES for i in range(per_unseen_category)]
+    return specs
 
 
 def split_for(category: str, object_id: str, intra_fraction: float, seed: int) -> str:
@@ -92,4 +115,4 @@ def tree_digest(root: Path) -> str:
     return h.hexdigest()
 
 
-__all__ = ["AssetError", "generate_one", "import_one", "object_rows", "split_for", "tree_digest"]
+__all__ = ["AssetError", "generate_one", "import_one", "object_rows", "object_specs", "split_for", "tree_digest"]

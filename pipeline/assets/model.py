@@ -2,6 +2,8 @@
 
 World frame (GAPART.md §1): z up, the object's front faces -x. Everything here is in metres, at rest pose (every
 joint position 0). `pipeline.assets.urdf` turns it into GAPartNet's on-disk format.
+The box and frame math (`box_pose`, `tight_box`, `frame`, `frame_xy`) lives in `pipeline.geometry.boxes`
+and is re-exported here.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.assets.taxonomy import PART_BY_NAME
+from pipeline.geometry.boxes import box_pose, frame, frame_xy, tight_box
 
 
 @dataclass
@@ -106,48 +109,4 @@ class ArticulatedObject:
         return lk
 
 
-def frame(x: np.ndarray | list[float], z: np.ndarray | list[float]) -> np.ndarray:
-    """(3,3) right-handed frame with columns (x, y = z × x, z); x and z must be orthogonal unit vectors."""
-    xa, za = np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64)
-    xa, za = xa / np.linalg.norm(xa), za / np.linalg.norm(za)
-    if abs(float(xa @ za)) > 1e-9:
-        raise ValueError("frame axes must be orthogonal")
-    return np.stack([xa, np.cross(za, xa), za], axis=1)
-
-
-def frame_xy(x: np.ndarray | list[float], y: np.ndarray | list[float]) -> np.ndarray:
-    """(3,3) right-handed frame with columns (x, y, z = x × y)."""
-    xa, ya = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    xa, ya = xa / np.linalg.norm(xa), ya / np.linalg.norm(ya)
-    if abs(float(xa @ ya)) > 1e-9:
-        raise ValueError("frame axes must be orthogonal")
-    return np.stack([xa, ya, np.cross(xa, ya)], axis=1)
-
-
-def tight_box(vertices: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """(8,3) world corners, GAPartNet order, of the tightest box with axes `R` (columns) around `vertices` (V,3).
-
-    Order: (-x,+y,+z) (+x,+y,+z) (+x,-y,+z) (-x,-y,+z) (-x,+y,-z) (+x,+y,-z) (+x,-y,-z) (-x,-y,-z).
-    """
-    local = vertices @ R
-    lo, hi = local.min(0), local.max(0)
-    sx = np.array([lo[0], hi[0], hi[0], lo[0], lo[0], hi[0], hi[0], lo[0]])
-    sy = np.array([hi[1], hi[1], lo[1], lo[1], hi[1], hi[1], lo[1], lo[1]])
-    sz = np.array([hi[2], hi[2], hi[2], hi[2], lo[2], lo[2], lo[2], lo[2]])
-    return np.stack([sx, sy, sz], 1) @ R.T
-
-
-def box_pose(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """From (8,3) GAPartNet-order corners: rotation R (3,3, columns x̂ ŷ ẑ), centre t (3,), sizes S (3,) metres.
-
-    x̂ = c1 - c0, ŷ = c1 - c2, ẑ = c0 - c4 (GAPART.md §1).
-    """
-    c = np.asarray(corners, dtype=np.float64)
-    if c.shape != (8, 3):
-        raise ValueError(f"a box has 8x3 corners, got {c.shape}")
-    ex, ey, ez = c[1] - c[0], c[1] - c[2], c[0] - c[4]
-    S = np.array([np.linalg.norm(ex), np.linalg.norm(ey), np.linalg.norm(ez)])
-    if np.any(S < 1e-9):
-        raise ValueError("degenerate box (a zero-length side)")
-    R = np.stack([ex / S[0], ey / S[1], ez / S[2]], axis=1)
-    return R, c.mean(0), S
+__all__ = ["ArticulatedObject", "Link", "Prim", "box_pose", "frame", "frame_xy", "tight_box"]

@@ -1,7 +1,7 @@
 """Part builders shared by the category generators: carcasses, doors, drawers, lids, handles, buttons, knobs.
 
 All inputs are world coordinates at rest (z up, front faces -x), metres. Each builder adds links to an
-`ArticulatedObject` with the part's canonical frame set exactly as GAPART.md §2 defines it, so that the annotated
+`ArticulatedObject` with the part's canonical frame set exactly as docs/conventions.md §3 defines it, so that the annotated
 tight box and the joint agree by construction.
 """
 
@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.assets.model import ArticulatedObject, Link, Prim, frame_xy
+from pipeline.assets.model import ArticulatedObject, Link, Prim
+from pipeline.geometry.boxes import frame_xy
 
 X, Y, Z = np.eye(3)
 GAP = 0.002
@@ -93,7 +94,7 @@ class Kit:
                     max_angle: float = 1.6) -> Link:
         """A door or lid panel. `y_dir` points from the hinge to the free edge, `z_dir` is the outward normal;
         `size` = (along the hinge, hinge -> free edge, thickness). The hinge runs along the -y edge at mid-thickness,
-        axis x = y × z, positive rotation opens (GAPART.md §2)."""
+        axis x = y × z, positive rotation opens (docs/conventions.md §3, §4)."""
         R = frame_xy(np.cross(y_dir, z_dir), y_dir)
         c = np.asarray(center, float)
         pivot = c - R[:, 1] * size[1] / 2

@@ -1,4 +1,4 @@
-"""Joint parameters from a part pose alone (GAPART.md §2): the unified GAPart definition in code."""
+"""Joint parameters from a part pose alone (docs/conventions.md §4): the unified GAPart definition in code."""
 
 from __future__ import annotations
 

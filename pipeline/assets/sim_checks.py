@@ -1,5 +1,6 @@
 """Checks of object folders in SAPIEN: load as an articulation, joint poses, and collision sweeps in PhysX.
 
+Every SAPIEN object lives in the process scene of `pipeline.sim.sapien_scene` and is removed again when a check ends.
 Used by the tests and by `python -m pipeline.assets.sim_checks FOLDER...` (prints one JSON line per object).
 """
 
@@ -13,23 +14,27 @@ from typing import Any
 import numpy as np
 
 from pipeline.assets.urdf import URDF_NAME
+from pipeline.sim import sapien_scene
+from pipeline.sim.sapien_scene import articulation, pose_matrix, remove_entities
+
+__all__ = ["descendants", "link_poses", "load_articulation", "max_penetration", "pose_matrix", "rest_overlap",
+           "scene", "sweep_collisions"]
 
 
 def scene() -> Any:
-    """The process's one SAPIEN scene (shared with rendering; see pipeline.render.scene)."""
-    from pipeline.render.scene import get_scene
+    """The process's one SAPIEN scene (shared with rendering; see pipeline.sim.sapien_scene)."""
+    return sapien_scene.get_scene()
 
-    return get_scene()
+
+def urdf_path(folder: Path) -> Path:
+    """The URDF of an object folder."""
+    return Path(folder) / URDF_NAME
 
 
 def load_articulation(folder: Path) -> Any:
-    from pipeline.render.scene import load_articulation as load
-
-    return load(str(Path(folder) / URDF_NAME))
-
-
-def pose_matrix(pose: Any) -> np.ndarray:
-    return np.asarray(pose.to_transformation_matrix(), dtype=np.float64)
+    """The object in `folder` loaded into the process scene (root fixed); the caller removes it again
+    (`pipeline.sim.sapien_scene.remove_articulation`)."""
+    return sapien_scene.load_articulation(urdf_path(folder))
 
 
 def link_poses(art: Any, qpos: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -123,57 +128,49 @@ def max_penetration(static_shapes: dict[str, list], moving: dict[str, list], pos
                 deepest = max(deepest, -float(p.separation))
         return deepest
     finally:
-        for a in actors:
-            sc.remove_entity(a)
+        remove_entities(actors, sc)
 
 
 def sweep_collisions(folder: Path, samples: int = 9) -> dict[str, float]:
     """For every movable joint: the deepest penetration of its subtree into the rest of the object while that joint
     sweeps its range (others at rest), over `samples` positions. Joint name -> metres."""
-    art = load_articulation(folder)
-    shapes = {lk.name: _shape_builders(lk) for lk in art.links}
-    joints = art.get_active_joints()
     out: dict[str, float] = {}
-    for j_index, joint in enumerate(joints):
-        lo, hi = joint.limit[0]
-        lo, hi = max(float(lo), -np.pi), min(float(hi), np.pi)
-        moving_names = descendants(art, joint.child_link.name)
-        worst = 0.0
-        for q in np.linspace(lo, hi, samples):
-            qpos = np.zeros(art.dof)
-            qpos[j_index] = q
-            poses = link_poses(art, qpos)
-            static = {n: s for n, s in shapes.items() if n not in moving_names}
-            moving = {n: s for n, s in shapes.items() if n in moving_names}
-            worst = max(worst, max_penetration(static, moving, poses))
-        out[joint.name] = worst
-    for lk in art.links:
-        scene().remove_entity(lk.entity)
+    with articulation(urdf_path(folder)) as art:
+        shapes = {lk.name: _shape_builders(lk) for lk in art.links}
+        for j_index, joint in enumerate(art.get_active_joints()):
+            lo, hi = joint.limit[0]
+            lo, hi = max(float(lo), -np.pi), min(float(hi), np.pi)
+            moving_names = descendants(art, joint.child_link.name)
+            worst = 0.0
+            for q in np.linspace(lo, hi, samples):
+                qpos = np.zeros(art.dof)
+                qpos[j_index] = q
+                poses = link_poses(art, qpos)
+                static = {n: s for n, s in shapes.items() if n not in moving_names}
+                moving = {n: s for n, s in shapes.items() if n in moving_names}
+                worst = max(worst, max_penetration(static, moving, poses))
+            out[joint.name] = worst
     return out
 
 
 def rest_overlap(folder: Path) -> float:
     """Deepest penetration between any two links not joined by a fixed joint, at rest (metres)."""
-    art = load_articulation(folder)
-    shapes = {lk.name: _shape_builders(lk) for lk in art.links}
-    poses = link_poses(art)
     worst = 0.0
-    for joint in art.get_active_joints():
-        moving_names = descendants(art, joint.child_link.name)
-        static = {n: s for n, s in shapes.items() if n not in moving_names}
-        moving = {n: s for n, s in shapes.items() if n in moving_names}
-        worst = max(worst, max_penetration(static, moving, poses))
-    for lk in art.links:
-        scene().remove_entity(lk.entity)
+    with articulation(urdf_path(folder)) as art:
+        shapes = {lk.name: _shape_builders(lk) for lk in art.links}
+        poses = link_poses(art)
+        for joint in art.get_active_joints():
+            moving_names = descendants(art, joint.child_link.name)
+            static = {n: s for n, s in shapes.items() if n not in moving_names}
+            moving = {n: s for n, s in shapes.items() if n in moving_names}
+            worst = max(worst, max_penetration(static, moving, poses))
     return worst
 
 
 def main(argv: list[str]) -> int:
     for f in argv:
-        art = load_articulation(Path(f))
-        res = {"folder": f, "dof": int(art.dof), "links": [lk.name for lk in art.links]}
-        for lk in art.links:
-            scene().remove_entity(lk.entity)
+        with articulation(urdf_path(Path(f))) as art:
+            res = {"folder": f, "dof": int(art.dof), "links": [lk.name for lk in art.links]}
         sys.stdout.write(json.dumps(res) + "\n")
     return 0
 

@@ -1,4 +1,4 @@
-"""The one registry of object categories, splits and GAPart classes (GAPART.md §2, §3). Every stage imports it."""
+"""The one registry of object categories, splits and GAPart classes (docs/conventions.md §3, §5). Every stage imports it."""
 
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ def _rot_z(k: int, n: int) -> np.ndarray:
 
 
 def symmetry_group(part_class: str | int) -> np.ndarray:
-    """(G,3,3) rotations the NPCS loss is invariant to, in the part's canonical frame (GAPART.md §2)."""
+    """(G,3,3) rotations the NPCS loss is invariant to, in the part's canonical frame (docs/conventions.md §3)."""
     name = PART_BY_ID[part_class].name if isinstance(part_class, int) else part_class
     flip = np.diag([-1.0, 1.0, -1.0])
     if name in ("line_fixed_handle", "hinge_handle"):

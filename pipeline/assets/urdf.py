@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pipeline.assets.model import ArticulatedObject, Link, tight_box
+from pipeline.assets.model import ArticulatedObject, Link
+from pipeline.geometry.boxes import tight_box
 
 BASE_RPY = (1.5708, 0.0, -1.5708)
 R_BASE = Rotation.from_euler("xyz", BASE_RPY).as_matrix()

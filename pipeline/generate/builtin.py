@@ -13,7 +13,7 @@ import colorsys
 import cv2
 import numpy as np
 
-from pipeline.generate.prompts import MATERIALS, SETTINGS, PromptChoice, make_prompt
+from pipeline.generate.prompts import MATERIALS, SETTINGS, PromptChoice, view_prompt
 from pipeline.geometry.camera import backproject
 
 
@@ -107,8 +107,7 @@ def generate_builtin(depth: np.ndarray, link_seg: np.ndarray, K: np.ndarray, lin
     h, w = depth.shape
     fg = link_seg >= 0
     present = np.unique(link_seg[fg])
-    classes = [int(link_class[i]) for i in present if 0 <= i < len(link_class) and link_class[i] > 0]
-    prompt: PromptChoice = make_prompt(rng, category, classes)
+    prompt: PromptChoice = view_prompt(rng, category, link_seg, link_class)
     img = _background(rng, h, w, prompt.setting)
     if fg.any():
         pts = backproject(depth, K)

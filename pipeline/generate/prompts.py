@@ -109,3 +109,13 @@ def make_prompt(rng: np.random.Generator, category: str, part_classes: list[int]
     text = template.format(body=body, noun=noun, setting=setting,
                            part=parts[shown] if shown else "", part_noun=PART_NOUNS.get(shown or 0, ""))
     return PromptChoice(text, body, parts, setting)
+
+
+def view_prompt(rng: np.random.Generator, category: str, link_seg: np.ndarray, link_class: np.ndarray
+                ) -> PromptChoice:
+    """The prompt of one view: `make_prompt` over the part classes visible in `link_seg` (H,W) int16 (-1
+    background, else a link index), `link_class` (L,) the GAPart class of each link (0 = not a part). Every backend
+    calls this, so a seed gives the same prompt whichever backend draws the image."""
+    present = np.unique(link_seg[link_seg >= 0])
+    classes = [int(link_class[i]) for i in present if 0 <= i < len(link_class) and link_class[i] > 0]
+    return make_prompt(rng, category, classes)

@@ -12,7 +12,6 @@ import numpy as np
 from pipeline.assets.gapartnet_io import AssetError, read_object
 from pipeline.assets.urdf import URDF_NAME
 from pipeline.geometry.camera import intrinsics
-from pipeline.render.scene import discard_camera, get_camera, get_scene, load_articulation, remove_articulation
 from pipeline.render.views import (
     AMBIENT_BASE,
     Capture,
@@ -23,6 +22,7 @@ from pipeline.render.views import (
     sample_camera,
     sample_qpos,
 )
+from pipeline.sim.sapien_scene import discard_camera, get_camera, load_articulation, remove_articulation, set_ambient
 from pipeline.skip import SkipObject
 
 log = logging.getLogger(__name__)
@@ -67,7 +67,6 @@ def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, An
         art = load_articulation(str(folder / URDF_NAME))
     except RuntimeError as exc:
         raise RenderError(str(exc)) from None
-    scene = get_scene()
     try:
         link_index = {name: i for i, name in enumerate(info.links)}
         id_to_link = {lk.entity.per_scene_id: link_index[lk.name] for lk in art.links if lk.name in link_index}
@@ -94,7 +93,7 @@ def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, An
             poses = {lk.name: _pose(lk.entity_pose) for lk in art.links}
             T = sample_camera(rng, spec.category, posed_vertices(verts, poses), spec.fovy_deg)
             ambient = float(rng.uniform(0.1, 0.9)) * AMBIENT_BASE
-            scene.set_ambient_light([ambient] * 3)
+            set_ambient(ambient)
             try:
                 cap = capture(cam, T, id_to_link, Capture(arrays["rgb"][k], arrays["depth"][k],
                                                           arrays["link_seg"][k]))

@@ -1,4 +1,4 @@
-"""Randomised views of one object (GAPART.md §4 and the seed): joint positions, camera, ambient light, and the
+"""Randomised views of one object (docs/conventions.md §6): joint positions, camera, ambient light, and the
 capture of RGB, metric depth and per-pixel link ids with SAPIEN.
 
 Per view: joint positions uniform within their limits (continuous joints over a full turn); a camera in front of the

@@ -2,13 +2,13 @@
 
 `render_object_tile(folder)` renders one object folder (GAPartNet format) from the front-left-above, with every
 GAPart link's pixels blended towards its class colour; `make_assets_sheet(out_png)` lays one tile per category out
-in a labelled grid with a legend of the part-class colours. Run `python -m pipeline.report.assets_sheet` to write
-`artifacts/figures/assets_sheet.png`.
+in a labelled grid with a legend of the part-class colours. `make assets-sheet` (`python -m tasks.figures_cli
+assets-sheet`) writes `artifacts/figures/assets_sheet.png`. SAPIEN's scene, camera and lights come from
+`pipeline.sim.sapien_scene`.
 """
 
 from __future__ import annotations
 
-import argparse
 import logging
 import math
 import tempfile
@@ -17,14 +17,14 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.generate import write_generated
-from pipeline.assets.sim_checks import load_articulation, scene
+from pipeline.assets.sim_checks import urdf_path
 from pipeline.assets.taxonomy import CATEGORIES, PART_NAMES
+from pipeline.sim.sapien_scene import articulation, get_camera, set_ambient, take_pictures, visual_vertices
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +45,10 @@ assert set(PART_COLOURS) == set(PART_NAMES[1:])
 TINT = 0.6
 """Weight of the class colour in a tinted pixel; the rest is the rendered luminance (the shading)."""
 FOVY_DEG = 35.0
+AMBIENT = 0.4
+"""Ambient light level of a tile (the scene's directional lights as they are)."""
+CAMERA_OWNER = "assets_sheet"
+"""Owner of the tile cameras in the process scene (apart from the render stage's: the sheet moves their planes)."""
 ELEVATION_DEG = 35.0
 """Camera height above the object's centre, in degrees."""
 AZIMUTH_DEG = 30.0
@@ -55,10 +59,6 @@ LUMA = np.array([0.299, 0.587, 0.114])
 """RGB weights of the luminance (Rec. 601)."""
 DEFAULT_OUT = Path("artifacts/figures/assets_sheet.png")
 
-_LIT = False
-_CAMERAS: dict[int, Any] = {}
-
-
 def _rgb(c: np.ndarray) -> tuple[float, float, float]:
     return float(c[0]), float(c[1]), float(c[2])
 
@@ -67,51 +67,6 @@ def tint(rgb: np.ndarray, colour: Sequence[float]) -> np.ndarray:
     """Blend float RGB pixels (..., 3) in [0, 1] towards `colour`: TINT * colour + (1 - TINT) * luminance."""
     lum = rgb @ LUMA
     return TINT * np.asarray(colour, dtype=np.float64) + (1.0 - TINT) * lum[..., None]
-
-
-def _ensure_lights() -> None:
-    """Light the shared scene once per process (and not at all if someone else already put lights in it)."""
-    global _LIT
-    if _LIT:
-        return
-    import sapien
-
-    sc = scene()
-    has_light = any(isinstance(c, sapien.render.RenderLightComponent) for e in sc.entities for c in e.components)
-    sc.set_ambient_light([0.4, 0.4, 0.4])
-    if not has_light:
-        sc.add_directional_light([1, 1, -1], [0.8, 0.8, 0.8])
-    _LIT = True
-
-
-def _camera(size: int) -> Any:
-    """One camera per tile size, kept in the shared scene and reused."""
-    cam = _CAMERAS.get(size)
-    if cam is None:
-        cam = scene().add_camera(f"assets_sheet_{size}", size, size, math.radians(FOVY_DEG), 0.01, 100.0)
-        _CAMERAS[size] = cam
-    return cam
-
-
-def _world_vertices(art: Any) -> np.ndarray:
-    """(N,3) world positions of every visual-mesh vertex of the articulation at its current pose."""
-    import sapien
-
-    pts = []
-    for lk in art.links:
-        body = lk.entity.find_component_by_type(sapien.render.RenderBodyComponent)
-        if body is None:
-            continue
-        T_link = np.asarray(lk.entity_pose.to_transformation_matrix(), dtype=np.float64)
-        for shape in body.render_shapes:
-            T = T_link @ np.asarray(shape.local_pose.to_transformation_matrix(), dtype=np.float64)
-            scale = np.asarray(getattr(shape, "scale", (1.0, 1.0, 1.0)), dtype=np.float64)
-            for part in getattr(shape, "parts", []):
-                v = np.asarray(part.vertices, dtype=np.float64).reshape(-1, 3) * scale
-                pts.append(v @ T[:3, :3].T + T[:3, 3])
-    if not pts:
-        raise RuntimeError("the articulation has no visual meshes")
-    return np.concatenate(pts)
 
 
 def camera_pose(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -143,32 +98,23 @@ def render_object_tile(folder: Path, size: int = 256, grey_others: bool = False)
     """Render the object in `folder` at rest: (size, size, 3) uint8 RGB on white, with each GAPart link's pixels
     tinted by its class colour (PART_COLOURS, via `tint`) and other object pixels as rendered (or, with
     `grey_others`, as their grey luminance, so that material colours cannot be mistaken for class colours)."""
-    import sapien
-
     folder = Path(folder)
     info = read_object(folder)
     part_of = {p.link: p.cls for p in info.parts}
-    sc = scene()
-    _ensure_lights()
-    art = load_articulation(folder)
-    try:
+    with articulation(urdf_path(folder)) as art:
         # setting qpos also computes the link poses; before it every link sits at the identity
         art.set_qpos(np.zeros(art.dof, dtype=np.float32))
-        pts = _world_vertices(art)
+        pts = visual_vertices(art)
         T, dist = camera_pose(pts)
         radius = float(np.linalg.norm(pts - (pts.min(0) + pts.max(0)) / 2, axis=1).max())
-        cam = _camera(size)
+        cam = get_camera(size, size, FOVY_DEG, owner=CAMERA_OWNER)
         cam.near = max(1e-3, (dist - radius) * 0.5)
         cam.far = dist + radius * 2 + 1.0
-        cam.entity.set_pose(sapien.Pose(T))
-        sc.update_render()
-        cam.take_picture()
-        rgb = np.asarray(cam.get_picture("Color"), dtype=np.float64)[..., :3]
-        seg = np.asarray(cam.get_picture("Segmentation"))[..., 1]
+        set_ambient(AMBIENT)
+        pics = take_pictures(cam, T, ("Color", "Segmentation"))
+        rgb = pics["Color"].astype(np.float64)[..., :3]
+        seg = pics["Segmentation"][..., 1]
         ids = {lk.entity.per_scene_id: lk.name for lk in art.links}
-    finally:
-        for lk in art.links:
-            sc.remove_entity(lk.entity)
     out = np.ones((size, size, 3), dtype=np.float64)
     ours = np.isin(seg, np.fromiter(ids, dtype=np.int64))
     out[ours] = np.clip(rgb[ours], 0.0, 1.0)
@@ -260,22 +206,3 @@ def make_assets_sheet(out_png: Path, folders: Sequence[Path] | None = None, size
         log.error("%d object(s) failed to render: %s", len(failed), ", ".join(failed))
     log.info("wrote %s (%.1f s)", path, time.perf_counter() - t0)
     return path
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: `python -m pipeline.report.assets_sheet [--out PNG] [--size PX] [--seed N]`."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output PNG (default {DEFAULT_OUT})")
-    ap.add_argument("--size", type=int, default=256, help="tile width and height in pixels (default 256)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the first category's object (default 0)")
-    ap.add_argument("--cols", type=int, default=6, help="tiles per row (default 6)")
-    ap.add_argument("--grey-others", action="store_true",
-                    help="draw the non-part pixels in grey so only the GAParts carry colour")
-    args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s: %(name)s: %(message)s")
-    make_assets_sheet(args.out, size=args.size, seed=args.seed, cols=args.cols, grey_others=args.grey_others)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,23 +1,20 @@
 """One annotated view as a figure (as the seed's Figure 3): RGB, depth, semantic and instance labels, NPCS as colour,
-and the posed part boxes over the point cloud. `python -m pipeline.report.view_figure --view N` or
-`make show-view VIEW=N`."""
+and the posed part boxes over the point cloud.
+
+`view_figure(d)` takes the arrays of one view (`stores.view_data(N)` gives them) and returns the matplotlib Figure;
+it opens no store. `make show-view VIEW=N` (`python -m tasks.figures_cli show-view --view N`) writes it to a PNG."""
 
 from __future__ import annotations
 
-import argparse
 import logging
-from pathlib import Path
 from typing import Any
 
-import matplotlib
+import matplotlib.patches
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from pipeline.assets.taxonomy import PART_NAMES  # noqa: E402
-from pipeline.report.assets_sheet import PART_COLOURS  # noqa: E402
-from pipeline.report.figures import save_figure  # noqa: E402
+from pipeline.assets.taxonomy import PART_NAMES
+from pipeline.report.assets_sheet import PART_COLOURS
 
 log = logging.getLogger(__name__)
 EDGES = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
@@ -30,7 +27,8 @@ def _class_colour(cls: int) -> np.ndarray:
 
 
 def view_figure(d: dict[str, Any]) -> Any:
-    """A matplotlib Figure of one view from `stores.view_data(view)`."""
+    """A matplotlib Figure of one view. `d`: the dict of `stores.view_data(view)` (rgb, depth, pixel, xyz, sem, ins,
+    npcs, inst_class, inst_bbox, inst_joint_type / axis / origin, radius, view, render_view, category, object_id)."""
     fig = plt.figure(figsize=(18, 9))
     grid = fig.add_gridspec(2, 5, height_ratios=[1.0, 1.25])
     rows, cols = d["pixel"][:, 0], d["pixel"][:, 1]
@@ -87,25 +85,3 @@ def view_figure(d: dict[str, Any]) -> Any:
                  f"{len(d['inst_class'])} part instances")
     fig.tight_layout()
     return fig
-
-
-def save_view_figure(view: int, out: Path, root: str | None = None) -> Path:
-    import stores
-
-    return save_figure(view_figure(stores.view_data(view, root=root)), out)
-
-
-def main(argv: list[str] | None = None) -> int:
-    logging.basicConfig(level=logging.INFO, format="%(message)s")
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--view", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=None)
-    ap.add_argument("--store-root", default=None)
-    args = ap.parse_args(argv)
-    out = args.out or Path(f"artifacts/figures/view_{args.view}.png")
-    save_view_figure(args.view, out, args.store_root)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

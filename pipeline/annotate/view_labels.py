@@ -40,9 +40,12 @@ class ViewLabels:
     inst_n_points: np.ndarray
 
 
-def posed_boxes(info: ObjectInfo, qpos: Mapping[str, float]) -> dict[str, np.ndarray]:
-    """part link -> (8,3) world corners at joint state `qpos` (the rest box moved with its link)."""
-    poses = link_poses(info, qpos)
+def posed_boxes(info: ObjectInfo, qpos: Mapping[str, float], poses: Mapping[str, np.ndarray] | None = None
+                ) -> dict[str, np.ndarray]:
+    """part link -> (8,3) world corners (metres) at joint state `qpos` (the rest box moved with its link).
+    `poses`: the (4,4) link poses at `qpos` if already computed (`link_poses(info, qpos)`)."""
+    if poses is None:
+        poses = link_poses(info, qpos)
     out = {}
     for part in info.parts:
         move = poses[part.link] @ np.linalg.inv(info.rest_pose[part.link])
@@ -54,9 +57,13 @@ def annotate_view(info: ObjectInfo, qpos: Mapping[str, float], cam2world: np.nda
                   point_link: np.ndarray, link_names: list[str]) -> ViewLabels:
     """Labels of one view. xyz (N,3) OpenCV camera frame metres; point_link (N,) indices into `link_names`.
     Instances are the object's GAParts with at least one point, numbered densely in annotation order."""
+    xyz = np.asarray(xyz)
+    point_link = np.asarray(point_link)
+    if xyz.ndim != 2 or xyz.shape[1] != 3 or point_link.shape != (len(xyz),):
+        raise ValueError(f"xyz must be (N, 3) and point_link (N,), got {xyz.shape} and {point_link.shape}")
     world2cam = np.linalg.inv(cam2world)
-    boxes = posed_boxes(info, qpos)
     poses = link_poses(info, qpos)
+    boxes = posed_boxes(info, qpos, poses)
     n = len(xyz)
     sem = np.zeros(n, np.int8)
     ins = np.full(n, NO_INSTANCE, np.int32)

@@ -1,0 +1,1 @@
+"""Per-object point clouds: the SamplePoints stage's function (`object_points.sample_object`)."""

@@ -1,0 +1,142 @@
+"""The contract of every stage store: its arrays and its metadata model (docs/architecture.md).
+
+Dimensions: O objects, P parts, V views, N points, I instances, K generated variants, L links, D joints (both padded
+to the largest object). Lengths are metres in the OpenCV camera frame unless an array says otherwise.
+"""
+
+from __future__ import annotations
+
+from schemas.contracts import ArraySpec as A
+from schemas.contracts import StageContract, register
+from schemas.store_meta import StageMeta
+
+NAN = float("nan")
+VIEW_IMAGE = ("view", "row", "col")
+OBJ = ("object",)
+INST = ("instance",)
+
+
+class AssetsMeta(StageMeta):
+    STAGE = "assets"
+    source: str
+    """'procedural' or the imported root directory"""
+    objects_dir: str
+    categories: dict[str, int]
+    parts: dict[str, int]
+
+
+class RenderMeta(StageMeta):
+    STAGE = "render"
+    image_size: int
+    fov_deg: float
+    views_per_object: int
+    n_views: int
+
+
+class PointsMeta(StageMeta):
+    STAGE = "points"
+    n_points: int
+    n_views: int
+
+
+class AnnotateMeta(StageMeta):
+    STAGE = "annotate"
+    n_views: int
+    n_instances: int
+    instances_per_class: dict[str, int]
+
+
+class GeneratedMeta(StageMeta):
+    STAGE = "generated"
+    backend: str
+    variants: int
+    controlnet_dir: str = ""
+    steps: int = 0
+
+
+class ReportMeta(StageMeta):
+    STAGE = "report"
+    stages: dict[str, str]
+    """upstream stage -> fingerprint of the store this report summarises"""
+
+
+ASSETS = register(StageContract(
+    stage="assets", task="GenerateAssets", meta=AssetsMeta, item="object",
+    doc="one row per usable object (GenerateAssets, or ImportGAPartNet --root-dir DIR) and its part table",
+    arrays=(
+        A("object_id", "str", OBJ), A("category", "str", OBJ),
+        A("split", "str", OBJ, doc="train | intra_test | outer_test"),
+        A("path", "str", OBJ, doc="absolute folder (or URL) of the object in GAPartNet format"),
+        A("n_links", "int32", OBJ), A("n_joints", "int32", OBJ),
+        A("part_object", "int32", ("part",), doc="index into the object table"),
+        A("part_link", "str", ("part",)), A("part_class", "int8", ("part",), doc="1-9"),
+        A("part_bbox", "float64", ("part", "corner", "xyz"), doc="world metres at rest, GAPartNet corner order"),
+    )))
+
+RENDER = register(StageContract(
+    stage="render", task="Render", meta=RenderMeta, item="object",
+    doc="randomised SAPIEN views of every object; per object its link and joint tables",
+    arrays=(
+        A("rgb", "uint8", (*VIEW_IMAGE, "channel"), chunk_lead=1),
+        A("depth", "float32", VIEW_IMAGE, chunk_lead=1, doc="metres, 0 = background"),
+        A("link_seg", "int16", VIEW_IMAGE, chunk_lead=1, fill_value=-1,
+          doc="-1 background, else index into the object's link_names"),
+        A("K", "float64", ("view", "i", "j")), A("cam2world", "float64", ("view", "i", "j"), doc="OpenCV axes"),
+        A("qpos", "float32", ("view", "joint"), fill_value=NAN, doc="order of the object's joint_names"),
+        A("link_pose", "float64", ("view", "link", "i", "j"), fill_value=NAN, doc="world, per link"),
+        A("ambient", "float32", ("view",)), A("view_index", "int32", ("view",), doc="number within its object"),
+        A("view_object", "int32", ("view",), doc="index into the object table"),
+        A("object_id", "str", OBJ), A("category", "str", OBJ), A("split", "str", OBJ), A("path", "str", OBJ),
+        A("assets_index", "int32", OBJ, doc="row in the assets store"),
+        A("link_names", "str", ("object", "link"), fill_value=""),
+        A("joint_names", "str", ("object", "joint"), fill_value=""),
+        A("joint_types", "str", ("object", "joint"), fill_value=""),
+        A("joint_limits", "float64", ("object", "joint", "bound"), fill_value=NAN),
+        A("n_links", "int32", OBJ), A("n_dof", "int32", OBJ),
+    )))
+
+POINTS = register(StageContract(
+    stage="points", task="SamplePoints", meta=PointsMeta, item="object",
+    doc="per usable view: back-projected foreground, farthest-point-sampled to n_points",
+    arrays=(
+        A("xyz", "float32", ("view", "point", "xyz"), chunk_lead=1, doc="camera frame, metres"),
+        A("rgb", "uint8", ("view", "point", "channel"), chunk_lead=1),
+        A("pixel", "int32", ("view", "point", "rowcol"), chunk_lead=1, doc="(row, col) in the render"),
+        A("link", "int16", ("view", "point"), chunk_lead=1, doc="index into the object's link_names"),
+        A("center", "float64", ("view", "xyz"), doc="unit ball: (xyz - center) / radius"),
+        A("radius", "float64", ("view",)),
+        A("render_view", "int64", ("view",), doc="the view's index in the render store"),
+        A("view_object", "int32", ("view",), doc="index into the render store's object table"),
+    )))
+
+ANNOTATE = register(StageContract(
+    stage="annotate", task="Annotate", meta=AnnotateMeta, item="object",
+    doc="per point semantic / instance / NPCS, per instance posed box, pose and joint (same views as points)",
+    arrays=(
+        A("sem", "int8", ("view", "point"), chunk_lead=1, doc="0 others, 1-9 part class"),
+        A("ins", "int32", ("view", "point"), chunk_lead=1, fill_value=-100, doc="-100 none, else inst_index"),
+        A("npcs", "float32", ("view", "point", "xyz"), chunk_lead=1),
+        A("inst_view", "int64", INST, doc="view in the points store"), A("inst_index", "int32", INST),
+        A("inst_link", "str", INST), A("inst_joint_type", "str", INST), A("inst_class", "int8", INST),
+        A("inst_bbox", "float64", ("instance", "corner", "xyz"), doc="camera frame, GAPartNet corner order"),
+        A("inst_R", "float64", ("instance", "i", "j")), A("inst_t", "float64", ("instance", "xyz")),
+        A("inst_size", "float64", ("instance", "xyz")), A("inst_joint_axis", "float64", ("instance", "xyz")),
+        A("inst_joint_origin", "float64", ("instance", "xyz")),
+        A("inst_joint_range", "float64", ("instance", "bound")), A("inst_qpos", "float64", INST),
+        A("inst_n_points", "int32", INST),
+    )))
+
+GENERATED = register(StageContract(
+    stage="generated", task="GenerateImages", meta=GeneratedMeta, item="object",
+    doc="K depth-conditioned images per rendered view, pixel-aligned with the render store",
+    arrays=(
+        A("rgb", "uint8", ("view", "variant", "row", "col", "channel"), chunk_lead=1),
+        A("prompt", "str", ("view", "variant")), A("seed", "int64", ("view", "variant")),
+    )))
+
+REPORT = register(StageContract(
+    stage="report", task="RunBenchmark", meta=ReportMeta,
+    doc="one row per upstream stage store the report summarises",
+    arrays=(A("stage", "str", ("stage",)), A("fingerprint", "str", ("stage",)), A("objects", "int64", ("stage",)),
+            A("skipped", "int64", ("stage",))),
+))

@@ -1,0 +1,94 @@
+"""Which repository files a stage's output depends on: its task module and every repository module it imports,
+transitively (read statically with `ast`, imports inside functions included).
+
+Left out, because `SCHEMA_VERSION` and `STAGE_VERSION` version them instead: the store layer (`stores/`), the
+runner and the base of every task (`INFRASTRUCTURE`), and `schemas/` other than the stage's own contract module.
+
+`from a.b import c` depends on `a/b/c.py` when that is a module, else on `a/b/__init__.py` (then its imports are
+followed too). A package's `__init__.py` is read when a submodule of it is imported, but its own imports are then
+not followed: re-exports do not change what the submodule computes.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import importlib.util
+from pathlib import Path
+
+from stores.config import REPO_ROOT
+
+PACKAGES = ("pipeline", "models", "tasks", "schemas")
+INFRASTRUCTURE = frozenset({
+    "tasks/__init__.py", "tasks/base.py", "tasks/runner.py", "tasks/item_blocks.py", "tasks/parallel.py",
+    "tasks/config.py", "tasks/code_deps.py", "tasks/params.py", "schemas/__init__.py", "schemas/contracts.py",
+    "schemas/store_meta.py", "schemas/profile.py",
+})
+
+
+def _module_file(module: str, base: Path) -> Path | None:
+    """`pipeline.geometry.fps` -> pipeline/geometry/fps.py (or the package's __init__.py), None outside."""
+    if module.split(".")[0] not in PACKAGES:
+        return None
+    rel = Path(*module.split("."))
+    for candidate in (base / rel.with_suffix(".py"), base / rel / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _imports(path: Path, base: Path) -> list[tuple[Path, bool]]:
+    """(file, follow its imports?) for every repository import in `path`."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    pkg = ".".join(path.relative_to(base).with_suffix("").parts[:-1])
+    out: list[tuple[Path, bool]] = []
+    for node in ast.walk(tree):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            mod = node.module or ""
+            if node.level:
+                parent = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                mod = ".".join([*parent, mod] if mod else parent)
+            sub = [f"{mod}.{a.name}" for a in node.names if _module_file(f"{mod}.{a.name}", base) is not None]
+            names = sub or [mod]
+        for name in names:
+            parts = name.split(".")
+            for k in range(1, len(parts)):  # the packages above it: their __init__ files, not their imports
+                init = _module_file(".".join(parts[:k]), base)
+                if init is not None and init.name == "__init__.py":
+                    out.append((init, False))
+            f = _module_file(name, base)
+            if f is not None:
+                out.append((f, True))
+    return out
+
+
+@functools.lru_cache(maxsize=256)
+def module_closure(start: tuple[str, ...], base: Path = REPO_ROOT, keep: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """Sorted repository-relative files that the modules `start` (dotted names) import, transitively, without the
+    infrastructure (see the module docstring); `keep` are files kept even if infrastructure-like (a contract)."""
+    seen: dict[Path, bool] = {}
+    starts = {f for f in (_module_file(m, base) for m in start) if f is not None}
+    todo = [(f, True) for f in starts]
+    while todo:
+        f, follow = todo.pop()
+        rel = f.relative_to(base).as_posix()
+        own = rel in keep or f in starts
+        if not own and (rel in INFRASTRUCTURE or rel.startswith(("schemas/", "tasks/"))):
+            continue  # versioned by SCHEMA_VERSION / STAGE_VERSION, or another stage's task (its upstream)
+        if seen.get(f) is True or (f in seen and not follow):
+            continue
+        seen[f] = follow or seen.get(f, False)
+        if follow:
+            todo.extend(_imports(f, base))
+    return tuple(sorted(p.relative_to(base).as_posix() for p in seen))
+
+
+def module_of(obj: object) -> str:
+    """The dotted module name defining `obj` (a class or function)."""
+    name = getattr(obj, "__module__", None)
+    if not name or importlib.util.find_spec(name) is None:
+        raise ValueError(f"{obj!r} has no importable module")
+    return str(name)

@@ -1,0 +1,128 @@
+"""The work area of a per-item stage: each finished item's block, written once, kept across crashes.
+
+An item's arrays are written into `<work>/<item>.zarr` with the codecs and the chunk shape of the final store, then
+`<work>/<item>.done.json` (its info) is written last: an item is done exactly when its marker exists. At commit,
+arrays with one chunk per leading index (`ArraySpec.chunk_lead == 1`, e.g. images) have their chunk files *moved*
+into the store under their final index (a rename on a local root; the encoded bytes do not depend on the index),
+so those bytes are written once; the other arrays are small and are read back and concatenated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+
+from schemas import ArraySpec
+from stores.store import default_compressors
+
+DONE = ".done.json"
+
+
+def safe_name(key: str) -> str:
+    """A file name for item `key`: readable, unique (digest suffix)."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in key)[:80]
+    return f"{safe}-{hashlib.sha1(key.encode()).hexdigest()[:10]}"
+
+
+def spec_dtype(spec: ArraySpec) -> Any:
+    return str if spec.dtype == "str" else np.dtype(spec.dtype)
+
+
+def spec_chunks(spec: ArraySpec, shape: Sequence[int]) -> tuple[int, ...]:
+    """The chunk shape of `spec` for an array of `shape`: `chunk_lead` (or about 8 MB) along the leading axis, one
+    chunk along every other axis."""
+    inner = [int(s) or 1 for s in shape[1:]]
+    if spec.chunk_lead is not None:
+        return (spec.chunk_lead, *inner)
+    itemsize = 16 if spec.dtype == "str" else np.dtype(spec.dtype).itemsize
+    row = int(np.prod(inner, dtype=np.int64)) * itemsize
+    return (max(1, min(int(shape[0]) or 1, (8 << 20) // max(row, 1))), *inner)
+
+
+def create_array(group: zarr.Group, spec: ArraySpec, shape: Sequence[int]) -> zarr.Array:
+    """An empty array of `spec` in `group` with the store's codecs (identical chunk bytes wherever it lives)."""
+    return group.create_array(spec.name, shape=tuple(int(s) for s in shape), dtype=spec_dtype(spec),
+                              chunks=spec_chunks(spec, shape), dimension_names=spec.dims,
+                              fill_value=spec.fill_value, compressors=default_compressors())
+
+
+class ItemBlocks:
+    """Done items of one (stage, fingerprint): `save` once per item, `load` / `move_chunks` at commit."""
+
+    def __init__(self, path: Path, specs: Mapping[str, ArraySpec]) -> None:
+        self.path = path
+        self.specs = specs
+
+    def _group_path(self, key: str) -> Path:
+        return self.path / f"{safe_name(key)}.zarr"
+
+    def _marker(self, key: str) -> Path:
+        return self.path / f"{safe_name(key)}{DONE}"
+
+    def has(self, key: str) -> bool:
+        return self._marker(key).is_file()
+
+    def n_done(self) -> int:
+        return len(list(self.path.glob(f"*{DONE}"))) if self.path.is_dir() else 0
+
+    def save(self, key: str, arrays: Mapping[str, np.ndarray], info: Mapping[str, Any]) -> None:
+        """Write the item's arrays (checked against the contract), then its marker, atomically."""
+        gpath = self._group_path(key)
+        if gpath.exists():  # a write interrupted before its marker
+            shutil.rmtree(gpath)
+        self.path.mkdir(parents=True, exist_ok=True)
+        unknown = set(arrays) - set(self.specs)
+        if unknown:
+            raise ValueError(f"item {key}: arrays {sorted(unknown)} are not in the stage's contract")
+        group = zarr.open_group(str(gpath), mode="w-", zarr_format=3)
+        shapes = {}
+        for name, data in arrays.items():
+            spec = self.specs[name]
+            arr = np.asarray(data)
+            if arr.ndim != len(spec.dims):
+                raise ValueError(f"item {key}: {name} has {arr.ndim} dimensions, the contract says {spec.dims}")
+            z = create_array(group, spec, arr.shape)
+            if arr.size:
+                z[...] = arr.astype(str) if spec.dtype == "str" else arr.astype(spec.dtype, copy=False)
+            shapes[name] = list(arr.shape)
+        tmp = self._marker(key).with_suffix(f".tmp-{os.getpid()}")
+        tmp.write_text(json.dumps({"key": key, "shapes": shapes, "info": dict(info)}))
+        os.replace(tmp, self._marker(key))
+
+    def info(self, key: str) -> dict[str, Any]:
+        doc: dict[str, Any] = json.loads(self._marker(key).read_text())
+        return doc
+
+    def load(self, key: str, name: str) -> np.ndarray:
+        """One array of a done item, as numpy."""
+        group = zarr.open_group(str(self._group_path(key)), mode="r")
+        return np.asarray(group[name][...])
+
+    def move_chunks(self, key: str, name: str, dest: Any, offset: int) -> None:
+        """Move the chunk files of the item's array `name` into array folder `dest` (a local Path or a UPath-like
+        store path) with the leading chunk index shifted by `offset`."""
+        src = self._group_path(key) / name / "c"
+        if not src.is_dir():  # every chunk equal to the fill value: nothing stored
+            return
+        for f in sorted(p for p in src.rglob("*") if p.is_file()):
+            rel = f.relative_to(src).parts
+            target = dest / "c" / str(int(rel[0]) + offset)
+            for part in rel[1:]:
+                target = target / part
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if isinstance(target, Path):
+                os.replace(f, target)
+            else:
+                with target.open("wb") as out:
+                    out.write(f.read_bytes())
+
+    def clear(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
