@@ -7,10 +7,11 @@ import logging
 import sys
 from pathlib import Path
 
-from bench import assets, dataset, generate, scaleout, store_io
+from bench import assets, dataset, generate, runner, scaleout, store_io
 
 SUITES = {"store": store_io.run, "assets": assets.run, "dataset": dataset.run,
-          "generate": generate.run, "scaleout": scaleout.run}
+          "generate": generate.run, "runner": runner.run,
+          "scaleout": scaleout.run}
 
 
 def main(argv: list[str]) -> int:

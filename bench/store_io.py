@@ -100,12 +100,12 @@ def run() -> list[dict[str, Any]]:
 def memory_root(arrays: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """The same write and read on a `memory://` root (in-place commit, marker last) against plain zarr on the same
     in-memory filesystem: the cost of the store layer where rename is not atomic."""
-    from stores.fspath import FsPath, rmtree
+    from stores.fspath import rmtree
 
     mb = sum(a.nbytes for a in arrays.values()) / 1e6
     base = f"memory:///bench-store-io-{os.getpid()}"
     root = stores.store_root(base)
-    assert isinstance(root, FsPath)
+    assert not isinstance(root, Path)
 
     def plain_w() -> None:
         rmtree(root / "plain.zarr")

@@ -50,8 +50,8 @@ class StageContract(BaseModel):
     stage: str
     task: str = Field(description="the Luigi task that builds this stage (named in error messages)")
     meta: type[StageMeta] | None = None
-    item: str | None = Field(None, description="what one unit of per-item work is (object, episode); None for a "
-                             "whole-store stage")
+    item: str | None = None
+    """what one unit of per-item work is (object, episode); None for a whole-store stage"""
     arrays: tuple[ArraySpec, ...] = ()
     doc: str = ""
 

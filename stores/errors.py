@@ -14,3 +14,7 @@ class StoreError(RuntimeError):
         self.problem = problem
         self.remedy = remedy
         super().__init__(f"{problem}: {self.path}\n  remedy: {remedy}")
+
+
+class LockLostError(StoreError):
+    """This run's stage lock was taken over by another run (see `stores.locks.LeaseLock.assert_held`)."""

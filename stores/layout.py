@@ -83,10 +83,12 @@ def write_latest(root: StorePath, stage: str, fp: str) -> None:
     write (atomic on object storage)."""
     d = stage_dir(root, stage)
     d.mkdir(parents=True, exist_ok=True)
-    tmp = d / f".{LATEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}" if isinstance(d, Path) else d / LATEST
+    if not isinstance(d, Path):
+        (d / LATEST).write_text(fp + "\n")
+        return
+    tmp = d / f".{LATEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
     tmp.write_text(fp + "\n")
-    if tmp != d / LATEST:
-        os.replace(tmp, d / LATEST)
+    os.replace(tmp, d / LATEST)
 
 
 def list_stages(root: StorePath) -> list[str]:

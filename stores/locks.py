@@ -27,7 +27,7 @@ from filelock import FileLock, Timeout
 from upath import UPath
 
 from stores import layout
-from stores.errors import StoreError
+from stores.errors import LockLostError, StoreError
 from stores.fspath import StorePath, mtime, rmtree
 
 log = logging.getLogger(__name__)
@@ -160,9 +160,9 @@ class LeaseLock:
         """Raise StoreError unless the lease is still ours (call before committing)."""
         holder = self._holder()
         if self._lost.is_set() or holder is None or holder.get("token") != self.token:
-            raise StoreError(self.path, f"{self.what}: this run lost its lock (taken over as stale by another run); "
-                             "nothing was committed", "run again; keep the heartbeat alive (a process paused for "
-                             f"more than {self.stale_after_s:.0f} s loses its lock)")
+            raise LockLostError(self.path, f"{self.what}: this run lost its lock (taken over as stale by another "
+                                "run); nothing was committed", "run again; keep the heartbeat alive (a process paused "
+                                f"for more than {self.stale_after_s:.0f} s loses its lock)")
 
     def release(self) -> None:
         self._stop.set()

@@ -29,12 +29,13 @@ from typing import Any, Literal
 import numpy as np
 import zarr
 from pydantic import ValidationError
+from upath import UPath
 from zarr.codecs import ZstdCodec
 
 from schemas import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta, stage_meta_model, task_name
 from stores import layout
 from stores.config import store_root
-from stores.errors import StoreError
+from stores.errors import LockLostError, StoreError
 from stores.fspath import Location, StorePath, rename_is_atomic, rmtree
 from stores.manifest import check_manifest, write_manifest
 
@@ -99,7 +100,7 @@ class StoreWriter:
         self.attrs: dict[str, Any] = {}
         self._group: zarr.Group | None = None
         self.committed: StorePath | None = None
-        self._aside: StorePath | None = None
+        self._aside: UPath | None = None  # a committed store moved aside for an in-place rebuild
 
     # -- context -----------------------------------------------------------------------------------------------
     def __enter__(self) -> StoreWriter:
@@ -110,9 +111,11 @@ class StoreWriter:
         return self
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
-        if self.committed is None and self.tmp.exists():
+        if self.committed is not None or isinstance(exc, LockLostError):
+            return  # committed; or the lock was lost, and the final place is the run's that took it over
+        if self.tmp.exists():
             rmtree(self.tmp)
-        if self.committed is None and self._aside is not None:  # the rebuild failed: put the old store back
+        if self._aside is not None:  # the rebuild failed: put the old store back
             log.warning("%s: rebuilding %s failed; restoring the previous store", self.stage, self.final)
             self._aside.rename(self.final)
             self._aside = None
@@ -124,6 +127,7 @@ class StoreWriter:
             log.info("%s: removing the partial write %s left by an interrupted run", self.stage, self.final)
             rmtree(self.final)
             return
+        assert isinstance(self.final, UPath)
         aside = self.final.with_name(self.final.name + f".replaced-{int(time.time())}")
         log.warning("%s: moving the existing store %s aside to %s before rewriting it", self.stage, self.final,
                     aside.name)
@@ -217,9 +221,9 @@ class StoreWriter:
         attrs: dict[str, Any] = {META_KEY: meta.model_dump(mode="json")}
         if stage_meta is not None:
             attrs[STAGE_META_KEY] = stage_meta.model_dump(mode="json")
+        self._check_still_ours()  # before the root metadata is rewritten: the store may be another run's now
         self.group.attrs.update({**attrs, **self.attrs})
         zarr.consolidate_metadata(str(self.tmp))
-        self._check_still_ours()  # the manifest must describe only this writer's files
         write_manifest(self.tmp)
         self._check_still_ours()
         # the marker, written last, is the commit where the store is written in place; elsewhere the rename is

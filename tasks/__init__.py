@@ -4,11 +4,12 @@ Every task is exported here so that Luigi finds it by name.
 """
 
 from tasks.annotate import Annotate
-from tasks.assets import GenerateAssets, ImportGAPartNet
+from tasks.assets import GenerateAssets
 from tasks.base import SkipObject, StageTask, StoreTarget, all_stage_tasks
 from tasks.config import pipeline, setup_run_log
 from tasks.dataset import MakeDataset
 from tasks.generate import GenerateImages
+from tasks.import_gapartnet import ImportGAPartNet
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.report import RunBenchmark

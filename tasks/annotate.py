@@ -14,7 +14,7 @@ from stores import Store, StoreWriter
 from tasks.base import StageTask, views_by_object
 from tasks.points import SamplePoints
 from tasks.render import Render
-from tasks.runner import Item, PerItemStage
+from tasks.runner import Item, PerItemStage, written
 
 
 class Annotate(PerItemStage):
@@ -43,6 +43,6 @@ class Annotate(PerItemStage):
     def finish(self, writer: StoreWriter, inputs: Mapping[str, Store], done: Sequence[Item],
                infos: Sequence[dict[str, Any]]) -> AnnotateMeta:
         writer.carry_skipped(inputs["points"])
-        cls = writer.group["inst_class"][...]
-        return AnnotateMeta(n_views=int(writer.group["sem"].shape[0]), n_instances=len(cls),
+        cls = written(writer, "inst_class")
+        return AnnotateMeta(n_views=len(written(writer, "sem")), n_instances=len(cls),
                             instances_per_class={PART_NAMES[c]: int((cls == c).sum()) for c in range(1, 10)})

@@ -1,4 +1,5 @@
-"""GenerateAssets and ImportGAPartNet: both build the `assets` store (contract `schemas.stages.ASSETS`)."""
+"""GenerateAssets: procedural objects, the `assets` store (contract `schemas.stages.ASSETS`; its other builder is
+`tasks.import_gapartnet.ImportGAPartNet`)."""
 
 from __future__ import annotations
 
@@ -6,16 +7,15 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import luigi
 import numpy as np
 
-from pipeline.assets.index import generate_one, import_one, object_specs, tree_digest
+from pipeline.assets.index import generate_one, object_specs
 from pipeline.assets.taxonomy import PART_NAMES
 from pipeline.seeding import derive_seed
 from schemas import AssetsMeta, stages
 from stores import Store, StoreWriter
 from stores.fspath import as_location, local_mirror, publish
-from tasks.runner import ITEM_INDEX, Item, PerItemStage
+from tasks.runner import ITEM_INDEX, Item, PerItemStage, written
 
 
 def generate_published(category: str, object_id: str, seed: int, objects: str) -> tuple[dict[str, np.ndarray],
@@ -37,9 +37,15 @@ class _Assets(PerItemStage):
     contract = stages.ASSETS
     PROFILE_FIELDS = ("objects_per_category", "intra_test_per_category", "objects_per_unseen_category")
 
+    def source(self) -> str:
+        raise NotImplementedError
+
+    def objects_dir(self) -> str:
+        raise NotImplementedError
+
     def finish(self, writer: StoreWriter, inputs: Mapping[str, Store], done: Sequence[Item],
                infos: Sequence[dict[str, Any]]) -> AssetsMeta:
-        cls, cats = writer.group["part_class"][...], writer.group["category"][...]
+        cls, cats = written(writer, "part_class"), written(writer, "category")
         return AssetsMeta(source=self.source(), objects_dir=self.objects_dir(), parts={
             PART_NAMES[c]: int((cls == c).sum()) for c in range(1, 10)}, categories={
             str(c): int((cats == c).sum()) for c in dict.fromkeys(cats.tolist())})
@@ -63,30 +69,3 @@ class GenerateAssets(_Assets):
                                 "seed": derive_seed(self.seed, "assets", oid)},
                      tags={"split": split, "part_object": ITEM_INDEX}) for cat, oid, split in object_specs(
             self.prof.objects_per_category, self.prof.intra_test_per_category, self.prof.objects_per_unseen_category)]
-
-
-class ImportGAPartNet(_Assets):
-    """A user's copy of GAPartNet (a folder of object folders): validated, split by a seeded hash of the id; an
-    unusable object is skipped with its reason."""
-
-    function = import_one
-    root_dir = luigi.Parameter(description="folder of GAPartNet-format object folders")
-
-    def significant_params(self) -> dict[str, Any]:
-        base = Path(str(self.root_dir))
-        return {**super().significant_params(), "root_dir": str(base.resolve()), "tree_digest": tree_digest(base)}
-
-    def source(self) -> str:
-        return str(Path(str(self.root_dir)).resolve())
-
-    objects_dir = source
-
-    def items(self, inputs: Mapping[str, Store]) -> list[Item]:
-        base, p = Path(self.source()), self.prof
-        folders = sorted(f for f in base.iterdir() if f.is_dir() and not f.name.startswith(".")) \
-            if base.is_dir() else []
-        if not folders:
-            raise FileNotFoundError(f"ImportGAPartNet: --root-dir {base} is not a directory of object folders")
-        frac = p.intra_test_per_category / p.objects_per_category
-        return [Item(f.name, args={"folder": str(f), "intra_fraction": frac, "seed": self.seed},
-                     tags={"part_object": ITEM_INDEX}) for f in folders]

@@ -20,7 +20,7 @@ import errno
 import json
 import logging
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -77,6 +77,10 @@ class StageTask(luigi.Task):
     SEEDED: ClassVar[bool] = True
     SHARED: ClassVar[frozenset[str]] = frozenset({"profile", "store_root", "assets_root"})
     """parameters every stage has; they enter the fingerprint through the profile fields and the upstream stores"""
+    computed: int = 0
+    """items whose function ran in this process's last run of the stage (the per-item runner counts them)"""
+    reused: int = 0
+    """items taken from the work area of an interrupted run instead"""
 
     profile = luigi.Parameter(default="", description="smoke | quick | paper (default: luigi.cfg [pipeline])")
     store_root = luigi.Parameter(default="", significant=False, description="override the store root")
@@ -105,10 +109,12 @@ class StageTask(luigi.Task):
 
     def assets(self) -> StageTask:
         """The assets stage for this task's `--assets-root`: GenerateAssets, or ImportGAPartNet of that folder."""
-        from tasks.assets import GenerateAssets, ImportGAPartNet
+        from tasks.assets import GenerateAssets
+        from tasks.import_gapartnet import ImportGAPartNet
 
         if self.assets_root:
-            return ImportGAPartNet(root_dir=self.assets_root, profile=self.profile, store_root=self.store_root)
+            return ImportGAPartNet(root_dir=self.assets_root, profile=self.profile,  # type: ignore[call-arg]
+                                   store_root=self.store_root)
         return self.clone(GenerateAssets)
 
     def own_params(self) -> dict[str, Any]:

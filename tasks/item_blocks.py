@@ -1,10 +1,11 @@
 """The work area of a per-item stage: each finished item's block, written once, kept across crashes.
 
-An item's arrays are written into `<work>/<item>.zarr` with the codecs and the chunk shape of the final store, then
-`<work>/<item>.done.json` (its info) is written last: an item is done exactly when its marker exists. At commit,
-arrays with one chunk per leading index (`ArraySpec.chunk_lead == 1`, e.g. images) have their chunk files *moved*
-into the store under their final index (a rename on a local root; the encoded bytes do not depend on the index),
-so those bytes are written once; the other arrays are small and are read back and concatenated.
+An item's arrays with one chunk per leading index (`ArraySpec.chunk_lead == 1`: images, point clouds) are written
+into `<work>/<item>.zarr` with the codecs and chunk shape of the final store; its other, small arrays go into one
+`<work>/<item>.npz`; then `<work>/<item>.done.json` (its info) is written last: an item is done exactly when its
+marker exists. At commit the chunk files are *moved* into the store under their final index (a rename on a local
+root; the encoded bytes do not depend on the index), so the large bytes are written once; the small arrays are read
+back and concatenated.
 """
 
 from __future__ import annotations
@@ -64,6 +65,9 @@ class ItemBlocks:
     def _group_path(self, key: str) -> Path:
         return self.path / f"{safe_name(key)}.zarr"
 
+    def _small_path(self, key: str) -> Path:
+        return self.path / f"{safe_name(key)}.npz"
+
     def _marker(self, key: str) -> Path:
         return self.path / f"{safe_name(key)}{DONE}"
 
@@ -82,17 +86,26 @@ class ItemBlocks:
         unknown = set(arrays) - set(self.specs)
         if unknown:
             raise ValueError(f"item {key}: arrays {sorted(unknown)} are not in the stage's contract")
-        group = zarr.open_group(str(gpath), mode="w-", zarr_format=3)
-        shapes = {}
+        shapes, small = {}, {}
+        group = None
         for name, data in arrays.items():
             spec = self.specs[name]
             arr = np.asarray(data)
             if arr.ndim != len(spec.dims):
                 raise ValueError(f"item {key}: {name} has {arr.ndim} dimensions, the contract says {spec.dims}")
+            arr = arr.astype(str) if spec.dtype == "str" else arr.astype(spec.dtype, copy=False)
+            shapes[name] = list(arr.shape)
+            if spec.chunk_lead != 1:
+                small[name] = arr
+                continue
+            if group is None:
+                group = zarr.open_group(str(gpath), mode="w-", zarr_format=3)
             z = create_array(group, spec, arr.shape)
             if arr.size:
-                z[...] = arr.astype(str) if spec.dtype == "str" else arr.astype(spec.dtype, copy=False)
-            shapes[name] = list(arr.shape)
+                z[...] = arr
+        if small:
+            with self._small_path(key).open("wb") as f:
+                np.savez(f, **small)  # type: ignore[arg-type]
         tmp = self._marker(key).with_suffix(f".tmp-{os.getpid()}")
         tmp.write_text(json.dumps({"key": key, "shapes": shapes, "info": dict(info)}))
         os.replace(tmp, self._marker(key))
@@ -103,8 +116,12 @@ class ItemBlocks:
 
     def load(self, key: str, name: str) -> np.ndarray:
         """One array of a done item, as numpy."""
-        group = zarr.open_group(str(self._group_path(key)), mode="r")
-        return np.asarray(group[name][...])
+        if self.specs[name].chunk_lead != 1:
+            with np.load(self._small_path(key), allow_pickle=False) as z:
+                return np.asarray(z[name])
+        arr = zarr.open_group(str(self._group_path(key)), mode="r")[name]
+        assert isinstance(arr, zarr.Array)
+        return np.asarray(arr[...])
 
     def move_chunks(self, key: str, name: str, dest: Any, offset: int) -> None:
         """Move the chunk files of the item's array `name` into array folder `dest` (a local Path or a UPath-like

@@ -12,7 +12,7 @@ from schemas import PointsMeta, stages
 from stores import Store, StoreWriter
 from tasks.base import StageTask, views_by_object
 from tasks.render import Render
-from tasks.runner import Item, PerItemStage
+from tasks.runner import Item, PerItemStage, written
 
 
 class SamplePoints(PerItemStage):
@@ -43,4 +43,4 @@ class SamplePoints(PerItemStage):
     def finish(self, writer: StoreWriter, inputs: Mapping[str, Store], done: Sequence[Item],
                infos: Sequence[dict[str, Any]]) -> PointsMeta:
         writer.carry_skipped(inputs["render"])
-        return PointsMeta(n_points=self.prof.n_points, n_views=int(writer.group["xyz"].shape[0]))
+        return PointsMeta(n_points=self.prof.n_points, n_views=len(written(writer, "radius")))

@@ -12,7 +12,7 @@ from pipeline.seeding import derive_seed
 from schemas import RenderMeta, stages
 from stores import Store, StoreWriter
 from tasks.base import StageTask
-from tasks.runner import ITEM_INDEX, Item, PerItemStage
+from tasks.runner import ITEM_INDEX, Item, PerItemStage, written
 
 
 class Render(PerItemStage):
@@ -40,4 +40,4 @@ class Render(PerItemStage):
                infos: Sequence[dict[str, Any]]) -> RenderMeta:
         p = self.prof
         return RenderMeta(image_size=p.image_size, fov_deg=p.fov_deg, views_per_object=p.views_per_object,
-                          n_views=int(writer.group["rgb"].shape[0]))
+                          n_views=len(written(writer, "view_index")))

@@ -38,4 +38,4 @@ class RunBenchmark(StageTask):
         writer.attrs["summary"] = json.dumps(rows)
         for r in rows:
             log.info("report: %s", r)
-        return ReportMeta(stages={r["stage"]: r["fingerprint"] for r in rows})
+        return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})

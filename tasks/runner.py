@@ -55,11 +55,19 @@ class Item:
     tags: Mapping[str, Any] = field(default_factory=dict)
 
 
+def written(writer: StoreWriter, name: str) -> np.ndarray:
+    """Array `name` as written so far into the store being built (for `finish`)."""
+    arr = writer.group[name]
+    assert isinstance(arr, zarr.Array)
+    return np.asarray(arr[...])
+
+
 def _read(path: str, name: str, sel: Selection, cache: dict[str, Any]) -> np.ndarray:
     group = cache.get(path)
     if group is None:
         group = cache[path] = zarr.open_group(path, mode="r")
     arr = group[name]
+    assert isinstance(arr, zarr.Array), f"{name} is not an array"
     if isinstance(sel, list):
         return np.asarray(arr.get_orthogonal_selection((np.asarray(sel, dtype=np.int64),)))
     return np.asarray(arr[sel])
@@ -140,6 +148,7 @@ class PerItemStage(StageTask):
                 key = todo[j].key
                 if isinstance(err, SkipObject):
                     blocks.save(key, {}, {"__skipped__": str(err)})
+                    self.computed += 1
                 elif err is not None:
                     log.error("%s: item %s failed: %r", self.STAGE, key, err)
                     failures.append((key, err))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from typing import Any
 
 import tasks
 from stores import StoreError, open_store
@@ -14,7 +15,7 @@ from stores.store import _validate, resolve
 def status_rows(profile: str | None = None, root: str | None = None) -> list[dict[str, str]]:
     rows = []
     for stage, cls in tasks.all_stage_tasks().items():
-        kwargs = {}
+        kwargs: dict[str, Any] = {}
         if profile:
             kwargs["profile"] = profile
         if root:

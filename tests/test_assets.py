@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pipeline.assets import sim_checks
-from pipeline.assets.gapartnet_io import read_object
+from pipeline.assets.gapartnet_io import mesh_vertices, read_object
 from pipeline.assets.generate import write_generated
 from pipeline.assets.recipes import distance_to_line, joint_from_box
 from pipeline.assets.taxonomy import CATEGORIES, PART_NAMES, SEEN_CATEGORIES, UNSEEN_CATEGORIES
@@ -41,8 +41,8 @@ def _all(objects: dict[str, list[Path]]) -> list[Path]:
 
 
 def _obj_vertices(path: Path) -> np.ndarray:
-    return np.array([[float(x) for x in line.split()[1:4]] for line in path.read_text().splitlines()
-                     if line.startswith("v ")])
+    """(V,3) vertices of an OBJ (trimesh; the checks below use them as a set)."""
+    return mesh_vertices(path)
 
 
 def test_every_category_has_parts_and_all_classes_occur(objects: dict[str, list[Path]]) -> None:
@@ -115,6 +115,7 @@ def test_joint_recipes_reproduce_the_urdf_joints_and_positive_motion_opens(objec
             if kind == "fixed":
                 assert part.link not in joints, f"{part.cls} must be fixed"
                 continue
+            assert axis is not None and origin is not None
             index, joint = joints[part.link]
             sim_checks.link_poses(art)  # back to rest before reading the joint frame
             jpose = sim_checks.pose_matrix(joint.get_global_pose())

@@ -30,7 +30,7 @@ def test_killed_render_resumes_with_the_same_bytes(tmp_path: Path) -> None:
     deadline = time.time() + 240
     try:
         while time.time() < deadline:
-            done = list((killed_root / "render").glob("*.work/*.npz"))
+            done = list((killed_root / "render").glob("*.work/*.done.json"))
             if len(done) >= 8:
                 break
             assert proc.poll() is None, "the run finished before it could be killed"
@@ -41,10 +41,11 @@ def test_killed_render_resumes_with_the_same_bytes(tmp_path: Path) -> None:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     assert not list((killed_root / "render").glob("*.zarr")), "no store under the final name after the kill"
-    kept = len(list((killed_root / "render").glob("*.work/*.npz")))
+    kept = len(list((killed_root / "render").glob("*.work/*.done.json")))
     assert kept >= 8
-    assert luigi.build([Render(profile="smoke", store_root=str(killed_root))], local_scheduler=True,
-                       log_level="WARNING")
+    resumed = Render(profile="smoke", store_root=str(killed_root))
+    assert luigi.build([resumed], local_scheduler=True, log_level="WARNING")
+    assert (resumed.reused, resumed.computed) == (kept, 36 - kept), "the resume reuses exactly the kept objects"
     assert luigi.build([Render(profile="smoke", store_root=str(clean_root))], local_scheduler=True,
                        log_level="WARNING")
     a = stores.open_store("render", root=killed_root)

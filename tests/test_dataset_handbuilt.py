@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.annotate.view_labels import annotate_view
 from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.model import ArticulatedObject, Link, Prim
 from pipeline.assets.urdf import URDF_NAME, write_folder
-from pipeline.geometry.boxes import points_in_box
+from pipeline.geometry.boxes import frame_xy, points_in_box
 from pipeline.geometry.camera import intrinsics, look_at
-from pipeline.annotate.view_labels import annotate_view
 from pipeline.geometry.sampling import sample_view
 from pipeline.render.scene import get_camera, load_articulation, remove_articulation
 from pipeline.render.views import capture, check_view
@@ -70,6 +70,66 @@ def test_labels_boxes_and_joint_equal_hand_values(tmp_path: Path) -> None:
     # 0.25 x + 0.2 y + 0.01 z in the turned part axes (x = +z, y = -x, z = -y)
     np.testing.assert_allclose(lab.npcs[0], 0.0, atol=TOL)
     np.testing.assert_allclose(lab.npcs[1], np.array([0.25, 0.2, 0.01]) / NORM_S, atol=TOL)
+
+
+def _cabinet_with_sliders(tmp_path: Path) -> Path:
+    """The 0.4 x 0.5 x 0.6 m body with a drawer sliding out along -x and a button on top pressed along -z."""
+    obj = ArticulatedObject("sliders", "StorageFurniture", materials={"m": ((0.6, 0.5, 0.4), 0.0, 0.5)})
+    obj.links.append(Link("link_0", [Prim("box", np.zeros(3), np.eye(3), np.array([0.4, 0.5, 0.6]), "m")]))
+    drawer_R = frame_xy(-X, -Y)  # x = pull-out (-x world), y = -y world, z = up
+    obj.links.append(Link("link_1", [Prim("box", np.array([-0.1, 0.0, -0.2]), np.eye(3), np.array([0.2, 0.4, 0.15]),
+                                          "m")], parent="link_0", joint_type="prismatic",
+                          joint_origin=np.array([-0.2, 0.0, -0.2]), joint_axis=-X, limit=(0.0, 0.3),
+                          gapart="slider_drawer", part_R=drawer_R))
+    obj.links.append(Link("link_2", [Prim("box", np.array([0.0, 0.1, 0.315]), np.eye(3), np.array([0.04, 0.04, 0.02]),
+                                          "m")], parent="link_0", joint_type="prismatic",
+                          joint_origin=np.array([0.0, 0.1, 0.315]), joint_axis=-Z, limit=(0.0, 0.008),
+                          gapart="slider_button", part_R=np.eye(3)))
+    return write_folder(obj, tmp_path / "sliders")
+
+
+# By hand, same camera as the door (camera x = -world y, camera y = -world z, camera z = world x + 2):
+# the drawer pulled out 0.25 m along -x: centre (-0.1, 0, -0.2) -> (-0.35, 0, -0.2), camera (0, 0.2, 1.65); its
+# axes x = -x, y = -y, z = +z world are camera (0,0,-1), (1,0,0), (0,-1,0). Its joint: axis -x world = camera
+# (0, 0, -1), origin at the joint on the body side (-0.2, 0, -0.2) = camera (0, 0.2, 1.8), whatever the opening.
+# The button pressed 6 mm along -z: centre (0, 0.1, 0.315) -> (0, 0.1, 0.309), camera (-0.1, -0.309, 2); axis -z
+# world = camera (0, 1, 0); origin (0, 0.1, 0.315) = camera (-0.1, -0.315, 2).
+DRAWER_CENTRE_CAM = np.array([0.0, 0.2, 1.65])
+DRAWER_R_CAM = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
+DRAWER_AXIS_CAM = np.array([0.0, 0.0, -1.0])
+DRAWER_ORIGIN_CAM = np.array([0.0, 0.2, 1.8])
+BUTTON_CENTRE_CAM = np.array([-0.1, -0.309, 2.0])
+BUTTON_R_CAM = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+BUTTON_AXIS_CAM = np.array([0.0, 1.0, 0.0])
+BUTTON_ORIGIN_CAM = np.array([-0.1, -0.315, 2.0])
+
+
+def test_prismatic_drawer_and_button_equal_hand_values(tmp_path: Path) -> None:
+    info = read_object(_cabinet_with_sliders(tmp_path))
+    q = {"joint_1": 0.25, "joint_2": 0.006}
+    drawer_pt = np.array([-0.35 + 0.05, 0.1, -0.2 + 0.02])  # centre + (0.05, 0.1, 0.02) world
+    world = np.array([drawer_pt, [0.0, 0.1, 0.309], [0.1, 0.0, 0.0]])
+    xyz = (world - CAM[:3, 3]) @ CAM[:3, :3]
+    lab = annotate_view(info, q, CAM, xyz, np.array([2, 3, 1]), ["base", "link_0", "link_1", "link_2"])
+    assert list(lab.sem) == [5, 3, 0] and list(lab.ins) == [0, 1, -100]
+    assert lab.inst_link == ["link_1", "link_2"] and lab.inst_joint_type == ["prismatic", "prismatic"]
+    np.testing.assert_allclose(lab.inst_t, [DRAWER_CENTRE_CAM, BUTTON_CENTRE_CAM], atol=TOL)
+    np.testing.assert_allclose(lab.inst_R, [DRAWER_R_CAM, BUTTON_R_CAM], atol=TOL)
+    np.testing.assert_allclose(lab.inst_size, [[0.2, 0.4, 0.15], [0.04, 0.04, 0.02]], atol=TOL)
+    np.testing.assert_allclose(lab.inst_joint_axis, [DRAWER_AXIS_CAM, BUTTON_AXIS_CAM], atol=TOL)
+    np.testing.assert_allclose(lab.inst_joint_origin, [DRAWER_ORIGIN_CAM, BUTTON_ORIGIN_CAM], atol=TOL)
+    np.testing.assert_allclose(lab.inst_joint_range, [[0.0, 0.3], [0.0, 0.008]], atol=1e-9)
+    np.testing.assert_allclose(lab.inst_qpos, [0.25, 0.006])
+    # the drawer point's world offset (0.05, 0.1, 0.02) is (-0.05, -0.1, 0.02) in the drawer axes; the button point
+    # is the button's centre
+    np.testing.assert_allclose(lab.npcs[0], np.array([-0.05, -0.1, 0.02]) / np.linalg.norm([0.2, 0.4, 0.15]),
+                               atol=TOL)
+    np.testing.assert_allclose(lab.npcs[1], 0.0, atol=TOL)
+    # at rest the boxes are where they were built, and the joint origins do not move
+    rest = annotate_view(info, {}, CAM, xyz, np.array([2, 3, 1]), ["base", "link_0", "link_1", "link_2"])
+    np.testing.assert_allclose(rest.inst_t, [DRAWER_CENTRE_CAM + [0, 0, 0.25], BUTTON_CENTRE_CAM + [0, -0.006, 0]],
+                               atol=TOL)
+    np.testing.assert_allclose(rest.inst_joint_origin, lab.inst_joint_origin, atol=1e-12)
 
 
 def test_rendered_hand_built_view(tmp_path: Path) -> None:

@@ -112,7 +112,7 @@ def test_second_run_is_cached(root: Path) -> None:
 
 
 def test_view_figure(root: Path, tmp_path: Path) -> None:
-    from pipeline.report.view_figure import save_view_figure
+    from tasks.figures_cli import save_view_figure
 
     d = stores.view_data(3, root=root)
     assert d["xyz"].shape[1] == 3 and d["rgb"].ndim == 3 and len(d["inst_class"]) == len(d["inst_bbox"])

@@ -1,7 +1,8 @@
-"""Store roots on a non-local fsspec filesystem (`memory://`): where rename is not atomic, stores are written in
-place and the commit marker, written last, is the commit; the lease lock stands in for flock; object folders are
-uploaded beside the store and mirrored to a local disk for SAPIEN. The whole smoke DAG on a `memory://` root writes
-the same chunk bytes as on a plain path."""
+"""Store roots on a non-local fsspec filesystem (`memory://`, `simremote://`): where rename is not atomic, stores are
+written in place and the commit marker, written last, is the commit; the lease lock stands in for flock; object
+folders are uploaded beside the store and mirrored to a local disk for SAPIEN. Writers killed or paused mid-write are
+real processes on a `simremote://` root. The whole smoke DAG on a `memory://` root writes the same chunk bytes as on a
+plain path (the DAG tests import `tasks`; the others need only the store layer)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,11 @@ import json
 import multiprocessing as mp
 import os
 import shutil
+import signal
 import socket
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 import uuid
@@ -20,14 +25,17 @@ import fsspec
 import luigi
 import numpy as np
 import pytest
+import sim_remote_fs
+import upath.registry
 from store_helpers import chunk_checksums
+from upath import UPath
 
 import stores
 from stores import StoreError, StoreWriter, layout
 from stores.fspath import as_location, file_sizes, local_mirror, materialise, mtime, rmtree
-from stores.locks import LeaseLock
-from tasks import GenerateAssets, MakeDataset, Render, RunBenchmark, parallel
-from upath import UPath
+from stores.locks import LeaseLock, stage_lock
+
+TESTS = Path(__file__).resolve().parent
 
 MEM = fsspec.filesystem("memory")
 
@@ -105,7 +113,7 @@ def test_interrupted_in_place_write_is_partial_then_replaced(mem_root: UPath) ->
     assert (mem_root / "toy" / "beef.zarr").is_dir()
     with pytest.raises(StoreError, match="partial \\(no commit marker\\)") as err:
         stores.open_store("toy", "beef", mem_root)
-    assert f"memory:/{mem_root.path}/toy/beef.zarr" in str(err.value) and "luigi --module tasks" in str(err.value)
+    assert f"memory:/{mem_root.path}/toy/beef.zarr" in str(err.value) and "remedy: run " in str(err.value)
     assert not stores.is_valid("toy", "beef", mem_root)
     _write(mem_root, "beef")  # the next writer removes the partial write first
     s = stores.open_store("toy", "beef", mem_root)
@@ -169,6 +177,8 @@ STAGES = ("assets", "render", "points", "annotate", "generated")
 
 def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: UPath, tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    from tasks import MakeDataset, RunBenchmark, parallel
+
     plain = tmp_path / "plain"
     assert _build(MakeDataset(profile="smoke", store_root=str(plain)))
     # LocalCluster mode asked for, but a memory:// root is visible to this process only: no cluster is started
@@ -277,7 +287,7 @@ def test_dask_workers_share_a_non_local_root(tmp_path: Path, monkeypatch: pytest
     """LocalCluster workers on a root fsspec calls non-local (`simremote://`, see sim_remote_fs): the stores are
     committed in place under the lease lock, workers open upstream stores by URL, and a worker without the object
     folders downloads them from the root. Same chunk bytes as the synchronous run on a plain path."""
-    import sim_remote_fs
+    from tasks import GenerateAssets, MakeDataset, parallel
 
     sim_remote_fs.register()
     plain = tmp_path / "plain"
@@ -317,15 +327,14 @@ RUN_WITH_SIMREMOTE = ("import sys, sim_remote_fs; sim_remote_fs.register(); impo
 def test_two_concurrent_runs_on_a_non_local_root(tmp_path: Path) -> None:
     """Two Luigi processes build the same Render at once on a `simremote://` root: the lease lock makes one wait,
     it then finds the store committed; one store, the bytes of a plain-path run."""
-    import subprocess
-    import sys
+    from tasks import Render
 
     plain = tmp_path / "plain"
     assert _build(Render(profile="smoke", store_root=str(plain)))
     root = f"simremote://{tmp_path}/remote"
     env = dict(os.environ, DISCO_STORE_ROOT=root, DISCO_DASK_MODE="sync", DISCO_NO_LOG_FILE="1",
                DISCO_LOCAL_DIR=str(tmp_path / "local"),
-               PYTHONPATH=os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]))
+               PYTHONPATH=os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
     cmd = [sys.executable, "-c", RUN_WITH_SIMREMOTE, "--module", "tasks", "Render", "--profile", "smoke",
            "--no-lock"]
     repo = Path(__file__).resolve().parent.parent
@@ -334,8 +343,6 @@ def test_two_concurrent_runs_on_a_non_local_root(tmp_path: Path) -> None:
     outs = [p.communicate(timeout=600)[1].decode() for p in runs]
     assert [p.returncode for p in runs] == [0, 0], outs
     assert any("being built by another run" in o or "committed by a concurrent run" in o for o in outs), outs
-    import sim_remote_fs
-
     sim_remote_fs.register()
     remote = stores.store_root(root)
     assert len(list((tmp_path / "remote" / "render").glob("*.zarr"))) == 1
@@ -451,8 +458,103 @@ def test_a_filesystem_without_exclusive_create_is_refused(tmp_path: Path) -> Non
         def _open(self, path: str, mode: str = "rb", **kwargs: object) -> object:
             return super()._open(path, mode.replace("x", "w"), **kwargs)
 
+    class NoExclusivePath(UPath):
+        pass
+
     fsspec.register_implementation("noexcl", NoExclusive, clobber=True)
+    upath.registry.register_implementation("noexcl", NoExclusivePath, clobber=True)
     d = UPath(f"noexcl:///noexcl-{uuid.uuid4().hex[:6]}")
     with pytest.raises(StoreError, match="does not honour exclusive create"):
         LeaseLock(d / "x.lock").acquire()
     rmtree(d)
+
+
+# -- real writer processes on a non-local root: killed, or paused until their lease is taken over -------------------
+WRITER = textwrap.dedent("""
+    import sys, time
+    from pathlib import Path
+    import numpy as np
+    import sim_remote_fs
+    sim_remote_fs.register()
+    import stores
+    from stores.locks import stage_lock
+    root, fp, ready, go = stores.store_root(sys.argv[1]), sys.argv[2], Path(sys.argv[3]), Path(sys.argv[4])
+    with stage_lock(root, "toy", fp) as still_held:
+        with stores.StoreWriter("toy", fp, root, before_commit=still_held) as w:
+            for i in range(3):
+                w.write(f"a{i}", np.full((4, 100), i), dims=("view", "point"), chunks=(1, 100))
+            ready.write_text("written")
+            while not go.exists():
+                time.sleep(0.02)
+            w.commit(stage_version=1, code_digest="c0de", params={}, upstream={})
+""")
+
+
+def _start_writer(tmp_path: Path, root: UPath, fp: str, **env: str) -> tuple[subprocess.Popen[str], Path]:
+    """A process that takes the stage lock, writes three arrays in place, signals through a file, and commits once
+    the returned `go` file exists."""
+    ready, go = tmp_path / f"{fp}.ready", tmp_path / f"{fp}.go"
+    path = os.pathsep.join([str(TESTS), str(TESTS.parent), os.environ.get("PYTHONPATH", "")])
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(root), fp, str(ready), str(go)], text=True,
+                            env=dict(os.environ, PYTHONPATH=path, **env), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while not ready.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() < deadline, "the writer never got going"
+        time.sleep(0.02)
+    return proc, go
+
+
+@pytest.fixture()
+def remote_root(tmp_path: Path) -> UPath:
+    sim_remote_fs.register()
+    root = stores.store_root(f"simremote://{tmp_path}/remote")
+    assert isinstance(root, UPath) and not isinstance(root, Path)
+    return root
+
+
+def test_a_writer_killed_mid_write_leaves_a_partial_store_that_the_next_run_replaces(
+        tmp_path: Path, remote_root: UPath) -> None:
+    proc, _ = _start_writer(tmp_path, remote_root, "dead")
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=30)
+    folder, lock = tmp_path / "remote" / "toy" / "dead.zarr", tmp_path / "remote" / "toy" / "dead.lock"
+    assert (folder / "a0").is_dir() and lock.exists(), "the killed writer left its arrays and its lease"
+    with pytest.raises(StoreError, match="partial \\(no commit marker\\)"):
+        stores.open_store("toy", "dead", remote_root, verify="none")
+    assert not stores.is_valid("toy", "dead", remote_root, verify="none") and stores.list(remote_root) == []
+    t0 = time.time()
+    with stage_lock(remote_root, "toy", "dead"):  # the dead holder's lease is taken over at once (its pid is gone)
+        assert time.time() - t0 < 10
+        _write(remote_root, "dead")  # ... and the partial write is removed before writing
+    s = stores.open_store("toy", "dead", remote_root)
+    assert "x" in s and "a0" not in s and not lock.exists()
+
+
+def test_a_paused_writer_whose_lease_was_taken_over_commits_nothing(tmp_path: Path, remote_root: UPath) -> None:
+    """The writer is stopped (SIGSTOP) past its lease's stale time (2 s here); another run takes the lease over,
+    rebuilds the store and commits it; the writer, continued (SIGCONT), must raise at its commit and leave the other
+    run's store and lease as they are."""
+    proc, go = _start_writer(tmp_path, remote_root, "lost", DISCO_LEASE_STALE_S="2")
+    lock_path = remote_root / "toy" / "lost.lock"
+    os.kill(proc.pid, signal.SIGSTOP)
+    try:
+        t0 = time.time()
+        with LeaseLock(lock_path, stale_after_s=2.0, poll_s=0.05) as theirs:
+            assert time.time() - t0 > 1.0, "a live holder's lease was broken before it went stale"
+            with StoreWriter("toy", "lost", remote_root, before_commit=theirs.assert_held) as w:
+                w.write("x", np.ones((4, 100)), dims=("view", "point"))
+                w.commit(stage_version=1, code_digest="c0de", params={}, upstream={})
+            go.write_text("go")
+            os.kill(proc.pid, signal.SIGCONT)
+            _, err = proc.communicate(timeout=60)
+            assert proc.returncode != 0 and "lost its lock" in err, err
+            assert json.loads(lock_path.read_text())["token"] == theirs.token, "the other run's lease was touched"
+        s = stores.open_store("toy", "lost", remote_root, verify="full")
+        assert "x" in s and "a0" not in s
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGCONT)
+            proc.kill()
+            proc.communicate()

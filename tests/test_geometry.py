@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 
 import fpsample
@@ -14,7 +15,7 @@ from pipeline.assets.generate import write_generated
 from pipeline.geometry.boxes import box_corners, box_pose, points_in_box
 from pipeline.geometry.camera import GL_TO_CV, backproject, backproject_reference, intrinsics, look_at
 from pipeline.geometry.fps import fps, fps_reference, tree_order
-from pipeline.geometry.kinematics import link_poses
+from pipeline.geometry.kinematics import Joint, JointChain, joint_frame, link_poses
 from pipeline.geometry.npcs import npcs, npcs_to_points
 from pipeline.render.scene import get_camera, get_scene, load_articulation, remove_articulation
 from pipeline.render.views import capture
@@ -104,8 +105,10 @@ def test_npcs_roundtrip_and_range() -> None:
 
 
 def test_forward_kinematics_matches_sapien(tmp_path: Path) -> None:
+    """yourdfpy's forward kinematics (through `link_poses`) equals SAPIEN's link poses to 1e-6 (SAPIEN is float32),
+    over revolute (doors, lids, knobs) and prismatic (drawers, buttons, slider lids) joints."""
     rng = np.random.default_rng(5)
-    for cat in ("StorageFurniture", "Safe", "KitchenPot", "Printer"):
+    for cat in ("StorageFurniture", "Safe", "KitchenPot", "Printer", "Dishwasher", "Remote", "CoffeeMachine"):
         folder = write_generated(cat, "x", 9, tmp_path / cat)
         info = read_object(folder)
         art = sim_checks.load_articulation(folder)
@@ -115,7 +118,7 @@ def test_forward_kinematics_matches_sapien(tmp_path: Path) -> None:
         sapien_poses = sim_checks.link_poses(art, q)
         ours = link_poses(info, {j.name: float(np.float32(v)) for j, v in zip(joints, q, strict=True)})
         for name, T in sapien_poses.items():
-            np.testing.assert_allclose(ours[name], T, atol=1e-5, err_msg=f"{cat}/{name}")
+            np.testing.assert_allclose(ours[name], T, atol=1e-6, err_msg=f"{cat}/{name}")
         remove_articulation(art)
 
 
@@ -130,3 +133,99 @@ def test_public_functions_of_the_geometry_package() -> None:
         small = np.random.default_rng(n_pts).random((n_pts, 3))
         np.testing.assert_array_equal(g.fps(small, n_pts, start=1), fps_reference(small, n_pts, start=1))
     assert g.npcs(pts, np.eye(3), np.zeros(3), np.ones(3)).shape == (50, 3)
+
+
+def _rz(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _T(R: np.ndarray, t: list[float]) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def test_link_poses_of_a_plain_joint_chain_equal_hand_values() -> None:
+    """A base, a door turned about a (non-unit) z axis, a drawer in the door sliding along its (non-unit) x, and a
+    second root: poses computed by hand."""
+    door = Joint("j_door", "revolute", "base", "door", _T(_rz(np.pi / 2), [1.0, 0.0, 0.0]), np.array([0.0, 0.0, 2.0]),
+                 (0.0, 2.0))
+    drawer = Joint("j_drawer", "prismatic", "door", "drawer", _T(np.eye(3), [0.0, 0.5, 0.0]),
+                   np.array([3.0, 0.0, 0.0]), (0.0, 0.4))
+    fixed = Joint("j_fixed", "fixed", "drawer", "knob", _T(np.eye(3), [0.1, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]),
+                  (0.0, 0.0))
+    chain = JointChain(["base", "door", "drawer", "knob", "other_root"],
+                       {"door": door, "drawer": drawer, "knob": fixed})
+    P = link_poses(chain, {"j_door": np.pi / 2, "j_drawer": 0.2, "j_fixed": 5.0})
+    np.testing.assert_array_equal(P["base"], np.eye(4))
+    np.testing.assert_array_equal(P["other_root"], np.eye(4))
+    # door: origin rotation 90° then the joint's 90° about z: 180° about z, at (1, 0, 0)
+    np.testing.assert_allclose(P["door"], _T(_rz(np.pi), [1.0, 0.0, 0.0]), atol=1e-12)
+    # drawer: (0, 0.5, 0) + 0.2 along x in the door frame (turned 180°): (1 - 0.2, -0.5, 0)
+    np.testing.assert_allclose(P["drawer"], _T(_rz(np.pi), [0.8, -0.5, 0.0]), atol=1e-12)
+    np.testing.assert_allclose(P["knob"], _T(_rz(np.pi), [0.7, -0.5, 0.0]), atol=1e-12)
+    jt, axis, origin, limits = joint_frame(chain, "drawer", P)
+    assert jt == "prismatic" and limits == (0.0, 0.4)
+    np.testing.assert_allclose(axis, [-1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(origin, [1.0, -0.5, 0.0], atol=1e-12)
+    jt, axis, origin, _ = joint_frame(chain, "door", P)
+    np.testing.assert_allclose(axis, [0.0, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(origin, [1.0, 0.0, 0.0], atol=1e-12)
+    assert joint_frame(chain, "knob", P)[0] == "fixed"
+    # missing joints sit at 0: the rest pose is the product of the origins
+    rest = link_poses(chain, {})
+    np.testing.assert_allclose(rest["drawer"], _T(_rz(np.pi / 2), [0.5, 0.0, 0.0]), atol=1e-12)
+
+
+def test_link_poses_refuses_malformed_trees() -> None:
+    a = Joint("a", "revolute", "l1", "l2", np.eye(4), np.array([0.0, 0.0, 1.0]), (0.0, 1.0))
+    b = Joint("b", "revolute", "l2", "l1", np.eye(4), np.array([0.0, 0.0, 1.0]), (0.0, 1.0))
+    with pytest.raises(ValueError, match="cycle"):
+        link_poses(JointChain(["l1", "l2"], {"l2": a, "l1": b}), {})
+    with pytest.raises(ValueError, match="unknown link"):
+        link_poses(JointChain(["l2"], {"l2": a}), {})
+    bad = Joint("c", "floating", "l1", "l2", np.eye(4), np.array([0.0, 0.0, 1.0]), (0.0, 1.0))
+    with pytest.raises(ValueError, match="unsupported joint type"):
+        link_poses(JointChain(["l1", "l2"], {"l2": bad}), {})
+    zero = Joint("z", "prismatic", "l1", "l2", np.eye(4), np.zeros(3), (0.0, 1.0))
+    with pytest.raises(ValueError, match="zero axis"):
+        link_poses(JointChain(["l1", "l2"], {"l2": zero}), {})
+    with pytest.raises(ValueError, match="not finite"):
+        link_poses(JointChain(["l1", "l2"], {"l2": a}), {"a": float("nan")})
+
+
+def test_fps_reference_is_identical_on_exact_ties() -> None:
+    """A lattice is full of exact distance ties: fps and fps_reference agree index for index (float32 distances,
+    ties to the first point in fpsample's kd-tree order), from several starts; also on a random cloud."""
+    g = np.stack(np.meshgrid(*[np.arange(20)] * 3, indexing="ij"), -1).reshape(-1, 3).astype(np.float32) * 0.01
+    for start in (0, 17, 4321, len(g) - 1):
+        np.testing.assert_array_equal(fps(g, 2000, start), fps_reference(g, 2000, start))
+    plane = np.stack(np.meshgrid(np.arange(90), np.arange(80), indexing="ij"), -1).reshape(-1, 2) * 0.002
+    pixels = np.concatenate([plane, np.full((len(plane), 1), 1.5)], 1)  # a flat depth image, back-projected
+    np.testing.assert_array_equal(fps(pixels, 1500, 5), fps_reference(pixels, 1500, 5))
+    pts = np.random.default_rng(11).random((30000, 3)).astype(np.float32)
+    np.testing.assert_array_equal(fps(pts, 3000, 3), fps_reference(pts, 3000, 3))
+
+
+LOWER_LAYERS = ("pipeline.assets", "pipeline.render", "pipeline.generate", "pipeline.annotate", "pipeline.report",
+                "stores", "tasks", "luigi")
+
+
+def test_geometry_is_the_bottom_layer() -> None:
+    """No module of pipeline/geometry imports the asset model, rendering, generation, annotation, reports, the
+    stores, the stages or luigi (module level or inside functions)."""
+    folder = Path(__file__).resolve().parents[1] / "pipeline" / "geometry"
+    files = sorted(folder.glob("*.py"))
+    assert len(files) >= 6
+    bad = []
+    for f in files:
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""] if node.level == 0 else [f"pipeline.geometry.{node.module or ''}"]
+            else:
+                continue
+            bad += [f"{f.name}: {n}" for n in names if any(n == m or n.startswith(m + ".") for m in LOWER_LAYERS)]
+    assert not bad, bad

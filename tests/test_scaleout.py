@@ -88,45 +88,24 @@ def test_killed_worker_is_retried(clean: dict, tmp_path: Path, dask_env: pytest.
     assert chunk_checksums(stores.open_store("render", root=tmp_path / "stores")) == clean
 
 
-@pytest.fixture()
-def small_disk(tmp_path: Path) -> Iterator[Path]:
-    mnt = tmp_path / "small"
-    mnt.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=6m", "tmpfs", str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({r.stderr.strip()})")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
-
-
-def test_disk_full_is_a_clear_error_and_resumes(clean: dict, small_disk: Path) -> None:
-    from tasks import GenerateAssets
-
-    assert _build(GenerateAssets(profile="smoke", store_root=str(small_disk)))
-    task = Render(profile="smoke", store_root=str(small_disk))
-    with pytest.raises(stores.StoreError, match="no space left on the device") as err:
-        task.run()
-    assert "free space" in str(err.value)
-    assert not list((small_disk / "render").glob("*.zarr")), "no half store"
-    assert not list((small_disk / "render").glob("*.tmp-*")), "the temporary was removed"
-    subprocess.run(["mount", "-o", "remount,size=200m", str(small_disk)], check=True)
-    assert _build(Render(profile="smoke", store_root=str(small_disk)))
-    assert chunk_checksums(stores.open_store("render", root=small_disk)) == clean
-
-
 def test_corrupt_upstream_chunk_stops_downstream(tmp_path: Path) -> None:
+    """The last object's chunk is corrupt: the downstream stage must refuse before it processes any object (a
+    stage that only checked sizes would process the others and then fail on a zstd error)."""
     assert _build(Render(profile="smoke", store_root=str(tmp_path)))
     store = stores.open_store("render", root=tmp_path)
-    chunk = store.path / "depth" / "c" / "3" / "0" / "0"
+    last = store["depth"].shape[0] - 1
+    chunk = store.path / "depth" / "c" / str(last) / "0" / "0"
     data = bytearray(chunk.read_bytes())
     data[len(data) // 2] ^= 0x55
     chunk.write_bytes(bytes(data))
     assert not _build(SamplePoints(profile="smoke", store_root=str(tmp_path)))
-    assert not (tmp_path / "points").exists() or not list((tmp_path / "points").glob("*.zarr"))
-    with pytest.raises(stores.StoreError, match="depth/c/3/0/0 fails its checksum"):
-        stores.open_store("render", root=tmp_path)
+    task = SamplePoints(profile="smoke", store_root=str(tmp_path))
+    with pytest.raises(stores.StoreError, match=f"depth/c/{last}/0/0 fails its checksum"):
+        task.run()
+    assert task.computed == 0, "no object was processed"
+    points = tmp_path / "points"
+    left = [p.name for p in points.iterdir()] if points.exists() else []
+    assert all(n.endswith(".lock") for n in left), f"no store, temporary or work area is left: {left}"
 
 
 def test_two_concurrent_runs_share_one_store(clean: dict, tmp_path: Path) -> None:

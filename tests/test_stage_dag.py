@@ -87,15 +87,18 @@ def test_resume_keeps_finished_objects(toy: Path, store_root: Path, monkeypatch:
     monkeypatch.setattr(toy_stages, "_square", flaky)
     assert not luigi.build([ToyA()], local_scheduler=True, log_level="CRITICAL")
     assert not list((store_root / "toy_a").glob("*.zarr"))
-    assert len(list((store_root / "toy_a").glob("*.work/*.npz"))) == 4  # 0,1,2 done, 3 skipped, 4 failed
+    assert len(list((store_root / "toy_a").glob("*.work/*.done.json"))) == 4  # 0,1,2 done, 3 skipped, 4 failed
     calls.clear()
-    assert luigi.build([ToyA()], local_scheduler=True, log_level="WARNING")
+    task = ToyA()
+    assert luigi.build([task], local_scheduler=True, log_level="WARNING")
     assert calls == [4], "only the failed object is redone"
+    assert (task.computed, task.reused) == (1, 4)
     np.testing.assert_array_equal(stores.open("toy_a").read("value"), [10, 11, 14, 26])
     assert not list((store_root / "toy_a").glob("*.work"))
 
 
 def test_corrupt_upstream_stops_downstream(toy: Path, store_root: Path) -> None:
+    """A whole-store stage: the corrupt chunk is found when the stage opens its inputs, before `build` runs."""
     assert luigi.build([ToyA()], local_scheduler=True, log_level="WARNING")
     a = stores.open("toy_a")
     chunk = next(p for p in (a.path / "value").rglob("*") if p.is_file() and p.name != "zarr.json")
@@ -104,7 +107,12 @@ def test_corrupt_upstream_stops_downstream(toy: Path, store_root: Path) -> None:
     chunk.write_bytes(bytes(data))
     result = luigi.build([ToyB()], local_scheduler=True, log_level="CRITICAL", detailed_summary=True)
     assert not result.scheduling_succeeded
-    assert RUNS["toy_b"] == 0 or not list((store_root / "toy_b").glob("*.zarr"))
+    assert RUNS["toy_b"] == 0, "the stage never started its work"
+    left = [p.name for p in (store_root / "toy_b").iterdir()] if (store_root / "toy_b").exists() else []
+    assert all(n.endswith(".lock") for n in left), f"no store, temporary or work area: {left}"
+    with pytest.raises(stores.StoreError, match="value/c/0"):
+        ToyB().run()
+    assert RUNS["toy_b"] == 0
     with pytest.raises(stores.StoreError, match="value/c/0"):
         stores.open("toy_a")
 

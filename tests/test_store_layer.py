@@ -106,7 +106,7 @@ def test_old_foreign_temporary_is_stale(store_root: Path) -> None:
 def test_open_missing(store_root: Path) -> None:
     with pytest.raises(StoreError, match="no committed store for stage 'toy'") as e:
         stores.open("toy")
-    assert "luigi --module tasks" in str(e.value)
+    assert "remedy: run " in str(e.value)  # what to run: the stage's task, where one is registered
     with pytest.raises(StoreError, match="store is missing") as e2:
         stores.open_store("toy", "0123", store_root)
     assert str(store_root / "toy" / "0123.zarr") in str(e2.value)

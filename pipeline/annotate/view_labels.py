@@ -1,4 +1,4 @@
-"""Per-view annotation (GAPART.md §4, §5): posed part boxes, per-point semantic / instance / NPCS, joints — all in
+"""Per-view annotation (docs/conventions.md §7, §8): posed part boxes, per-point semantic / instance / NPCS, joints — all in
 the view's OpenCV camera frame, metres."""
 
 from __future__ import annotations

@@ -217,10 +217,12 @@ def mesh_vertices(path: Path) -> np.ndarray:
     import trimesh
 
     mesh = trimesh.load(Path(path), force="mesh", process=False)
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise AssetError(f"{Path(path).name} holds no triangle mesh")
     return np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3)
 
 
-def read_object(folder: Path, check_meshes: bool = True) -> ObjectInfo:
+def read_object(folder: Path | str, check_meshes: bool = True) -> ObjectInfo:
     """Parse and validate one object folder; raise AssetError with the reason if it is unusable."""
     folder = Path(folder)
     try:

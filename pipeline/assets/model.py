@@ -1,6 +1,6 @@
 """An articulated object as the generator builds it: links made of primitives, in the world frame at rest.
 
-World frame (GAPART.md §1): z up, the object's front faces -x. Everything here is in metres, at rest pose (every
+World frame (docs/conventions.md §1): z up, the object's front faces -x. Everything here is in metres, at rest pose (every
 joint position 0). `pipeline.assets.urdf` turns it into GAPartNet's on-disk format.
 The box and frame math (`box_pose`, `tight_box`, `frame`, `frame_xy`) lives in `pipeline.geometry.boxes`
 and is re-exported here.

@@ -1,4 +1,4 @@
-"""Write an `ArticulatedObject` as a GAPartNet-format folder (GAPART.md §1), byte-for-byte deterministic.
+"""Write an `ArticulatedObject` as a GAPartNet-format folder (docs/conventions.md §1), byte-for-byte deterministic.
 
 Frames: the root link `base` carries the body through a fixed joint with rpy = (1.5708, 0, -1.5708), exactly as
 GAPartNet does, so meshes and joints are written in the body frame B (y up, front along +z) while the world (z up,

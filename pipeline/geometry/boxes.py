@@ -1,4 +1,4 @@
-"""Oriented boxes in GAPartNet corner order (GAPART.md §1) and right-handed frames: pure math, any length unit.
+"""Oriented boxes in GAPartNet corner order (docs/conventions.md §2) and right-handed frames: pure math, any length unit.
 
 Corner order: (-x,+y,+z) (+x,+y,+z) (+x,-y,+z) (-x,-y,+z) (-x,+y,-z) (+x,+y,-z) (+x,-y,-z) (-x,-y,-z), i.e. corner
 i = t + R @ (SIGNS[i] * S / 2) for a box with rotation R (3,3, its axes as columns), centre t (3,) and sizes S (3,).
@@ -70,7 +70,7 @@ def box_pose(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """From (8,3) GAPartNet-order corners: rotation R (3,3, columns x̂ ŷ ẑ), centre t (3,) and sizes S (3,), in the
     corners' frame and unit (metres here).
 
-    x̂ = c1 - c0, ŷ = c1 - c2, ẑ = c0 - c4 (GAPART.md §1). Raises ValueError for another shape or a zero-length side.
+    x̂ = c1 - c0, ŷ = c1 - c2, ẑ = c0 - c4 (docs/conventions.md §2). Raises ValueError for another shape or a zero-length side.
     """
     c = np.asarray(corners, dtype=np.float64)
     if c.shape != (8, 3):

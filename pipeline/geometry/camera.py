@@ -8,6 +8,8 @@ import numpy as np
 def intrinsics(width: int, height: int, fovy_deg: float) -> np.ndarray:
     """(3,3) K for a pinhole camera with vertical field of view `fovy_deg`, square pixels, principal point at the
     image centre (pixel units; pixel (row r, col c) covers [c, c+1) x [r, r+1), its centre is (c + 0.5, r + 0.5))."""
+    if width <= 0 or height <= 0 or not 0 < fovy_deg < 180:
+        raise ValueError(f"need a positive image size and 0 < fovy < 180 degrees, got {width}x{height}, {fovy_deg}")
     f = (height / 2.0) / np.tan(np.radians(fovy_deg) / 2.0)
     return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
 
@@ -31,7 +33,8 @@ def backproject(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 
 def backproject_reference(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Slow per-pixel loop with the same contract as `backproject` (tests compare the two)."""
+    """Slow per-pixel loop with the same contract as `backproject`: depth (H,W) metres, K (3,3) -> (H,W,3) metres
+    (tests compare the two)."""
     h, w = depth.shape
     Kinv = np.linalg.inv(K)
     out = np.zeros((h, w, 3))
@@ -42,19 +45,31 @@ def backproject_reference(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 
 def project(points: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(N,3) OpenCV camera-frame points (z > 0) -> (N,2) continuous pixel coordinates (col, row)."""
+    """(N,3) OpenCV camera-frame points (metres, z > 0) and K (3,3) -> (N,2) continuous pixel coordinates (col, row),
+    pixel units (pixel (r, c) covers [c, c+1) x [r, r+1))."""
     p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must be (N, 3), got {p.shape}")
+    if np.shape(K) != (3, 3):
+        raise ValueError(f"K must be (3, 3), got {np.shape(K)}")
     uv = p @ K.T
     return uv[:, :2] / uv[:, 2:3]
 
 
 def transform(T: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply a (4,4) rigid transform to (N,3) points."""
+    """Apply a (4,4) rigid transform T (new frame <- old frame) to (N,3) points -> (N,3), same length unit."""
+    if np.shape(T) != (4, 4) or np.ndim(points) != 2 or np.shape(points)[1] != 3:
+        raise ValueError(f"need T (4, 4) and points (N, 3), got {np.shape(T)} and {np.shape(points)}")
     return np.asarray(points) @ T[:3, :3].T + T[:3, 3]
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
-    """(4,4) cam2world in OpenCV axes for a camera at `eye` looking at `target` with world `up` (default +z)."""
+    """(4,4) cam2world in OpenCV axes (x right, y down, z forward) for a camera at `eye` (3,) looking at `target`
+    (3,) (world, metres) with world `up` (3,) (default +z); `eye` and `target` must differ."""
+    if np.shape(eye) != (3,) or np.shape(target) != (3,):
+        raise ValueError(f"eye and target must be (3,), got {np.shape(eye)} and {np.shape(target)}")
+    if not np.linalg.norm(np.asarray(target, float) - np.asarray(eye, float)) > 0:
+        raise ValueError("eye and target coincide")
     up = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, float)
     z = np.asarray(target, float) - np.asarray(eye, float)
     z /= np.linalg.norm(z)
@@ -75,8 +90,10 @@ CV_TO_SAPIEN = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 
 
 def cv_to_sapien_pose(cam2world_cv: np.ndarray) -> np.ndarray:
-    """OpenCV cam2world (4,4) -> the (4,4) pose of a SAPIEN camera entity."""
+    """OpenCV cam2world (4,4), metres -> the (4,4) pose of a SAPIEN camera entity (x forward, y left, z up)."""
     T = np.array(cam2world_cv, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise ValueError(f"cam2world must be (4, 4), got {T.shape}")
     T[:3, :3] = T[:3, :3] @ CV_TO_SAPIEN
     return T
 

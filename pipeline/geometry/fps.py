@@ -4,7 +4,11 @@ fpsample 1.0.2 builds its kd-tree by partitioning the points in place and then r
 that *reordered* array, so `start_idx=s` does not start at point s. `tree_order` reproduces the tree build exactly
 (widest-span split dimension, float32 mean as split value, Hoare partition, leaves at height h) so that we can pass
 the tree position of our start point. The result is checked (its first index must be `start`); if the check ever
-fails, the exact vanilla FPS of fpsample (which reads `start_idx` correctly) is used instead.
+fails, the exact vanilla FPS of fpsample (which reads `start_idx` correctly) is used instead, with a warning on this
+module's logger (23x slower; the tests fail on it).
+
+fpsample computes float32 squared distances and breaks exact ties by its kd-tree order; `fps_reference` does the
+same in plain numpy, so the two give identical indices (tests/test_geometry.py checks it on a lattice full of ties).
 """
 
 from __future__ import annotations
@@ -18,18 +22,28 @@ log = logging.getLogger(__name__)
 DEFAULT_HEIGHT = 7
 
 
-def fps_reference(points: np.ndarray, n: int, start: int = 0) -> np.ndarray:
-    """Slow, obviously correct FPS: (N,3) points -> (n,) int64 indices; each next point is the one farthest
-    (squared Euclidean, float64) from those chosen so far; ties go to the lowest index."""
-    p = np.asarray(points, dtype=np.float64)
+def fps_reference(points: np.ndarray, n: int, start: int = 0, height: int = DEFAULT_HEIGHT) -> np.ndarray:
+    """Slow, obviously correct FPS with `fps`'s exact arithmetic and tie rule: (N,3) points (any unit) -> (n,) int64
+    indices in selection order, starting at `start`.
+
+    Points are taken as float32 (as `fps` does); each next point is the one farthest from those chosen so far by
+    float32 squared Euclidean distance, dx*dx + dy*dy + dz*dz summed left to right; exact ties go to the point that
+    comes first in fpsample's kd-tree order (`tree_order(points, height)`, the order fpsample scans its buckets in),
+    not to the lowest index. `height` is clamped as in `fps`."""
+    p = np.ascontiguousarray(points, dtype=np.float32)
     _check(p, n, start)
+    order = tree_order(p, max(1, min(height, int(np.log2(len(p))))))
+    q = p[order]  # points in tree order: argmax's first maximum is then the tie rule
+    pos = np.empty(len(p), dtype=np.int64)
+    pos[order] = np.arange(len(p))
     chosen = np.empty(n, dtype=np.int64)
-    chosen[0] = start
-    d = np.full(len(p), np.inf)
+    chosen[0] = pos[start]
+    d = np.full(len(q), np.inf, dtype=np.float32)
     for i in range(1, n):
-        d = np.minimum(d, ((p - p[chosen[i - 1]]) ** 2).sum(1))
+        diff = q - q[chosen[i - 1]]
+        d = np.minimum(d, diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] + diff[:, 2] * diff[:, 2])
         chosen[i] = int(np.argmax(d))
-    return chosen
+    return order[chosen].astype(np.int64)
 
 
 def _check(points: np.ndarray, n: int, start: int) -> None:
@@ -84,8 +98,9 @@ def tree_order(points: np.ndarray, height: int = DEFAULT_HEIGHT) -> np.ndarray:
 
 
 def fps(points: np.ndarray, n: int, start: int = 0, height: int = DEFAULT_HEIGHT) -> np.ndarray:
-    """Exact farthest point sampling. points (N,3) float (any unit) -> (n,) int64 indices into points, in selection
-    order, starting at `start`. Same result as `fps_reference` (up to exact distance ties)."""
+    """Exact farthest point sampling. points (N,3) float (any unit; taken as float32) -> (n,) int64 indices into
+    points, in selection order, starting at `start`; 1 <= n <= N, 0 <= start < N, finite points. Same indices as
+    `fps_reference` (float32 distances, exact ties to the first point in kd-tree order)."""
     import fpsample
 
     p = np.ascontiguousarray(points, dtype=np.float32)

@@ -1,4 +1,4 @@
-"""Forward kinematics of a URDF joint tree (GAPART.md §4) by yourdfpy: link poses and joint frames at a joint state.
+"""Forward kinematics of a URDF joint tree (docs/conventions.md §7) by yourdfpy: link poses and joint frames at a joint state.
 
 The tree is a plain description (`Joint`, `JointChain`, or anything with the same `links` and `joints` attributes,
 such as `pipeline.assets.gapartnet_io.ObjectInfo`): this module knows nothing of object folders. Transforms are

@@ -1,4 +1,4 @@
-"""NPCS (GAPART.md §5): npcs = Rᵀ (p − T) / ‖S‖, the box diagonal as the scale, so every value lies in ±0.5."""
+"""NPCS (docs/conventions.md §8): npcs = Rᵀ (p − T) / ‖S‖, the box diagonal as the scale, so every value lies in ±0.5."""
 
 from __future__ import annotations
 
@@ -18,5 +18,8 @@ def npcs(points: np.ndarray, R: np.ndarray, t: np.ndarray, size: np.ndarray) -> 
 
 
 def npcs_to_points(coords: np.ndarray, R: np.ndarray, t: np.ndarray, size: np.ndarray) -> np.ndarray:
-    """Inverse of `npcs`: (N,3) NPCS -> (N,3) points in the box's frame (metres)."""
+    """Inverse of `npcs`: (N,3) NPCS and a box (R (3,3), centre t (3,) metres, sizes (3,) metres) -> (N,3) points in
+    the box's frame (metres)."""
+    if np.ndim(coords) != 2 or np.shape(coords)[1] != 3:
+        raise ValueError(f"coords must be (N, 3), got {np.shape(coords)}")
     return np.asarray(coords, float) * float(np.linalg.norm(size)) @ np.asarray(R, float).T + np.asarray(t, float)

@@ -10,8 +10,11 @@ from pipeline.skip import SkipObject
 
 
 def unit_ball(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """Centre (3,) = midpoint of the min/max corner and radius = max distance to it (GAPART.md §5), metres."""
+    """(N,3) points, N >= 1, metres -> centre (3,) = midpoint of the min/max corner and radius = max distance to it
+    (docs/conventions.md §8), metres."""
     p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0:
+        raise ValueError(f"points must be (N, 3) with N >= 1, got {p.shape}")
     c = (p.min(0) + p.max(0)) / 2
     return c, float(np.linalg.norm(p - c, axis=1).max())
 
@@ -24,6 +27,9 @@ def sample_view(depth: np.ndarray, K: np.ndarray, rgb: np.ndarray, link_seg: np.
     int16, center (3,), radius (). Foreground = link_seg >= 0 with depth > 0. Raises SkipObject when the view has
     fewer foreground pixels than N (never padded with duplicates). FPS starts at foreground pixel `start` in raster
     order."""
+    if depth.ndim != 2 or link_seg.shape != depth.shape or rgb.shape != (*depth.shape, 3):
+        raise ValueError(f"depth (H,W), link_seg (H,W) and rgb (H,W,3) must agree, got {depth.shape}, "
+                         f"{link_seg.shape}, {rgb.shape}")
     fg = (link_seg >= 0) & (depth > 0)
     rows, cols = np.nonzero(fg)
     if len(rows) < n:
