@@ -10,11 +10,11 @@ In a notebook:
 
 from stores.config import ENV_ROOT, store_root
 from stores.errors import StoreError
-from stores.fingerprint import canonical_json, code_digest, fingerprint
+from stores.fingerprint import canonical_json, fingerprint
 from stores.layout import clean_stale_temporaries
 from stores.notebook import as_xarray, list, open, summary, view_data
 from stores.store import Store, StoreWriter, is_valid, open_store, resolve
 
 __all__ = ["ENV_ROOT", "Store", "StoreError", "StoreWriter", "as_xarray", "canonical_json",
-           "clean_stale_temporaries", "code_digest", "fingerprint", "is_valid", "list", "open", "open_store", "resolve",
+           "clean_stale_temporaries", "fingerprint", "is_valid", "list", "open", "open_store", "resolve",
            "store_root", "summary", "view_data"]

@@ -31,10 +31,10 @@ from pipeline.skip import SkipObject
 from schemas import Profile, StageMeta, all_contracts, get_profile
 from stores import Store, StoreError, StoreWriter, is_valid, layout, open_store, store_root
 from stores.config import REPO_ROOT
-from stores.fingerprint import changed_code, code_snapshot, combine_file_digests, fingerprint, newly_changed_code
+from stores.fingerprint import fingerprint
 from stores.fspath import StorePath
 from stores.locks import stage_lock
-from tasks.code_deps import module_closure
+from tasks.code_deps import changed_code, code_snapshot, combine_file_digests, module_closure, newly_changed_code
 from tasks.config import default_profile
 
 log = logging.getLogger("disco.stages")
@@ -147,7 +147,7 @@ class StageTask(luigi.Task):
         return module_closure(start, cls.CODE_BASE)
 
     def code_digest(self) -> str:
-        """Digest of the stage's code as this process first read it (`stores.fingerprint.code_snapshot`), so a
+        """Digest of the stage's code as this process first read it (`tasks.code_deps.code_snapshot`), so a
         fingerprint never changes in the middle of a run."""
         return combine_file_digests(code_snapshot(self.code_files(), self.CODE_BASE))
 

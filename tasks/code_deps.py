@@ -1,4 +1,4 @@
-"""Which repository files a stage's output depends on: its task module and every repository module it imports,
+"""The code digest of a stage. Which repository files a stage's output depends on: its task module and every repository module it imports,
 transitively (read statically with `ast`, imports inside functions included).
 
 Left out, because `SCHEMA_VERSION` and `STAGE_VERSION` version them instead: the store layer (`stores/`), the
@@ -13,11 +13,18 @@ from __future__ import annotations
 
 import ast
 import functools
+import hashlib
 import importlib.util
+import os
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from stores.config import REPO_ROOT
 
+CodePaths = Iterable[str | os.PathLike[str]]
+_Key = tuple[tuple[str, ...], str]
+_SNAPSHOTS: dict[_Key, dict[str, str]] = {}
+_REPORTED: set[_Key] = set()
 PACKAGES = ("pipeline", "models", "tasks", "schemas")
 INFRASTRUCTURE = frozenset({
     "tasks/__init__.py", "tasks/base.py", "tasks/runner.py", "tasks/item_blocks.py", "tasks/parallel.py",
@@ -92,3 +99,76 @@ def module_of(obj: object) -> str:
     if not name or importlib.util.find_spec(name) is None:
         raise ValueError(f"{obj!r} has no importable module")
     return str(name)
+
+
+# -- digests of the files, read once per process ----------------------------------------------------------------
+def expand_code_paths(paths: CodePaths, base: Path) -> list[Path]:
+    """Expand declared source paths (files or folders, relative to `base`) into a sorted list of `.py` files and
+    other files. Folders contribute their `*.py` files recursively (caches excluded). A missing path is an error."""
+    out: set[Path] = set()
+    for p in paths:
+        path = base / p  # an absolute `p` stays itself
+        if path.is_dir():
+            out.update(f for f in path.rglob("*.py") if "__pycache__" not in f.parts)
+        elif path.is_file():
+            out.add(path)
+        else:
+            raise FileNotFoundError(f"declared source path does not exist: {path}")
+    return sorted(out)
+
+
+def code_file_digests(paths: CodePaths, base: Path) -> dict[str, str]:
+    """Relative path -> sha256 of the content of every declared source file, in sorted order."""
+    return {(f.relative_to(base) if f.is_relative_to(base) else f).as_posix(): hashlib.sha256(f.read_bytes()).hexdigest()
+            for f in expand_code_paths(paths, base)}
+
+
+def combine_file_digests(files: Mapping[str, str]) -> str:
+    """The code digest of a `code_file_digests` result."""
+    return hashlib.sha256("".join(f"{rel}\0{digest}\n" for rel, digest in files.items()).encode()).hexdigest()
+
+
+def code_digest(paths: CodePaths, base: Path) -> str:
+    """sha256 over (relative path, content digest) of every declared source file. Content, not mtime, counts."""
+    return combine_file_digests(code_file_digests(paths, base))
+
+
+def _key(paths: CodePaths, base: Path) -> _Key:
+    return tuple(str(p) for p in paths), str(base)
+
+
+def code_snapshot(paths: CodePaths, base: Path) -> dict[str, str]:
+    """`code_file_digests` as this process first saw them. Python keeps running the code it imported, so a
+    process's fingerprints describe its code as of then, however the files change later (see `changed_code`)."""
+    key = _key(paths, base)
+    if key not in _SNAPSHOTS:
+        _SNAPSHOTS[key] = code_file_digests(key[0], base)
+    return _SNAPSHOTS[key]
+
+
+def changed_code(paths: CodePaths, base: Path) -> list[str]:
+    """Declared source files whose content differs now from this process's snapshot (added and removed ones too)."""
+    key = _key(paths, base)
+    snap = code_snapshot(key[0], base)
+    try:
+        now = code_file_digests(key[0], base)
+    except FileNotFoundError as exc:
+        return [str(exc)]
+    return sorted(k for k in snap.keys() | now.keys() if snap.get(k) != now.get(k))
+
+
+def newly_changed_code(paths: CodePaths, base: Path) -> list[str]:
+    """`changed_code`, but reported once per snapshot: [] after the first non-empty answer (for warnings)."""
+    key = _key(paths, base)
+    changed = [] if key in _REPORTED else changed_code(key[0], base)
+    if changed:
+        _REPORTED.add(key)
+    return changed
+
+
+def forget_code_snapshots() -> None:
+    """Drop the snapshots and the import closures, as a new process would (after `importlib.reload`, or in tests
+    that edit sources)."""
+    _SNAPSHOTS.clear()
+    _REPORTED.clear()
+    module_closure.cache_clear()

@@ -22,7 +22,7 @@ import numpy as np
 import zarr
 
 from schemas import ArraySpec
-from stores.store import default_compressors
+from stores.store import default_chunks, default_compressors
 
 DONE = ".done.json"
 
@@ -40,12 +40,8 @@ def spec_dtype(spec: ArraySpec) -> Any:
 def spec_chunks(spec: ArraySpec, shape: Sequence[int]) -> tuple[int, ...]:
     """The chunk shape of `spec` for an array of `shape`: `chunk_lead` (or about 8 MB) along the leading axis, one
     chunk along every other axis."""
-    inner = [int(s) or 1 for s in shape[1:]]
-    if spec.chunk_lead is not None:
-        return (spec.chunk_lead, *inner)
-    itemsize = 16 if spec.dtype == "str" else np.dtype(spec.dtype).itemsize
-    row = int(np.prod(inner, dtype=np.int64)) * itemsize
-    return (max(1, min(int(shape[0]) or 1, (8 << 20) // max(row, 1))), *inner)
+    chunks = default_chunks(shape, 16 if spec.dtype == "str" else np.dtype(spec.dtype).itemsize)
+    return chunks if spec.chunk_lead is None else (spec.chunk_lead, *chunks[1:])
 
 
 def create_array(group: zarr.Group, spec: ArraySpec, shape: Sequence[int]) -> zarr.Array:

@@ -9,18 +9,18 @@ from pathlib import Path
 import pytest
 
 import tasks
-from stores.fingerprint import forget_code_snapshots
 from tasks.base import StageTask
-from tasks.code_deps import module_closure
+from tasks.code_deps import forget_code_snapshots, module_closure
 
 REPO = Path(__file__).resolve().parent.parent
+STAGES = ("assets", "render", "points", "annotate", "generated", "report")  # not the tests' toy stages
 
 
 def _fingerprints(root: Path) -> dict[str, str]:
     forget_code_snapshots()
     module_closure.cache_clear()
     return {stage: cls(profile="smoke", store_root=str(root)).fingerprint
-            for stage, cls in tasks.all_stage_tasks().items()}
+            for stage, cls in tasks.all_stage_tasks().items() if stage in STAGES}
 
 
 @pytest.fixture()

@@ -93,6 +93,10 @@ def test_disk_full_is_a_clear_error_and_resumes(clean: dict, full_disk: FullDisk
     assert "free space" in str(err.value)
     assert not list((root / "render").glob("*.zarr")), "no half store"
     assert not list((root / "render").glob("*.tmp-*")), "the temporary was removed"
+    kept = len(list((root / "render").glob("*.work/*.done.json")))
+    assert 0 < kept < 36, f"the run failed part-way, with {kept} objects finished"
     full_disk.free()
-    assert _build(Render(profile="smoke", store_root=str(root)))
+    resumed = Render(profile="smoke", store_root=str(root))
+    assert _build(resumed)
+    assert (resumed.reused, resumed.computed) == (kept, 36 - kept), "the re-run recomputes only what was not kept"
     assert chunk_checksums(stores.open_store("render", root=root)) == clean

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from stores.fingerprint import canonical_json, code_digest, fingerprint
+from stores.fingerprint import canonical_json, fingerprint
+from tasks.code_deps import code_digest
 
 
 def _fp(base: Path, params: dict, upstream: dict, files=("a.py",), version: int = 1, stage: str = "s") -> str:

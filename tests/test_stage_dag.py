@@ -14,8 +14,8 @@ import toy_stages
 from toy_stages import RUNS, ToyA, ToyB
 
 import stores
-from stores.fingerprint import forget_code_snapshots
 from tasks.base import CodeChangedError
+from tasks.code_deps import forget_code_snapshots
 
 REPO = Path(__file__).resolve().parent.parent
 
