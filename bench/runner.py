@@ -1,7 +1,7 @@
 """The per-item runner's overhead: each per-item stage (render, points, annotate, generated) run as a stage
 (upstream verification, fan-out, work area, store write, commit) against a plain loop that reads the same inputs and
 calls the same pure function on the same objects, in the same process and the same run (synchronous mode, so both
-use one core). Ratio = loop time / stage time (target >= 0.9); peak memory above the start of each, sampled."""
+use one core). Ratio = loop time / stage time (target >= 0.9); the process's peak RSS during each, sampled."""
 
 from __future__ import annotations
 
@@ -22,10 +22,9 @@ PROFILE = "bench-runner"
 
 
 def _peak(fn: Callable[[], Any]) -> tuple[float, int]:
-    """(seconds, peak RSS above the start in bytes) of `fn()`, RSS sampled every 20 ms."""
+    """(seconds, peak RSS of this process in bytes while `fn()` ran), RSS sampled every 20 ms."""
     proc = psutil.Process()
-    start = proc.memory_info().rss
-    peak = start
+    peak = proc.memory_info().rss
     stop = threading.Event()
 
     def sample() -> None:
@@ -41,7 +40,7 @@ def _peak(fn: Callable[[], Any]) -> tuple[float, int]:
     seconds = time.perf_counter() - t0
     stop.set()
     th.join()
-    return seconds, peak - start
+    return seconds, peak
 
 
 def _loop(task: Any) -> None:

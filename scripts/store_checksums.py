@@ -8,8 +8,9 @@ count, a change of one value does. Fingerprints (16 hex digits) inside string ar
 root's own path by `<root>`, since they change whenever any code a stage reads changes. Generated object folders
 (`assets/<fp>.objects`) are hashed file by file too.
 
-`compare` lists every array that differs; given both roots it says for each differing float array whether the values
-agree to `--rtol` (a library that computes the same floats in another order), which label and image arrays may not.
+`compare` lists every array that differs; given both roots it says for each differing float array how many values
+differ and whether they agree to `--rtol` or to one unit in the last place of the array's dtype (a library that
+computes the same floats in another order), which label and image arrays may not.
 """
 
 from __future__ import annotations
@@ -115,10 +116,14 @@ def compare(old: dict[str, Any], new: dict[str, Any], old_root: Path | None, new
                 diff = np.abs(va - vb)
                 scale = np.maximum(np.abs(va), np.abs(vb))
                 both_nan = np.isnan(va) & np.isnan(vb)
-                ok = bool(np.all(both_nan | (diff <= rtol * np.maximum(scale, 1e-300)) | (diff <= 1e-15)))
+                # round-off: within rtol, or within one unit in the last place of the array's own dtype
+                ulp = np.spacing(scale.astype(va.dtype)).astype(np.float64)
+                close = both_nan | (diff <= rtol * np.maximum(scale, 1e-300)) | (diff <= ulp) | (diff <= 1e-15)
+                ok = bool(np.all(close))
                 rel = float(np.nanmax(np.where(scale > 0, diff / np.where(scale > 0, scale, 1), 0))) if diff.size else 0
-                print(f"{stage}/{name}: float values differ, max relative {rel:.2e} "
-                      f"({'within' if ok else 'OUTSIDE'} rtol {rtol:g})")
+                n_diff = int(np.sum(~both_nan & (diff > 0)))
+                print(f"{stage}/{name}: {n_diff} of {va.size} float values differ, max relative {rel:.2e} "
+                      f"({'within' if ok else 'OUTSIDE'} rtol {rtol:g} or 1 ulp of {va.dtype})")
                 bad += 0 if ok else 1
                 continue
             print(f"{stage}/{name}: differs ({x['dtype']} {x['shape']} vs {y['dtype']} {y['shape']})")

@@ -1,11 +1,12 @@
 """The work area of a per-item stage: each finished item's block, written once, kept across crashes.
 
-An item's arrays with one chunk per leading index (`ArraySpec.chunk_lead == 1`: images, point clouds) are written
-into `<work>/<item>.zarr` with the codecs and chunk shape of the final store; its other, small arrays go into one
-`<work>/<item>.npz`; then `<work>/<item>.done.json` (its info) is written last: an item is done exactly when its
-marker exists. At commit the chunk files are *moved* into the store under their final index (a rename on a local
-root; the encoded bytes do not depend on the index), so the large bytes are written once; the small arrays are read
-back and concatenated.
+An item's arrays with one chunk per leading index (`ArraySpec.chunk_lead == 1`: images, point clouds) are encoded
+row by row into `<work>/<item>.chunks/<array>/<row>` exactly as the final store encodes a chunk (`encode_chunk`:
+little-endian C-order bytes, zstd with its content checksum; a row equal to the fill value is not stored, as zarr
+does); its other, small arrays go into one `<work>/<item>.npz`; then `<work>/<item>.done.json` (its info) is written
+last: an item is done exactly when its marker exists. At commit the chunk files are *moved* into the store under
+their final index (a rename on a local root; the encoded bytes do not depend on the index), so the large bytes are
+written once; the small arrays are read back and concatenated.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import zarr
+from numcodecs.zstd import Zstd
 
 from schemas import ArraySpec
 from stores.store import default_chunks, default_compressors
@@ -51,6 +53,33 @@ def create_array(group: zarr.Group, spec: ArraySpec, shape: Sequence[int]) -> za
                               fill_value=spec.fill_value, compressors=default_compressors())
 
 
+def _chunk_codec() -> Zstd:
+    (zstd,) = default_compressors()  # the store's one bytes-to-bytes codec
+    return Zstd(level=zstd.level, checksum=zstd.checksum)
+
+
+_ZSTD = _chunk_codec()
+
+
+def is_fill(row: np.ndarray, fill_value: Any) -> bool:
+    """True when every element of `row` equals the array's fill value (zarr then stores no chunk)."""
+    fill = 0 if fill_value is None else fill_value
+    if isinstance(fill, float) and np.isnan(fill):
+        return bool(np.isnan(row).all())
+    return bool((row == fill).all())
+
+
+def encode_chunk(row: np.ndarray) -> bytes:
+    """The bytes zarr stores for one chunk holding `row` (the store's codecs: little-endian bytes, then zstd)."""
+    raw = np.ascontiguousarray(row, dtype=row.dtype.newbyteorder("<"))
+    return bytes(_ZSTD.encode(raw.tobytes()))
+
+
+def write_file(path: Path, data: bytes) -> None:
+    """Every chunk file of the work area is written here (one place for the tests' disk-full fault injection)."""
+    path.write_bytes(data)
+
+
 class ItemBlocks:
     """Done items of one (stage, fingerprint): `save` once per item, `load` / `move_chunks` at commit."""
 
@@ -58,8 +87,8 @@ class ItemBlocks:
         self.path = path
         self.specs = specs
 
-    def _group_path(self, key: str) -> Path:
-        return self.path / f"{safe_name(key)}.zarr"
+    def _chunk_dir(self, key: str) -> Path:
+        return self.path / f"{safe_name(key)}.chunks"
 
     def _small_path(self, key: str) -> Path:
         return self.path / f"{safe_name(key)}.npz"
@@ -75,15 +104,14 @@ class ItemBlocks:
 
     def save(self, key: str, arrays: Mapping[str, np.ndarray], info: Mapping[str, Any]) -> None:
         """Write the item's arrays (checked against the contract), then its marker, atomically."""
-        gpath = self._group_path(key)
-        if gpath.exists():  # a write interrupted before its marker
-            shutil.rmtree(gpath)
+        cdir = self._chunk_dir(key)
+        if cdir.exists():  # a write interrupted before its marker
+            shutil.rmtree(cdir)
         self.path.mkdir(parents=True, exist_ok=True)
         unknown = set(arrays) - set(self.specs)
         if unknown:
             raise ValueError(f"item {key}: arrays {sorted(unknown)} are not in the stage's contract")
         shapes, small = {}, {}
-        group = None
         for name, data in arrays.items():
             spec = self.specs[name]
             arr = np.asarray(data)
@@ -94,11 +122,10 @@ class ItemBlocks:
             if spec.chunk_lead != 1:
                 small[name] = arr
                 continue
-            if group is None:
-                group = zarr.open_group(str(gpath), mode="w-", zarr_format=3)
-            z = create_array(group, spec, arr.shape)
-            if arr.size:
-                z[...] = arr
+            (cdir / name).mkdir(parents=True)
+            for i, row in enumerate(arr):
+                if row.size and not is_fill(row, spec.fill_value):
+                    write_file(cdir / name / str(i), encode_chunk(row))
         if small:
             with self._small_path(key).open("wb") as f:
                 np.savez(f, **small)  # type: ignore[arg-type]
@@ -115,21 +142,22 @@ class ItemBlocks:
         if self.specs[name].chunk_lead != 1:
             with np.load(self._small_path(key), allow_pickle=False) as z:
                 return np.asarray(z[name])
-        arr = zarr.open_group(str(self._group_path(key)), mode="r")[name]
-        assert isinstance(arr, zarr.Array)
-        return np.asarray(arr[...])
+        spec, shape = self.specs[name], self.info(key)["shapes"][name]
+        out = np.full(shape, 0 if spec.fill_value is None else spec.fill_value, dtype=spec.dtype)
+        for f in (self._chunk_dir(key) / name).iterdir():
+            raw = _ZSTD.decode(f.read_bytes())
+            out[int(f.name)] = np.frombuffer(raw, dtype=out.dtype.newbyteorder("<")).reshape(shape[1:])
+        return out
 
     def move_chunks(self, key: str, name: str, dest: Any, offset: int) -> None:
         """Move the chunk files of the item's array `name` into array folder `dest` (a local Path or a UPath-like
         store path) with the leading chunk index shifted by `offset`."""
-        src = self._group_path(key) / name / "c"
-        if not src.is_dir():  # every chunk equal to the fill value: nothing stored
-            return
-        for f in sorted(p for p in src.rglob("*") if p.is_file()):
-            rel = f.relative_to(src).parts
-            target = dest / "c" / str(int(rel[0]) + offset)
-            for part in rel[1:]:
-                target = target / part
+        src = self._chunk_dir(key) / name
+        inner = len(self.info(key)["shapes"][name]) - 1
+        for f in sorted(src.iterdir(), key=lambda p: int(p.name)):
+            target = dest / "c" / str(int(f.name) + offset)
+            for _ in range(inner):
+                target = target / "0"
             target.parent.mkdir(parents=True, exist_ok=True)
             if isinstance(target, Path):
                 os.replace(f, target)

@@ -1,7 +1,7 @@
 """A full disk while Render writes its store: one clear `StoreError`, no half store, the temporary removed, and after
 space is freed the re-run resumes to the clean bytes. The disk fills two ways: a small tmpfs (needs `mount`, so root;
-skipped elsewhere), and everywhere a fault injected into zarr's local writes that raises ENOSPC once a byte budget is
-spent (the finished objects' work area, written outside zarr, is kept, so the re-run really resumes)."""
+skipped elsewhere), and everywhere a fault injected into zarr's local writes and the runner's work-area chunk writes
+that raises ENOSPC once a byte budget is spent (the objects finished before it are kept, so the re-run resumes)."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ import zarr.storage._local as zarr_local
 from store_helpers import chunk_checksums
 
 import stores
+from tasks import item_blocks
 
 
 def _build(task: luigi.Task) -> bool:
@@ -78,7 +79,17 @@ def full_disk(request: pytest.FixtureRequest, tmp_path: Path, monkeypatch: pytes
             budget["left"] = left - size
         return int(real_put(path, value, exclusive=exclusive))
 
+    def write_file(path: Path, data: bytes) -> None:  # the runner's work area: chunk files written once
+        left = budget["left"]
+        if left is not None and Path(path).is_relative_to(root):
+            if len(data) > left:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+            budget["left"] = left - len(data)
+        real_write(path, data)
+
+    real_write = item_blocks.write_file
     monkeypatch.setattr(zarr_local, "_put", put)
+    monkeypatch.setattr(item_blocks, "write_file", write_file)
     yield FullDisk(root, lambda n: budget.update(left=n), lambda: budget.update(left=None))
 
 

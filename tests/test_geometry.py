@@ -229,3 +229,11 @@ def test_geometry_is_the_bottom_layer() -> None:
                 continue
             bad += [f"{f.name}: {n}" for n in names if any(n == m or n.startswith(m + ".") for m in LOWER_LAYERS)]
     assert not bad, bad
+
+
+@pytest.mark.slow
+def test_fps_reference_is_identical_at_full_size() -> None:
+    """The README's claim at the size it is made for: 100,000 points -> 20,000, index for index (`make test-all`;
+    about 20 s of the slow reference)."""
+    pts = np.random.default_rng(5).normal(size=(100_000, 3)).astype(np.float32)
+    np.testing.assert_array_equal(fps(pts, 20_000, 0), fps_reference(pts, 20_000, 0))

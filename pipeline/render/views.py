@@ -91,10 +91,13 @@ def sample_camera(rng: np.random.Generator, category: str, points: np.ndarray, f
 
 
 def read_obj_vertices(path: Path, max_vertices: int = 4000) -> np.ndarray:
-    """(V,3) vertices of an OBJ file (evenly subsampled to at most `max_vertices`)."""
-    rows = [line.split()[1:4] for line in Path(path).read_text(errors="replace").splitlines()
-            if line.startswith("v ")]
-    v = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    """(V,3) vertices of a mesh file, metres in the file's frame (read with trimesh), evenly subsampled to at most
+    `max_vertices`. Only their bounding box and extreme projections are used (camera fit), so the vertex order,
+    which trimesh groups by material, does not matter."""
+    import trimesh
+
+    mesh = trimesh.load(Path(path), force="mesh", process=False)
+    v = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
     if len(v) > max_vertices:
         v = v[np.linspace(0, len(v) - 1, max_vertices).astype(int)]
     return v
