@@ -1,11 +1,13 @@
 """The per-item runner's overhead: each per-item stage (render, points, annotate, generated) run as a stage
 (upstream verification, fan-out, work area, store write, commit) against a plain loop that reads the same inputs and
 calls the same pure function on the same objects, in the same process and the same run (synchronous mode, so both
-use one core). Ratio = loop time / stage time (target >= 0.9); the process's peak RSS during each, sampled."""
+use one core), and against that loop writing its arrays once with zarr at the end. Ratio = loop time / stage time
+(target >= 0.9); the process's peak RSS during each, sampled."""
 
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 import threading
 import time
@@ -13,7 +15,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import psutil
+import zarr
 
 from bench.common import report
 from schemas import PROFILES
@@ -43,23 +47,42 @@ def _peak(fn: Callable[[], Any]) -> tuple[float, int]:
     return seconds, peak
 
 
-def _loop(task: Any) -> None:
-    """The plain loop: the same items, the same reads, the same function; results dropped."""
+def _loop(task: Any, out: Path | None = None) -> None:
+    """The plain loop: the same items, the same reads, the same function; results dropped, or (with `out`) kept
+    and written once into a plain zarr group at the end, each array concatenated over the objects with the
+    store's codecs and chunks (what any stage must at least write)."""
+    from tasks.item_blocks import create_array
     from tasks.runner import run_item
 
     inputs = {name: t.output().open(verify="none") for name, t in task.upstream().items()}
     paths = {name: str(s.path) for name, s in inputs.items()}
     fn = type(task).function
+    kept: dict[str, list[np.ndarray]] = {}
     for item in task.items(inputs):
         try:
-            run_item(item, fn, paths)
+            arrays, _ = run_item(item, fn, paths)
         except Exception:  # noqa: BLE001 - a skipped object costs the same in both
-            pass
+            continue
+        if out is not None:
+            for name, a in arrays.items():
+                kept.setdefault(name, []).append(np.asarray(a))
+    if out is None:
+        return
+    group = zarr.open_group(str(out), mode="w", zarr_format=3)
+    for name, blocks in kept.items():
+        spec = task.contract.array(name)
+        inner = np.max([b.shape[1:] for b in blocks], axis=0) if blocks[0].ndim > 1 else []
+        data = np.full((sum(len(b) for b in blocks), *inner), "" if spec.dtype == "str" else (
+            0 if spec.fill_value is None else spec.fill_value), dtype=object if spec.dtype == "str" else spec.dtype)
+        off = 0
+        for b in blocks:
+            data[(slice(off, off + len(b)), *(slice(0, s) for s in b.shape[1:]))] = b
+            off += len(b)
+        create_array(group, spec, data.shape)[...] = data.astype(str) if spec.dtype == "str" else data
+    shutil.rmtree(out)
 
 
 def _stage(task: Any, root: Path) -> None:
-    import shutil
-
     task.run()
     shutil.rmtree(root / task.STAGE)  # so that the next repeat builds it again
 
@@ -79,17 +102,22 @@ def run() -> list[dict[str, Any]]:
             task = cls(profile=PROFILE, store_root=str(root))
             assert luigi.build(list(task.upstream().values()), local_scheduler=True, log_level="WARNING")
             _loop(task)  # warm-up: SAPIEN's first picture, imports, page cache
-            best_loop = best_stage = float("inf")
-            mem_loop = mem_stage = 0
-            for _ in range(2):  # alternated, best of 2: drift of the machine affects both alike
-                t, m = _peak(lambda task=task: _loop(task))
-                best_loop, mem_loop = min(best_loop, t), max(mem_loop, m)
-                t, m = _peak(lambda task=task: _stage(task, root))
-                best_stage, mem_stage = min(best_stage, t), max(mem_stage, m)
+            best = {"loop": float("inf"), "write": float("inf"), "stage": float("inf")}
+            mem = {"loop": 0, "write": 0, "stage": 0}
+            runs = {"loop": lambda task=task: _loop(task), "write": lambda task=task: _loop(task, root / "plain"),
+                    "stage": lambda task=task: _stage(task, root)}
+            for _ in range(2):  # alternated, best of 2: drift of the machine affects all alike
+                for name, fn in runs.items():
+                    t, m = _peak(fn)
+                    best[name], mem[name] = min(best[name], t), max(mem[name], m)
             assert luigi.build([task], local_scheduler=True, log_level="WARNING")
             n = task.output().open(verify="none").meta.n_objects
-            rows.append(report(f"runner: {task.STAGE} stage vs plain loop ({n} objects, quick sizes)", best_stage,
-                               "s", f"plain loop {best_loop:.2f} s; peak memory stage {mem_stage / 2**20:.0f} MiB, "
-                               f"loop {mem_loop / 2**20:.0f} MiB", best_loop / best_stage, ">= 0.9"))
+            peaks = ", ".join(f"{k} {v / 2**20:.0f} MiB" for k, v in mem.items())
+            rows.append(report(f"runner: {task.STAGE} stage vs plain loop ({n} objects, quick sizes)", best["stage"],
+                               "s", f"plain loop {best['loop']:.2f} s (compute only); peak RSS {peaks}",
+                               best["loop"] / best["stage"], ">= 0.9"))
+            rows.append(report(f"runner: {task.STAGE} stage vs plain loop + one zarr write", best["stage"], "s",
+                               f"plain loop writing its arrays once {best['write']:.2f} s",
+                               best["write"] / best["stage"], ">= 0.9"))
     del PROFILES[PROFILE]
     return rows

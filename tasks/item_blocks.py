@@ -86,6 +86,7 @@ class ItemBlocks:
     def __init__(self, path: Path, specs: Mapping[str, ArraySpec]) -> None:
         self.path = path
         self.specs = specs
+        self._small: dict[str, dict[str, np.ndarray]] = {}
 
     def _chunk_dir(self, key: str) -> Path:
         return self.path / f"{safe_name(key)}.chunks"
@@ -140,8 +141,10 @@ class ItemBlocks:
     def load(self, key: str, name: str) -> np.ndarray:
         """One array of a done item, as numpy."""
         if self.specs[name].chunk_lead != 1:
-            with np.load(self._small_path(key), allow_pickle=False) as z:
-                return np.asarray(z[name])
+            if key not in self._small:  # read once per item: the small arrays of one item are a few kB
+                with np.load(self._small_path(key), allow_pickle=False) as z:
+                    self._small[key] = {k: np.asarray(z[k]) for k in z.files}
+            return self._small[key][name]
         spec, shape = self.specs[name], self.info(key)["shapes"][name]
         out = np.full(shape, 0 if spec.fill_value is None else spec.fill_value, dtype=spec.dtype)
         for f in (self._chunk_dir(key) / name).iterdir():

@@ -14,7 +14,7 @@ os.environ["DISCO_DASK_MODE"] = "sync"
 os.environ["DISCO_PROFILE"] = "smoke"
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
-pytest_plugins = ("mem_root",)  # the `mem_root` fixture of the fsspec-root and lease tests
+pytest_plugins = ("fixtures",)  # shared fixtures: `mem_root`, `clean`
 
 
 @pytest.fixture()

@@ -13,27 +13,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import luigi
 import pytest
 import zarr.storage._local as zarr_local
+from fixtures import build
 from store_helpers import chunk_checksums
 
 import stores
 from tasks import item_blocks
-
-
-def _build(task: luigi.Task) -> bool:
-    return bool(luigi.build([task], local_scheduler=True, log_level="CRITICAL"))
-
-
-@pytest.fixture(scope="module")
-def clean(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list]:
-    """The reference: Render on the smoke profile, synchronous, fresh root."""
-    from tasks import Render
-
-    root = tmp_path_factory.mktemp("clean")
-    assert _build(Render(profile="smoke", store_root=str(root)))
-    return chunk_checksums(stores.open_store("render", root=root))
 
 
 @dataclass
@@ -97,7 +83,7 @@ def test_disk_full_is_a_clear_error_and_resumes(clean: dict, full_disk: FullDisk
     from tasks import GenerateAssets, Render
 
     root = full_disk.root
-    assert _build(GenerateAssets(profile="smoke", store_root=str(root)))
+    assert build(GenerateAssets(profile="smoke", store_root=str(root)))
     full_disk.fill(sum(size for size, _ in clean.values()) // 2)  # half of the Render store fits
     with pytest.raises(stores.StoreError, match="no space left on the device") as err:
         Render(profile="smoke", store_root=str(root)).run()
@@ -108,6 +94,6 @@ def test_disk_full_is_a_clear_error_and_resumes(clean: dict, full_disk: FullDisk
     assert 0 < kept < 36, f"the run failed part-way, with {kept} objects finished"
     full_disk.free()
     resumed = Render(profile="smoke", store_root=str(root))
-    assert _build(resumed)
+    assert build(resumed)
     assert (resumed.reused, resumed.computed) == (kept, 36 - kept), "the re-run recomputes only what was not kept"
     assert chunk_checksums(stores.open_store("render", root=root)) == clean

@@ -12,8 +12,8 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import luigi
 import pytest
+from fixtures import build
 from store_helpers import chunk_checksums
 
 import stores
@@ -23,16 +23,6 @@ REPO = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 
 
-def _build(task: luigi.Task) -> bool:
-    return bool(luigi.build([task], local_scheduler=True, log_level="CRITICAL"))
-
-
-@pytest.fixture(scope="module")
-def clean(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list]:
-    """The reference: Render on the smoke profile, synchronous, fresh root."""
-    root = tmp_path_factory.mktemp("clean")
-    assert _build(Render(profile="smoke", store_root=str(root)))
-    return chunk_checksums(stores.open_store("render", root=root))
 
 
 @pytest.fixture()
@@ -45,7 +35,7 @@ def dask_env(monkeypatch: pytest.MonkeyPatch) -> Iterator[pytest.MonkeyPatch]:
 def test_local_cluster_gives_the_same_bytes(clean: dict, tmp_path: Path, dask_env: pytest.MonkeyPatch) -> None:
     dask_env.setenv("DISCO_DASK_MODE", "local")
     dask_env.setenv("DISCO_DASK_WORKERS", "2")
-    assert _build(Render(profile="smoke", store_root=str(tmp_path)))
+    assert build(Render(profile="smoke", store_root=str(tmp_path)))
     assert chunk_checksums(stores.open_store("render", root=tmp_path)) == clean
 
 
@@ -69,7 +59,7 @@ def test_existing_cluster_gives_the_same_bytes(clean: dict, tmp_path: Path, dask
         client = parallel.get_client()
         client.wait_for_workers(1, timeout=60)
         assert parallel.dask_mode() == "distributed"
-        assert _build(Render(profile="smoke", store_root=str(tmp_path / "stores")))
+        assert build(Render(profile="smoke", store_root=str(tmp_path / "stores")))
         assert chunk_checksums(stores.open_store("render", root=tmp_path / "stores")) == clean
     finally:
         parallel.reset_client()
@@ -83,7 +73,7 @@ def test_killed_worker_is_retried(clean: dict, tmp_path: Path, dask_env: pytest.
     dask_env.setenv("DISCO_DASK_MODE", "local")
     dask_env.setenv("DISCO_DASK_WORKERS", "2")
     dask_env.setenv(parallel.FAULT_ENV, str(marker))
-    assert _build(Render(profile="smoke", store_root=str(tmp_path / "stores")))
+    assert build(Render(profile="smoke", store_root=str(tmp_path / "stores")))
     assert marker.exists(), "a worker was really killed"
     assert chunk_checksums(stores.open_store("render", root=tmp_path / "stores")) == clean
 
@@ -91,14 +81,14 @@ def test_killed_worker_is_retried(clean: dict, tmp_path: Path, dask_env: pytest.
 def test_corrupt_upstream_chunk_stops_downstream(tmp_path: Path) -> None:
     """The last object's chunk is corrupt: the downstream stage must refuse before it processes any object (a
     stage that only checked sizes would process the others and then fail on a zstd error)."""
-    assert _build(Render(profile="smoke", store_root=str(tmp_path)))
+    assert build(Render(profile="smoke", store_root=str(tmp_path)))
     store = stores.open_store("render", root=tmp_path)
     last = store["depth"].shape[0] - 1
     chunk = store.path / "depth" / "c" / str(last) / "0" / "0"
     data = bytearray(chunk.read_bytes())
     data[len(data) // 2] ^= 0x55
     chunk.write_bytes(bytes(data))
-    assert not _build(SamplePoints(profile="smoke", store_root=str(tmp_path)))
+    assert not build(SamplePoints(profile="smoke", store_root=str(tmp_path)))
     task = SamplePoints(profile="smoke", store_root=str(tmp_path))
     with pytest.raises(stores.StoreError, match=f"depth/c/{last}/0/0 fails its checksum"):
         task.run()

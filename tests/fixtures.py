@@ -1,4 +1,5 @@
-"""Shared by the fsspec-root tests: a fresh `memory://` root and a tiny store writer."""
+"""Fixtures shared by several test modules (a pytest plugin, see conftest.py): a fresh `memory://` root with a
+tiny store writer, and the chunk checksums of a clean smoke Render (built once per session)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,10 @@ import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
+import luigi
 import numpy as np
 import pytest
+from store_helpers import chunk_checksums
 from upath import UPath
 
 import stores
@@ -32,3 +35,18 @@ def _write(root: UPath, fp: str = "f00d", n: int = 4, extra: str | None = None) 
         if extra:
             w.write(extra, np.zeros(3), dims=("i",))
         w.commit(stage_version=1, code_digest="c0de", params={"n": n}, upstream={}, seed=1, n_objects=n)
+
+
+def build(task: luigi.Task) -> bool:
+    """Run `task` (and what it needs) with the local scheduler; True on success."""
+    return bool(luigi.build([task], local_scheduler=True, log_level="CRITICAL"))
+
+
+@pytest.fixture(scope="session")
+def clean(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list]:
+    """The reference: the chunk checksums of Render on the smoke profile, synchronous, in a fresh root."""
+    from tasks import Render
+
+    root = tmp_path_factory.mktemp("clean")
+    assert build(Render(profile="smoke", store_root=str(root)))
+    return chunk_checksums(stores.open_store("render", root=root))
