@@ -14,7 +14,7 @@ os.environ["DISCO_DASK_MODE"] = "sync"
 os.environ["DISCO_PROFILE"] = "smoke"
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
-pytest_plugins = ("fixtures",)  # shared fixtures: `mem_root`, `clean`
+pytest_plugins = ("shared_fixtures",)  # shared fixtures: `mem_root`, `clean`
 
 
 @pytest.fixture()

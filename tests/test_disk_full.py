@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 import zarr.storage._local as zarr_local
-from fixtures import build
+from shared_fixtures import build
 from store_helpers import chunk_checksums
 
 import stores

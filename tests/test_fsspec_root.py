@@ -18,7 +18,7 @@ import luigi
 import numpy as np
 import pytest
 import sim_remote_fs
-from fixtures import _write
+from shared_fixtures import _write
 from store_helpers import chunk_checksums
 from upath import UPath
 

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import sim_remote_fs
 import upath.registry
-from fixtures import _write
+from shared_fixtures import _write
 from upath import UPath
 
 import stores

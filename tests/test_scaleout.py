@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from fixtures import build
+from shared_fixtures import build
 from store_helpers import chunk_checksums
 
 import stores
