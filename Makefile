@@ -67,10 +67,10 @@ status: setup ## every stage: current fingerprint, cached or not, when it was ma
 
 clean-stage: setup ## delete one stage's stores: make clean-stage STAGE=render
 	@test -n "$(STAGE)" || { echo "usage: make clean-stage STAGE=<stage>"; exit 2; }
-	$(PY) -m stores.cli clean-stage $(STAGE)
+	$(PY) -m tasks.store_cli clean-stage $(STAGE)
 
 clean-tmp: setup ## delete temporaries left by crashed runs
-	$(PY) -m stores.cli clean-tmp
+	$(PY) -m tasks.store_cli clean-tmp
 
 scheduler: setup ## a Luigi central scheduler (luigid) on loopback, port 8082
 	@mkdir -p artifacts/luigid

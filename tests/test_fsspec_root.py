@@ -260,7 +260,7 @@ def test_two_concurrent_runs_on_a_non_local_root(tmp_path: Path) -> None:
 
 
 def test_clean_tmp_removes_abandoned_partial_writes_only(mem_root: UPath) -> None:
-    from stores.cli import main as cli
+    from tasks.store_cli import main as cli
 
     _write(mem_root, "done")
     for fp in ("crashed", "running"):

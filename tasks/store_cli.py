@@ -1,4 +1,4 @@
-"""Store maintenance from the command line: `python -m stores.cli {list,clean-stage,clean-tmp}`."""
+"""Store maintenance from the command line: `python -m tasks.store_cli {list,clean-stage,clean-tmp}`."""
 
 from __future__ import annotations
 
@@ -14,12 +14,12 @@ from stores.fspath import rmtree
 from stores.locks import clean_abandoned_partials
 from stores.notebook import list as list_stores
 
-log = logging.getLogger("stores.cli")
+log = logging.getLogger("disco.store_cli")
 
 
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    ap = argparse.ArgumentParser(prog="python -m stores.cli")
+    ap = argparse.ArgumentParser(prog="python -m tasks.store_cli")
     ap.add_argument("--root", default=None, help="store root (default: $DISCO_STORE_ROOT or luigi.cfg)")
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("list", help="every store under the root")
