@@ -65,3 +65,22 @@ def distill_loss(f3: torch.Tensor, f2: torch.Tensor, temperature: float = 0.07, 
         f3, f2 = f3[keep], f2[keep]
     logits = F.normalize(f3, dim=1) @ F.normalize(f2, dim=1).T / temperature
     return F.cross_entropy(logits, torch.arange(len(f3), device=f3.device))
+
+
+def offset_loss(pred: torch.Tensor, target: torch.Tensor, instance: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """PointGroup's offset losses over the points of a part (instance >= 0): L1 of pred - target, summed over xyz
+    and averaged over points, and the direction loss, minus the mean cosine between pred and target. pred, target
+    (N,3) unit-ball units (target = instance centre - point); instance (N,)."""
+    m = instance >= 0
+    if not bool(m.any()):
+        zero = pred.sum() * 0.0
+        return zero, zero
+    l1 = (pred[m] - target[m]).abs().sum(1).mean()
+    cos = F.cosine_similarity(pred[m], target[m], dim=1, eps=1e-8)
+    return l1, -cos.mean()
+
+
+def soft_iou_target(iou: torch.Tensor, low: float = 0.25, high: float = 0.75) -> torch.Tensor:
+    """ScoreNet's target from a proposal's best IoU with a ground-truth instance: 0 up to `low`, 1 from `high`,
+    linear between."""
+    return ((iou - low) / (high - low)).clamp(0.0, 1.0)

@@ -65,3 +65,27 @@ def scatter_to_grid(features: torch.Tensor, grid_pixel: torch.Tensor, size: int 
     counts = torch.bincount(flat, minlength=size * size)
     grid = summed / counts.clamp_min(1)[:, None].to(features.dtype)
     return grid.T.reshape(features.shape[1], size, size), (counts > 0).reshape(size, size)
+
+
+def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[torch.Tensor], size: int = 50
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Every proposal on its own `size`^3 grid, as one batch of voxels (ScoreNet, the NPCS head).
+
+    xyz (N,3), features (N,C), proposals: K (n_k,) int64 point-index tensors. Each proposal's points are scaled
+    into [0, size) by their bounding box (its longest side spans the grid; aspect kept). Returns indices (M,4) int32
+    (proposal, i, j, k), voxel features (M,C) (means), inverse (sum n_k,) the voxel of each listed point, and
+    point_index (sum n_k,) the point each listed entry is."""
+    if not proposals:
+        raise ValueError("no proposals")
+    point_index = torch.cat([p.to(torch.int64) for p in proposals])
+    which = torch.cat([torch.full((len(p),), k, dtype=torch.int64) for k, p in enumerate(proposals)])
+    p = xyz[point_index].to(torch.float64)
+    lo = torch.stack([xyz[q].to(torch.float64).min(0).values for q in proposals])[which]
+    hi = torch.stack([xyz[q].to(torch.float64).max(0).values for q in proposals])[which]
+    span = (hi - lo).max(1, keepdim=True).values.clamp_min(1e-9)
+    cells = torch.floor((p - lo) / span * size).to(torch.int64).clamp_(0, size - 1)
+    uniq, inverse = torch.unique(torch.cat([which[:, None], cells], 1), dim=0, return_inverse=True)
+    summed = torch.zeros(len(uniq), features.shape[1], dtype=features.dtype, device=features.device)
+    summed.index_add_(0, inverse, features[point_index])
+    counts = torch.bincount(inverse, minlength=len(uniq)).to(features.dtype)
+    return uniq.to(torch.int32).contiguous(), summed / counts[:, None], inverse, point_index
