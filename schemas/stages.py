@@ -42,6 +42,7 @@ class PointsMeta(StageMeta):
 class AnnotateMeta(StageMeta):
     STAGE = "annotate"
     n_views: int
+    n_views_without_part: int = 0
     n_instances: int
     instances_per_class: dict[str, int]
 
@@ -116,6 +117,8 @@ ANNOTATE = register(StageContract(
         A("sem", "int8", ("view", "point"), chunk_lead=1, doc="0 others, 1-9 part class"),
         A("ins", "int32", ("view", "point"), chunk_lead=1, fill_value=-100, doc="-100 none, else inst_index"),
         A("npcs", "float32", ("view", "point", "xyz"), chunk_lead=1),
+        A("view_has_part", "bool", ("view",), doc="some point of the view belongs to a GAPart; views without one "
+          "are left out of training batches, as the reference drops them"),
         A("inst_view", "int64", INST, doc="view in the points store"), A("inst_index", "int32", INST),
         A("inst_link", "str", INST), A("inst_joint_type", "str", INST), A("inst_class", "int8", INST),
         A("inst_bbox", "float64", ("instance", "corner", "xyz"), doc="camera frame, GAPartNet corner order"),

@@ -44,5 +44,6 @@ class Annotate(PerItemStage):
                infos: Sequence[dict[str, Any]]) -> AnnotateMeta:
         writer.carry_skipped(inputs["points"])
         cls = written(writer, "inst_class")
-        return AnnotateMeta(n_views=len(written(writer, "sem")), n_instances=len(cls),
+        has_part = written(writer, "view_has_part")
+        return AnnotateMeta(n_views=len(has_part), n_views_without_part=int((~has_part).sum()), n_instances=len(cls),
                             instances_per_class={PART_NAMES[c]: int((cls == c).sum()) for c in range(1, 10)})

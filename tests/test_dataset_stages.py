@@ -83,6 +83,9 @@ def test_annotate_store(root: Path) -> None:
     sem, ins, coords, xyz = a.read("sem"), a.read("ins"), a.read("npcs"), pts.read("xyz")
     assert sem.shape == ins.shape == xyz.shape[:2]
     assert np.array_equal(sem == 0, ins == -100)
+    has_part = a.read("view_has_part")
+    assert has_part.dtype == bool and np.array_equal(has_part, (ins >= 0).any(1)), "the flag says what the labels say"
+    assert a.stage_meta["n_views_without_part"] == int((~has_part).sum())
     assert np.abs(coords).max() <= 0.5 + 1e-6, "every NPCS value within ±0.5"
     iv, ii, cls = a.read("inst_view"), a.read("inst_index"), a.read("inst_class")
     R, t, S = a.read("inst_R"), a.read("inst_t"), a.read("inst_size")

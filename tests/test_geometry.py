@@ -237,3 +237,15 @@ def test_fps_reference_is_identical_at_full_size() -> None:
     about 20 s of the slow reference)."""
     pts = np.random.default_rng(5).normal(size=(100_000, 3)).astype(np.float32)
     np.testing.assert_array_equal(fps(pts, 20_000, 0), fps_reference(pts, 20_000, 0))
+
+
+def test_every_category_gets_a_real_camera_distance_range() -> None:
+    from pipeline.assets.taxonomy import CATEGORIES
+    from pipeline.render.views import REFERENCE_DISTANCE, distance_multiplier_range
+
+    for cat in CATEGORIES:
+        lo, hi = distance_multiplier_range(cat)
+        ref_lo, ref_hi = REFERENCE_DISTANCE.get(cat, (3.5, 4.1))
+        assert lo >= 1.0 and hi / lo == pytest.approx(ref_hi / ref_lo), cat
+    assert distance_multiplier_range("Keyboard") == pytest.approx((1.0, 3.5 / 3.0))
+    assert distance_multiplier_range("StorageFurniture") == pytest.approx((4.1 / 3.5, 5.2 / 3.5))

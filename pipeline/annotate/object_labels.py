@@ -22,7 +22,8 @@ def annotate_object(folder: str, link_names: np.ndarray, joint_names: np.ndarray
     folder: the object's GAPartNet-format folder; link_names (L,) / joint_names (D,) str, padded with "" (the
     render store's order); qpos (V,D) per view; cam2world (V,4,4) OpenCV axes; xyz (V,N,3) camera-frame metres;
     link (V,N) int16 link index per point; view_ids (V,) the views' indices in the points store.
-    Returns sem (V,N) int8, ins (V,N) int32 (-100 none), npcs (V,N,3) float32, and per instance I (all views):
+    Returns sem (V,N) int8, ins (V,N) int32 (-100 none), npcs (V,N,3) float32, view_has_part (V,) bool (some
+    point belongs to a GAPart), and per instance I (all views):
     inst_view (I,) int64, inst_index (I,) int32, inst_link, inst_joint_type (I,) str and `INST_FIELDS` (boxes,
     poses and joints in the camera frame, metres). An unreadable folder raises SkipObject.
     """
@@ -49,6 +50,7 @@ def annotate_object(folder: str, link_names: np.ndarray, joint_names: np.ndarray
         for f in INST_FIELDS:
             out[f].append(getattr(lab, f))
     arrays = {name: np.stack(out[name]) for name in ("sem", "ins", "npcs")}
+    arrays["view_has_part"] = (arrays["ins"] >= 0).any(1)
     for name in ("inst_view", "inst_index", *INST_FIELDS):
         arrays[name] = np.concatenate(out[name])
     arrays["inst_link"] = np.asarray(out["inst_link"], dtype=str)

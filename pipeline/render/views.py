@@ -28,10 +28,14 @@ AMBIENT_BASE = 0.6
 
 
 def distance_multiplier_range(category: str) -> tuple[float, float]:
-    """Multipliers of the fit-the-sphere distance: the reference range relative to 3.5, never below 1."""
+    """Multipliers (lo, hi) of the fit-the-frame distance: the reference range relative to 3.5, never below 1, and
+    always as wide (relative) as the reference range: hi = lo * (range hi / range lo). Only a range that starts
+    below 3.5 (Keyboard, [3.0, 3.5]) differs from plain division by 3.5, which would have left it [1, 1]."""
     lo, hi = REFERENCE_DISTANCE.get(category, DEFAULT_DISTANCE)
-    a = max(1.0, lo / DEFAULT_DISTANCE[0])
-    return a, max(a, hi / DEFAULT_DISTANCE[0])
+    base = DEFAULT_DISTANCE[0]
+    if lo >= base:
+        return lo / base, hi / base
+    return 1.0, hi / lo
 
 
 def sample_qpos(rng: np.random.Generator, limits: np.ndarray, types: list[str]) -> np.ndarray:
