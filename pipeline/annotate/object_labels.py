@@ -50,7 +50,7 @@ def annotate_object(folder: str, link_names: np.ndarray, joint_names: np.ndarray
         for f in INST_FIELDS:
             out[f].append(getattr(lab, f))
     arrays = {name: np.stack(out[name]) for name in ("sem", "ins", "npcs")}
-    arrays["view_has_part"] = (arrays["ins"] >= 0).any(1)
+    arrays["view_has_part"] = np.asarray((arrays["ins"] >= 0).any(1), dtype=bool)
     for name in ("inst_view", "inst_index", *INST_FIELDS):
         arrays[name] = np.concatenate(out[name])
     arrays["inst_link"] = np.asarray(out["inst_link"], dtype=str)
