@@ -1,0 +1,61 @@
+"""The assembled network on real smoke views (the input contract, the batch of labels): a few optimisation steps
+lower the total loss, with ScoreNet and the NPCS head switched on."""
+
+from __future__ import annotations
+
+import luigi
+import numpy as np
+import pytest
+import torch
+
+import stores
+from models.perception_net import PerceptionNet
+from pipeline.perception.batch_losses import Batch, batch_losses
+from pipeline.perception.inputs import network_input
+
+
+@pytest.fixture(scope="module")
+def smoke_views(tmp_path_factory: pytest.TempPathFactory) -> Batch:
+    from tasks import Annotate
+
+    root = tmp_path_factory.mktemp("stores")
+    assert luigi.build([Annotate(profile="smoke", store_root=str(root))], local_scheduler=True, log_level="WARNING")
+    p, a = stores.open("points", root=root), stores.open("annotate", root=root)
+    views = [v for v in np.flatnonzero(a.read("view_has_part"))[:4]]
+    iv, ii, ic = a.read("inst_view"), a.read("inst_index"), a.read("inst_class")
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("xyz", "rgb", "batch", "sem", "ins", "npcs")}
+    classes: list[int] = []
+    for b, v in enumerate(views):
+        xyz, rgb = network_input(p["xyz"][v], p["rgb"][v], p["center"][v], float(p["radius"][v]))
+        ins = a["ins"][v]
+        parts["xyz"].append(torch.from_numpy(xyz))
+        parts["rgb"].append(torch.from_numpy(rgb))
+        parts["batch"].append(torch.full((len(xyz),), b))
+        parts["sem"].append(torch.from_numpy(a["sem"][v].astype(np.int64)))
+        parts["ins"].append(torch.from_numpy(np.where(ins >= 0, ins + len(classes), -1).astype(np.int64)))
+        parts["npcs"].append(torch.from_numpy(a["npcs"][v]))
+        classes += [int(c) for c in ic[iv == v][np.argsort(ii[iv == v])]]
+    return Batch(**{k: torch.cat(v) for k, v in parts.items()}, ins_class=torch.tensor(classes))
+
+
+def test_a_few_steps_lower_the_loss(smoke_views: Batch) -> None:
+    """Warm-up on the point heads (as training does), then every head: the total falls, and ScoreNet and the NPCS
+    head receive proposals from the network's own predictions."""
+    torch.manual_seed(0)
+    net = PerceptionNet(feature_dim=16, levels=7)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+    totals, npcs_terms = [], []
+    for step in range(30):
+        warm = step >= 20
+        terms = batch_losses(net, smoke_views, with_score=warm, with_npcs=warm, radius=0.06, min_points=3)
+        total = sum(terms.values())
+        opt.zero_grad()
+        total.backward()
+        opt.step()
+        totals.append(float(total.detach()))
+        if warm:
+            npcs_terms.append(float(terms["npcs"].detach()))
+    assert set(terms) == {"sem", "offset_l1", "offset_dir", "score", "npcs"}
+    assert all(np.isfinite(float(t.detach())) for t in terms.values())
+    assert np.mean(totals[18:20]) < 0.8 * np.mean(totals[:2]), totals
+    assert float(terms["score"].detach()) > 0 and max(npcs_terms) > 0, ("ScoreNet and the NPCS head were trained", npcs_terms)
