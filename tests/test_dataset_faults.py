@@ -25,7 +25,7 @@ def test_killed_render_resumes_with_the_same_bytes(tmp_path: Path) -> None:
     killed_root, clean_root = tmp_path / "killed", tmp_path / "clean"
     env = dict(os.environ, DISCO_STORE_ROOT=str(killed_root), DISCO_DASK_MODE="sync", DISCO_NO_LOG_FILE="1")
     proc = subprocess.Popen([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "Render", "--profile",
-                             "smoke"], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             "smoke", "--no-lock"], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     deadline = time.time() + 240
     try:
