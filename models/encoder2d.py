@@ -1,7 +1,7 @@
 """The 2D teacher E2D in plain torch (torchvision and timm are not used: their wheels here replace the CPU torch).
 
-A ResNet-18-shaped encoder (stem at 1/2, stages of 64, 128, 256, 512 channels at 1/2 ... 1/16) and a light
-feature-pyramid decoder that brings every stage to 1/2 resolution and sums them: a 224x224 crop in, per-pixel 512-d
+A ResNet-18-shaped encoder (stem at 1/2, max-pool, stages of 64, 128, 256, 512 channels at 1/4 ... 1/32) and a light
+feature-pyramid decoder (128 channels) that brings every stage to 1/2 resolution, sums them and widens to 512: a 224x224 crop in, per-pixel 512-d
 features at 112x112 out, plus a 2D part-segmentation head (10 classes) for its own training. `load_backbone` can
 start it from a checkpoint file the user has on disk (never downloaded)."""
 
@@ -37,7 +37,7 @@ class Encoder2D(nn.Module):
 
     STAGES = (64, 128, 256, 512)
 
-    def __init__(self, out_dim: int = 512, n_classes: int = 10, width: int = 64) -> None:
+    def __init__(self, out_dim: int = 512, n_classes: int = 10, width: int = 64, decoder: int = 128) -> None:
         super().__init__()
         widths = [width * k for k in (1, 2, 4, 8)]
         self.stem = nn.Sequential(nn.Conv2d(3, widths[0], 7, 2, 3, bias=False), nn.BatchNorm2d(widths[0]), nn.ReLU())
@@ -46,15 +46,19 @@ class Encoder2D(nn.Module):
             stages.append(nn.Sequential(BasicBlock(c, w, 1 if i == 0 else 2), BasicBlock(w, w, 1)))
             c = w
         self.stages = nn.ModuleList(stages)
-        self.lateral = nn.ModuleList([nn.Conv2d(w, out_dim, 1) for w in widths])
-        self.smooth = nn.Sequential(nn.Conv2d(out_dim, out_dim, 3, 1, 1), nn.BatchNorm2d(out_dim), nn.ReLU())
+        # the decoder works at `decoder` channels and widens to out_dim last: a 3x3 convolution at 512 channels over
+        # 112x112 would cost ~30 GFLOP an image and dominate the step
+        self.lateral = nn.ModuleList([nn.Conv2d(w, decoder, 1) for w in widths])
+        self.smooth = nn.Sequential(nn.Conv2d(decoder, decoder, 3, 1, 1), nn.BatchNorm2d(decoder), nn.ReLU(),
+                                    nn.Conv2d(decoder, out_dim, 1), nn.BatchNorm2d(out_dim), nn.ReLU())
         self.seg = nn.Conv2d(out_dim, n_classes, 1)
-        self.out_dim = out_dim
+        self.out_dim, self.decoder = out_dim, decoder
 
     def forward(self, rgb: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x = self.stem(rgb)
+        x = self.stem(rgb)  # 1/2: the resolution of the output
         size = x.shape[-2:]
-        fused = torch.zeros(x.shape[0], self.out_dim, *size, dtype=x.dtype, device=x.device)
+        x = F.max_pool2d(x, 3, 2, 1)  # 1/4, as in ResNet-18
+        fused = torch.zeros(x.shape[0], self.decoder, *size, dtype=x.dtype, device=x.device)
         for stage, lateral in zip(self.stages, self.lateral, strict=True):
             x = stage(x)
             fused = fused + F.interpolate(lateral(x), size=size, mode="bilinear", align_corners=False)

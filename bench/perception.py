@@ -1,0 +1,116 @@
+"""The perception network's cost on this machine: forward + backward of the 7-level sparse UNet with its point heads
+for one real 20,000-point view (800x800 render of a generated object), batch 1 and batch 4, against a dense 3D
+convolution of the first UNet level on the same voxels in the same run; and a training step of the 2D teacher
+(ResNet-18 sized, 224x224, batch 8). On a machine with CUDA the same rows run there too."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from bench.common import report
+from models.encoder2d import Encoder2D
+from models.perception_net import PerceptionNet
+from pipeline.assets.generate import write_generated
+from pipeline.geometry.sampling import sample_view
+from pipeline.perception.batch_losses import Batch, batch_losses
+from pipeline.perception.inputs import network_input
+from pipeline.perception.voxels import grid_size, voxelize
+from pipeline.render.object_views import RenderSpec, render_object
+
+
+def _view(tmp: Path) -> tuple[np.ndarray, np.ndarray]:
+    folder = write_generated("StorageFurniture", "p", 3, tmp / "p")
+    arrays, _ = render_object(RenderSpec("p", "StorageFurniture", str(folder), 1, 800, 35.0, 5))
+    s = sample_view(arrays["depth"][0], arrays["K"][0], arrays["rgb"][0], arrays["link_seg"][0], 20000)
+    return network_input(s["xyz"], s["rgb"], s["center"], float(s["radius"]))
+
+
+def _batch(xyz: np.ndarray, rgb: np.ndarray, n: int, device: str) -> Batch:
+    views = []
+    for b in range(n):  # rotated copies: distinct voxels per view
+        a = 0.3 * b
+        q = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+        views.append(xyz @ q.T)
+    pts = torch.from_numpy(np.concatenate(views).astype(np.float32)).to(device)
+    k = len(xyz)
+    return Batch(pts, torch.from_numpy(np.tile(rgb, (n, 1))).to(device), torch.arange(n).repeat_interleave(k).to(
+        device), torch.zeros(n * k, dtype=torch.int64, device=device), torch.full((n * k,), -1, device=device),
+        torch.zeros(n * k, 3, device=device), torch.zeros(0, dtype=torch.int64, device=device))
+
+
+def _step_seconds(fn: Any, repeats: int = 3, device: str = "cpu") -> float:
+    fn()  # warm-up
+    best = float("inf")
+    for _ in range(repeats):
+        if device == "cuda":
+            torch.cuda.synchronize()
+        t0 = time.perf_counter()
+        fn()
+        if device == "cuda":
+            torch.cuda.synchronize()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]:
+    torch.manual_seed(0)
+    net = PerceptionNet(16, 7).to(device)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    rows = []
+    idx, feats, _ = voxelize(torch.from_numpy(xyz), torch.from_numpy(np.concatenate([xyz, rgb], 1)), 0.02)
+    g = grid_size(0.02, 7)
+    dense = torch.zeros(1, 6, g, g, g, device=device)
+    dense[0, :, idx[:, 1].long(), idx[:, 2].long(), idx[:, 3].long()] = feats.T.to(device)
+    weight = torch.randn(16, 6, 3, 3, 3, device=device, requires_grad=True)
+
+    def dense_level() -> None:
+        F.conv3d(dense, weight, padding=1).square().mean().backward()
+
+    t_dense = _step_seconds(dense_level, device=device)
+    for n in (1, 4):
+        batch = _batch(xyz, rgb, n, device)
+
+        def step(batch: Batch = batch) -> None:
+            loss = sum(batch_losses(net, batch, with_score=False, with_npcs=False).values())
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        if device == "cuda":
+            torch.cuda.reset_peak_memory_stats()
+        t = _step_seconds(step, device=device)
+        mem = f", peak CUDA memory {torch.cuda.max_memory_allocated() / 2**30:.2f} GiB" if device == "cuda" else ""
+        rows.append(report(f"perception fwd+bwd, {len(idx)} voxels a view, batch {n} ({device})", t / n, "s/view",
+                           f"dense conv3d of the first level on the {g}^3 grid {t_dense:.3f} s{mem}",
+                           t_dense / (t / n)))
+    teacher = Encoder2D().to(device)
+    topt = torch.optim.Adam(teacher.parameters(), lr=1e-3)
+    img = torch.rand(8, 3, 224, 224, device=device)
+    target = torch.randint(0, 10, (8, 112, 112), device=device)
+
+    def teacher_step() -> None:
+        loss = F.cross_entropy(teacher(img)[1], target)
+        topt.zero_grad()
+        loss.backward()
+        topt.step()
+
+    t = _step_seconds(teacher_step, repeats=2, device=device)
+    rows.append(report(f"2D teacher train step, 224x224 batch 8 ({device})", t / 8, "s/image",
+                       "ResNet-18-sized encoder, 512x112x112 features"))
+    return rows
+
+
+def run() -> list[dict[str, Any]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        xyz, rgb = _view(Path(tmp))
+    rows = _rows(xyz, rgb, "cpu")
+    if torch.cuda.is_available():
+        rows += _rows(xyz, rgb, "cuda")
+    return rows
