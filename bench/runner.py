@@ -51,7 +51,7 @@ def _loop(task: Any, out: Path | None = None) -> None:
     """The plain loop: the same items, the same reads, the same function; results dropped, or (with `out`) kept
     and written once into a plain zarr group at the end, each array concatenated over the objects with the
     store's codecs and chunks (what any stage must at least write)."""
-    from tasks.item_blocks import create_array
+    from tasks.item_blocks import create_array, fill_of
     from tasks.runner import run_item
 
     inputs = {name: t.output().open(verify="none") for name, t in task.upstream().items()}
@@ -72,8 +72,8 @@ def _loop(task: Any, out: Path | None = None) -> None:
     for name, blocks in kept.items():
         spec = task.contract.array(name)
         inner = np.max([b.shape[1:] for b in blocks], axis=0) if blocks[0].ndim > 1 else []
-        data = np.full((sum(len(b) for b in blocks), *inner), "" if spec.dtype == "str" else (
-            0 if spec.fill_value is None else spec.fill_value), dtype=object if spec.dtype == "str" else spec.dtype)
+        data = np.full((sum(len(b) for b in blocks), *inner), fill_of(spec),
+                       dtype=object if spec.dtype == "str" else spec.dtype)
         off = 0
         for b in blocks:
             data[(slice(off, off + len(b)), *(slice(0, s) for s in b.shape[1:]))] = b

@@ -20,7 +20,6 @@ from tasks.runner import Item, PerItemStage, written
 class Annotate(PerItemStage):
     """Per-point labels and per-part poses and joints for every sampled view."""
 
-    STAGE = "annotate"
     contract = stages.ANNOTATE
     function = annotate_object
     SEEDED = False

@@ -33,7 +33,6 @@ def generate_published(category: str, object_id: str, seed: int, objects: str) -
 
 
 class _Assets(PerItemStage):
-    STAGE = "assets"
     contract = stages.ASSETS
     PROFILE_FIELDS = ("objects_per_category", "intra_test_per_category", "objects_per_unseen_category")
 
@@ -64,8 +63,10 @@ class GenerateAssets(_Assets):
         return str(self.root / self.STAGE / f"{self.fingerprint}.objects")
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
-        (self.root / self.STAGE / f"{self.fingerprint}.objects").mkdir(parents=True, exist_ok=True)
-        return [Item(oid, args={"category": cat, "object_id": oid, "objects": self.objects_dir(),
+        folder = self.root / self.STAGE / f"{self.fingerprint}.objects"
+        folder.mkdir(parents=True, exist_ok=True)
+        objects = str(folder)
+        return [Item(oid, args={"category": cat, "object_id": oid, "objects": objects,
                                 "seed": derive_seed(self.seed, "assets", oid)},
                      tags={"split": split, "part_object": ITEM_INDEX}) for cat, oid, split in object_specs(
             self.prof.objects_per_category, self.prof.intra_test_per_category, self.prof.objects_per_unseen_category)]

@@ -113,8 +113,7 @@ class StageTask(luigi.Task):
         from tasks.import_gapartnet import ImportGAPartNet
 
         if self.assets_root:
-            return ImportGAPartNet(root_dir=self.assets_root, profile=self.profile,  # type: ignore[call-arg]
-                                   store_root=self.store_root)
+            return self.clone(ImportGAPartNet, root_dir=str(self.assets_root))
         return self.clone(GenerateAssets)
 
     def own_params(self) -> dict[str, Any]:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
-import importlib.util
 import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -91,14 +90,6 @@ def module_closure(start: tuple[str, ...], base: Path = REPO_ROOT, keep: tuple[s
         if follow:
             todo.extend(_imports(f, base))
     return tuple(sorted(p.relative_to(base).as_posix() for p in seen))
-
-
-def module_of(obj: object) -> str:
-    """The dotted module name defining `obj` (a class or function)."""
-    name = getattr(obj, "__module__", None)
-    if not name or importlib.util.find_spec(name) is None:
-        raise ValueError(f"{obj!r} has no importable module")
-    return str(name)
 
 
 # -- digests of the files, read once per process ----------------------------------------------------------------

@@ -22,7 +22,6 @@ from tasks.runner import Item, PerItemStage
 class GenerateImages(PerItemStage):
     """Depth-conditioned appearance variants of every rendered view."""
 
-    STAGE = "generated"
     contract = stages.GENERATED
     function = generate_object
     PROFILE_FIELDS = ("generated_variants",)

@@ -61,9 +61,16 @@ def _chunk_codec() -> Zstd:
 _ZSTD = _chunk_codec()
 
 
-def is_fill(row: np.ndarray, fill_value: Any) -> bool:
+def fill_of(spec: ArraySpec) -> Any:
+    """The value an array of `spec` holds where nothing was written ("" for strings, zarr's 0 when unset)."""
+    if spec.dtype == "str":
+        return ""
+    return 0 if spec.fill_value is None else spec.fill_value
+
+
+def is_fill(row: np.ndarray, spec: ArraySpec) -> bool:
     """True when every element of `row` equals the array's fill value (zarr then stores no chunk)."""
-    fill = 0 if fill_value is None else fill_value
+    fill = fill_of(spec)
     if isinstance(fill, float) and np.isnan(fill):
         return bool(np.isnan(row).all())
     return bool((row == fill).all())
@@ -87,6 +94,7 @@ class ItemBlocks:
         self.path = path
         self.specs = specs
         self._small: dict[str, dict[str, np.ndarray]] = {}
+        self._infos: dict[str, dict[str, Any]] = {}
 
     def _chunk_dir(self, key: str) -> Path:
         return self.path / f"{safe_name(key)}.chunks"
@@ -105,6 +113,8 @@ class ItemBlocks:
 
     def save(self, key: str, arrays: Mapping[str, np.ndarray], info: Mapping[str, Any]) -> None:
         """Write the item's arrays (checked against the contract), then its marker, atomically."""
+        self._infos.pop(key, None)
+        self._small.pop(key, None)
         cdir = self._chunk_dir(key)
         if cdir.exists():  # a write interrupted before its marker
             shutil.rmtree(cdir)
@@ -125,7 +135,7 @@ class ItemBlocks:
                 continue
             (cdir / name).mkdir(parents=True)
             for i, row in enumerate(arr):
-                if row.size and not is_fill(row, spec.fill_value):
+                if row.size and not is_fill(row, spec):
                     write_file(cdir / name / str(i), encode_chunk(row))
         if small:
             with self._small_path(key).open("wb") as f:
@@ -135,8 +145,10 @@ class ItemBlocks:
         os.replace(tmp, self._marker(key))
 
     def info(self, key: str) -> dict[str, Any]:
-        doc: dict[str, Any] = json.loads(self._marker(key).read_text())
-        return doc
+        """The done item's marker: its array shapes and its info (read once; a done item does not change)."""
+        if key not in self._infos:
+            self._infos[key] = json.loads(self._marker(key).read_text())
+        return self._infos[key]
 
     def load(self, key: str, name: str) -> np.ndarray:
         """One array of a done item, as numpy."""
@@ -146,7 +158,7 @@ class ItemBlocks:
                     self._small[key] = {k: np.asarray(z[k]) for k in z.files}
             return self._small[key][name]
         spec, shape = self.specs[name], self.info(key)["shapes"][name]
-        out = np.full(shape, 0 if spec.fill_value is None else spec.fill_value, dtype=spec.dtype)
+        out = np.full(shape, fill_of(spec), dtype=spec.dtype)
         for f in (self._chunk_dir(key) / name).iterdir():
             raw = _ZSTD.decode(f.read_bytes())
             out[int(f.name)] = np.frombuffer(raw, dtype=out.dtype.newbyteorder("<")).reshape(shape[1:])

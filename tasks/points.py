@@ -18,7 +18,6 @@ from tasks.runner import Item, PerItemStage, written
 class SamplePoints(PerItemStage):
     """Back-projection and exact farthest point sampling of `n_points` per view."""
 
-    STAGE = "points"
     contract = stages.POINTS
     function = sample_object
     PROFILE_FIELDS = ("n_points",)

@@ -18,7 +18,6 @@ from tasks.runner import ITEM_INDEX, Item, PerItemStage, written
 class Render(PerItemStage):
     """SAPIEN renders: per object `views_per_object` views with random joints, camera and ambient light."""
 
-    STAGE = "render"
     contract = stages.RENDER
     function = render_block
     PROFILE_FIELDS = ("views_per_object", "image_size", "fov_deg")

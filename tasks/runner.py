@@ -34,7 +34,7 @@ from schemas import StageContract, StageMeta
 from stores import Store, StoreWriter, layout
 from stores.fspath import is_process_local, materialise
 from tasks.base import StageTask
-from tasks.item_blocks import ItemBlocks, create_array
+from tasks.item_blocks import ItemBlocks, create_array, fill_of
 from tasks.parallel import map_unordered
 
 log = logging.getLogger("disco.runner")
@@ -89,6 +89,11 @@ class PerItemStage(StageTask):
 
     contract: ClassVar[StageContract]
     function: ClassVar[Callable[..., tuple[dict[str, np.ndarray], dict[str, Any]]]]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "contract" in cls.__dict__:  # the stage is the contract's: one name, never two that disagree
+            cls.STAGE = cls.contract.stage
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         raise NotImplementedError
@@ -183,8 +188,7 @@ class PerItemStage(StageTask):
                 for it, off in zip(done, offsets[:-1], strict=False):
                     blocks.move_chunks(it.key, spec.name, writer.path / spec.name, int(off))
                 continue
-            fill = "" if spec.dtype == "str" else (0 if spec.fill_value is None else spec.fill_value)
-            data = np.full((int(offsets[-1]), *inner), fill, dtype=object if spec.dtype == "str" else spec.dtype)
+            data = np.full((int(offsets[-1]), *inner), fill_of(spec), dtype=object if spec.dtype == "str" else spec.dtype)
             for i, (it, n) in enumerate(zip(done, rows, strict=True)):
                 off = int(offsets[i])
                 if n == 0:

@@ -33,7 +33,6 @@ def square_item(item: int, offset: int) -> tuple[dict[str, np.ndarray], dict[str
 
 
 class ToyA(PerItemStage):
-    STAGE = "toy_a"
     STAGE_VERSION = 1
     contract = TOY_A
     function = square_item

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from pipeline.assets.gapartnet_io import mesh_vertices
 from pipeline.geometry.camera import cv_to_sapien_pose, look_at
 
 REFERENCE_DISTANCE = {"Box": (3.5, 4.5), "Camera": (3.5, 4.5), "StorageFurniture": (4.1, 5.2), "Table": (3.8, 4.5),
@@ -98,10 +99,7 @@ def read_obj_vertices(path: Path, max_vertices: int = 4000) -> np.ndarray:
     """(V,3) vertices of a mesh file, metres in the file's frame (read with trimesh), evenly subsampled to at most
     `max_vertices`. Only their bounding box and extreme projections are used (camera fit), so the vertex order,
     which trimesh groups by material, does not matter."""
-    import trimesh
-
-    mesh = trimesh.load(Path(path), force="mesh", process=False)
-    v = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    v = np.unique(mesh_vertices(Path(path)), axis=0)  # trimesh repeats shared corners; the fit needs each once
     if len(v) > max_vertices:
         v = v[np.linspace(0, len(v) - 1, max_vertices).astype(int)]
     return v
