@@ -5,7 +5,7 @@ Per view: joint positions uniform within their limits (continuous joints over a 
 object at polar angle 30-80° and azimuth 120-240° (Camera also -60..60°) looking at the centre of the posed object,
 rotated randomly by up to ±5°, at the closest distance where the whole posed object fits in the frame, times a
 per-category multiplier from the reference ranges (so it fills most of the frame and is never cut off); ambient light
-dimmed uniformly in [10%, 90%].
+0.5 dimmed uniformly in [10%, 90%]; background pixels one fixed colour (`BACKGROUND_RGB`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,9 @@ REFERENCE_DISTANCE = {"Box": (3.5, 4.5), "Camera": (3.5, 4.5), "StorageFurniture
 """the reference renderer's distance ranges for unit-size objects; all other categories (3.5, 4.1)"""
 DEFAULT_DISTANCE = (3.5, 4.1)
 MAX_TILT_DEG = 5.0
-AMBIENT_BASE = 0.6
+AMBIENT_BASE = 0.5
+BACKGROUND_RGB = (0, 0, 0)
+"""colour of every pixel that sees no object, whatever the light"""
 
 
 def distance_multiplier_range(category: str) -> tuple[float, float]:
@@ -158,6 +160,7 @@ def capture(camera: Any, cam2world: np.ndarray, id_to_link: dict[int, int], out:
     tmp += np.float32(0.5)
     np.clip(tmp, 0.0, 255.0, out=tmp)
     out.rgb[...] = tmp  # truncating cast of x + 0.5: rounds to nearest
+    out.rgb[out.depth == 0] = BACKGROUND_RGB
     ids = seg[..., 1]
     top = max(max(id_to_link, default=0), int(ids.max()))
     lut = np.full(top + 1, -1, dtype=np.int16)

@@ -7,8 +7,9 @@ and figures (`pipeline.report.assets_sheet`) all share it, and a Dask worker reu
 renders. Whoever loads something into it removes it again (`remove_articulation`, `remove_entities`, or the
 `articulation` context manager), so the next user finds the scene as it was: its lights and cached cameras only.
 
-Lights: ambient (0.5, 0.5, 0.5) and two directional lights without shadows (`KEY_LIGHT`, `FILL_LIGHT`), added once
-when a scene is made. A user that needs another ambient level sets it before every picture (`set_ambient`).
+Lights, as the reference renderer sets them (docs/conventions.md §6): ambient (0.5, 0.5, 0.5), one directional light
+and three point lights, all casting shadows (`DIRECTIONAL_LIGHT`, `POINT_LIGHTS`), added once when a scene is made. A
+user that needs another ambient level sets it before every picture (`set_ambient`).
 
 Cameras: one per (owner, width, height, vertical fov), created on first use and kept in the process scene
 (`get_camera`); `discard_camera` drops one that SAPIEN left unusable. Camera entities use SAPIEN's axes (x forward,
@@ -35,10 +36,11 @@ RENDER_TIMESTEP = 1 / 240
 """Physics timestep (seconds) of the process scene."""
 AMBIENT = (0.5, 0.5, 0.5)
 """Ambient light of a new scene (RGB)."""
-KEY_LIGHT = ((1.0, 0.6, -1.2), (0.9, 0.9, 0.85))
-"""(direction, RGB colour) of the main directional light (no shadows)."""
-FILL_LIGHT = ((-0.6, -1.0, -0.4), (0.35, 0.35, 0.4))
-"""(direction, RGB colour) of the fill light (no shadows)."""
+DIRECTIONAL_LIGHT = ((0.0, 1.0, -1.0), (0.5, 0.5, 0.5))
+"""(direction, RGB colour) of the directional light (world axes; casts shadows)."""
+POINT_LIGHTS = (((1.0, 2.0, 2.0), (1.0, 1.0, 1.0)), ((1.0, -2.0, 2.0), (1.0, 1.0, 1.0)),
+                ((-1.0, 0.0, 1.0), (1.0, 1.0, 1.0)))
+"""(position in metres, RGB colour) of the three point lights (cast shadows)."""
 NEAR, FAR = 0.01, 100.0
 """Default near and far planes of a camera (metres)."""
 RENDER_OWNER = "cam"
@@ -49,10 +51,13 @@ _CAMERAS: dict[tuple[str, int, int, float], Any] = {}
 
 
 def add_lights(scene: Any) -> None:
-    """Put the standard lights into `scene`: ambient `AMBIENT`, then `KEY_LIGHT` and `FILL_LIGHT`."""
+    """Put the standard lights into `scene`: ambient `AMBIENT`, `DIRECTIONAL_LIGHT` and `POINT_LIGHTS`, with
+    shadows."""
     scene.set_ambient_light(list(AMBIENT))
-    for direction, colour in (KEY_LIGHT, FILL_LIGHT):
-        scene.add_directional_light(list(direction), list(colour), shadow=False)
+    direction, colour = DIRECTIONAL_LIGHT
+    scene.add_directional_light(list(direction), list(colour), shadow=True)
+    for position, colour in POINT_LIGHTS:
+        scene.add_point_light(list(position), list(colour), shadow=True)
 
 
 def new_scene(timestep: float = RENDER_TIMESTEP, lights: bool = True) -> Any:
@@ -189,7 +194,7 @@ def visual_vertices(art: Any) -> np.ndarray:
 
 
 __all__ = [
-    "AMBIENT", "FAR", "FILL_LIGHT", "KEY_LIGHT", "NEAR", "RENDER_OWNER", "RENDER_TIMESTEP", "add_lights",
+    "AMBIENT", "DIRECTIONAL_LIGHT", "FAR", "POINT_LIGHTS", "NEAR", "RENDER_OWNER", "RENDER_TIMESTEP", "add_lights",
     "articulation", "discard_camera", "get_camera", "get_scene", "load_articulation", "new_scene", "pose_matrix",
     "remove_articulation", "remove_entities", "set_ambient", "take_pictures", "visual_vertices",
 ]
