@@ -2,11 +2,13 @@
 
 from schemas.contracts import ArraySpec, StageContract, all_contracts, contract, register, stage_meta_model, task_name
 from schemas.profile import PROFILES, Profile, get_profile
-from schemas.stages import AnnotateMeta, AssetsMeta, GeneratedMeta, PointsMeta, RenderMeta, ReportMeta
+from schemas.stages import (AnnotateMeta, AssetsMeta, GeneratedMeta, PerceptionMeta, PointsMeta, RenderMeta, ReportMeta,
+                            TeacherMeta, TrainingMeta)
 from schemas.store_meta import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta
 
 __all__ = [
     "PROFILES",
+    "PerceptionMeta",
     "SCHEMA_VERSION",
     "AnnotateMeta",
     "ArraySpec",
@@ -20,6 +22,8 @@ __all__ = [
     "StageContract",
     "StageMeta",
     "StoreMeta",
+    "TeacherMeta",
+    "TrainingMeta",
     "all_contracts",
     "contract",
     "get_profile",

@@ -30,9 +30,19 @@ class Profile(BaseModel):
     n_points: int = Field(ge=16, description="farthest-point-sampled points per view")
     # generation
     generated_variants: int = Field(ge=0, description="depth-conditioned images per view")
-    # training (used by later stages)
-    epochs: int = Field(default=1, ge=1)
-    batch_size: int = Field(default=1, ge=1)
+    # training (TrainTeacher2D, TrainPerception; docs/conventions.md §10)
+    epochs: int = Field(default=1, ge=1, description="epoch limit of TrainPerception (the seed: 400)")
+    batch_size: int = Field(default=1, ge=1, description="views per optimisation step")
+    warmup_epochs: int = Field(default=0, ge=0, description="epochs before ScoreNet and the NPCS head switch on")
+    patience: int = Field(default=10, ge=1, description="early stopping: epochs without a better validation loss")
+    learning_rate: float = Field(default=1e-3, gt=0, description="Adam")
+    voxel_size: float = Field(default=0.02, gt=0, description="unit-ball units (the seed's 100^3 grid)")
+    val_fraction: float = Field(default=0.1, ge=0, lt=1, description="train objects held out for early stopping")
+    max_proposals: int = Field(default=64, ge=1, description="proposals per batch for ScoreNet and the NPCS head")
+    distill_pixels: int = Field(default=1024, ge=16, description="pixels per view in L_2D-3D (InfoNCE)")
+    teacher_epochs: int = Field(default=1, ge=1)
+    teacher_batch_size: int = Field(default=8, ge=1)
+    teacher_width: int = Field(default=64, ge=8, description="the 2D encoder's first stage width (ResNet-18: 64)")
 
 
 PROFILES: dict[str, Profile] = {
@@ -46,8 +56,16 @@ PROFILES: dict[str, Profile] = {
         image_size=128,
         n_points=512,
         generated_variants=1,
-        epochs=1,
+        epochs=3,
         batch_size=2,
+        warmup_epochs=1,
+        patience=5,
+        learning_rate=2e-3,
+        max_proposals=16,
+        distill_pixels=128,
+        teacher_epochs=2,
+        teacher_batch_size=4,
+        teacher_width=16,
     ),
     "quick": Profile(
         name="quick",
@@ -59,8 +77,16 @@ PROFILES: dict[str, Profile] = {
         image_size=800,
         n_points=20000,
         generated_variants=1,
-        epochs=20,
+        epochs=10,
         batch_size=4,
+        warmup_epochs=4,
+        patience=4,
+        learning_rate=2e-3,
+        max_proposals=32,
+        distill_pixels=1024,
+        teacher_epochs=4,
+        teacher_batch_size=8,
+        teacher_width=32,
     ),
     "paper": Profile(
         name="paper",
@@ -74,6 +100,14 @@ PROFILES: dict[str, Profile] = {
         generated_variants=2,
         epochs=400,
         batch_size=16,
+        warmup_epochs=20,
+        patience=40,
+        learning_rate=1e-3,
+        max_proposals=128,
+        distill_pixels=4096,
+        teacher_epochs=100,
+        teacher_batch_size=32,
+        teacher_width=64,
     ),
 }
 

@@ -55,6 +55,40 @@ class GeneratedMeta(StageMeta):
     steps: int = 0
 
 
+class TrainingMeta(StageMeta):
+    """What every training stage records besides its curves and weights."""
+
+    n_train_views: int
+    n_val_views: int
+    val_objects: list[str]
+    epochs_run: int
+    best_epoch: int
+    """0-based epoch whose weights are stored"""
+    stopped_early: bool
+    resumed_epochs: int = 0
+    device: str
+    seconds_per_epoch: float
+    val_miou: float
+    """validation semantic mIoU of the stored weights"""
+
+
+class TeacherMeta(TrainingMeta):
+    STAGE = "teacher"
+    width: int
+    backbone: str = ""
+
+
+class PerceptionMeta(TrainingMeta):
+    STAGE = "perception"
+    method: str
+    feature_dim: int
+    distill_weight: float
+    majority_miou: float
+    """validation mIoU of predicting the most frequent class everywhere (chance level)"""
+    teacher: str = ""
+    """fingerprint of the teacher store distillation used ('' without distillation)"""
+
+
 class ReportMeta(StageMeta):
     STAGE = "report"
     stages: dict[str, str]
@@ -136,6 +170,26 @@ GENERATED = register(StageContract(
         A("rgb", "uint8", ("view", "variant", "row", "col", "channel"), chunk_lead=1),
         A("prompt", "str", ("view", "variant")), A("seed", "int64", ("view", "variant")),
     )))
+
+EPOCH = ("epoch",)
+CURVES = (A("epoch", "int32", EPOCH, doc="0-based"), A("train_loss", "float64", EPOCH),
+          A("val_loss", "float64", EPOCH), A("val_miou", "float64", EPOCH), A("val_accuracy", "float64", EPOCH),
+          A("seconds", "float64", EPOCH, doc="wall time of the epoch, validation included"))
+WEIGHTS_DOC = ("weights/<module>/<parameter>: the best epoch's state dict (module 'teacher'; 'net' and, with "
+               "distillation, 'domain' and 'semantic'); figure curves.png: the curves")
+
+TEACHER = register(StageContract(
+    stage="teacher", task="TrainTeacher2D", meta=TeacherMeta,
+    doc="the 2D teacher E2D trained on 2D part segmentation of renders and generated images. " + WEIGHTS_DOC,
+    arrays=(*CURVES, A("seg", "float64", EPOCH, doc="training cross-entropy"))))
+
+PERCEPTION = register(StageContract(
+    stage="perception", task="TrainPerception", meta=PerceptionMeta,
+    doc="the 3D part perception network of one method (baseline | disco) and feature dimension. " + WEIGHTS_DOC,
+    arrays=(*CURVES, *(A(t, "float64", EPOCH, doc="training loss term") for t in
+                       ("sem", "offset_l1", "offset_dir", "score", "npcs", "distill")),
+            *(A(f"val_{t}", "float64", EPOCH, doc="validation loss term") for t in
+              ("sem", "offset_l1", "offset_dir", "score", "npcs")))))
 
 REPORT = register(StageContract(
     stage="report", task="RunBenchmark", meta=ReportMeta,

@@ -14,6 +14,8 @@ from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.report import RunBenchmark
 from tasks.runner import Item, PerItemStage
+from tasks.train_perception import TrainPerception
+from tasks.train_teacher import TrainTeacher2D
 
 setup_run_log()
 
@@ -31,6 +33,8 @@ __all__ = [
     "SkipObject",
     "StageTask",
     "StoreTarget",
+    "TrainPerception",
+    "TrainTeacher2D",
     "all_stage_tasks",
     "pipeline",
 ]

@@ -43,19 +43,22 @@ def proposals(xyz: torch.Tensor, offsets: torch.Tensor, labels: torch.Tensor, ba
     out: list[torch.Tensor] = []
     for b in torch.unique(batch).tolist():
         pts = torch.nonzero(batch == b).squeeze(1)
-        for p in dual_set_proposals(xyz[pts].detach().numpy(), offsets[pts].detach().numpy(), labels[pts].numpy(),
-                                    radius, min_points):
-            out.append(pts[torch.from_numpy(p)])
+        for p in dual_set_proposals(xyz[pts].detach().cpu().numpy(), offsets[pts].detach().cpu().numpy(),
+                                    labels[pts].cpu().numpy(), radius, min_points):
+            out.append(pts[torch.from_numpy(p).to(pts.device)])
     out.sort(key=len, reverse=True)
     return out[:max_proposals]
 
 
 def batch_losses(net: PerceptionNet, x: Batch, with_score: bool, with_npcs: bool, voxel: float = 0.02,
-                 radius: float = 0.03, min_points: int = 5, max_proposals: int = 64) -> dict[str, torch.Tensor]:
+                 radius: float = 0.03, min_points: int = 5, max_proposals: int = 64, f: torch.Tensor | None = None
+                 ) -> dict[str, torch.Tensor]:
     """Every loss term of the batch: sem (cross-entropy), offset_l1, offset_dir, and after their warm-up score
     (BCE against the soft IoU target) and npcs (symmetry-aware, on the points of each proposal's matched
-    ground-truth instance, in that instance's class channel)."""
-    f = point_features(net, x, voxel)
+    ground-truth instance, in that instance's class channel). `f`: the batch's point features if the caller has
+    them already (`point_features`; distillation uses them too)."""
+    if f is None:
+        f = point_features(net, x, voxel)
     sem_logits, offsets = net.heads(f)
     out = {"sem": F.cross_entropy(sem_logits, x.sem.long())}
     centre = torch.zeros_like(x.xyz)
@@ -74,18 +77,19 @@ def batch_losses(net: PerceptionNet, x: Batch, with_score: bool, with_npcs: bool
     n_points = len(x.xyz)
     masks = np.zeros((len(props), n_points), bool)
     for k, p in enumerate(props):
-        masks[k, p.numpy()] = True
+        masks[k, p.cpu().numpy()] = True
     gt_ids = torch.unique(x.ins[x.ins >= 0])
-    gt_masks = np.stack([(x.ins == g).numpy() for g in gt_ids.tolist()]) if len(gt_ids) else np.zeros((0, n_points))
+    ins_np = x.ins.cpu().numpy()
+    gt_masks = np.stack([ins_np == g for g in gt_ids.tolist()]) if len(gt_ids) else np.zeros((0, n_points))
     iou = mask_iou(masks, gt_masks) if len(gt_ids) else np.zeros((len(props), 0))
-    best = torch.from_numpy(iou.max(1) if iou.shape[1] else np.zeros(len(props)))
+    best = torch.from_numpy(iou.max(1) if iou.shape[1] else np.zeros(len(props))).to(f.device)
     if with_score:
         logits = net.scorenet(idx, vfeat, len(props))
         out["score"] = F.binary_cross_entropy_with_logits(logits, soft_iou_target(best).to(logits.dtype))
     if with_npcs and iou.shape[1]:
         pred_all = net.npcs(idx, vfeat, len(props), inverse)  # (sum n_k, 9, 3)
-        which = torch.cat([torch.full((len(p),), k) for k, p in enumerate(props)])
-        match = torch.from_numpy(iou.argmax(1))
+        which = torch.cat([torch.full((len(p),), k, device=f.device) for k, p in enumerate(props)])
+        match = torch.from_numpy(iou.argmax(1)).to(f.device)
         gt_of_entry = gt_ids[match[which]]
         keep = (best[which] > 0.5) & (x.ins[point_index] == gt_of_entry)
         if bool(keep.any()):

@@ -47,7 +47,8 @@ def devoxelize(voxel_features: torch.Tensor, inverse: torch.Tensor) -> torch.Ten
 def crop_pixels(pixel: torch.Tensor, top: int, left: int, side: int, size: int = 223) -> torch.Tensor:
     """Image pixels (N,2) int (row, col) -> their pixel (N,2) int64 on the `size` x `size` grid of the square crop
     of `side` image pixels at (top, left); pixel centres map to pixel centres. Points outside the crop raise."""
-    rc = (pixel.to(torch.float64) - torch.tensor([top, left], dtype=torch.float64) + 0.5) * (size / side)
+    rc = (pixel.to(torch.float64) - torch.tensor([top, left], dtype=torch.float64, device=pixel.device) + 0.5) \
+        * (size / side)
     out = torch.floor(rc).to(torch.int64)
     if (out < 0).any() or (out >= size).any():
         raise ValueError("a point's pixel lies outside the crop")
@@ -78,7 +79,8 @@ def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[t
     if not proposals:
         raise ValueError("no proposals")
     point_index = torch.cat([p.to(torch.int64) for p in proposals])
-    which = torch.cat([torch.full((len(p),), k, dtype=torch.int64) for k, p in enumerate(proposals)])
+    which = torch.cat([torch.full((len(p),), k, dtype=torch.int64, device=xyz.device)
+                       for k, p in enumerate(proposals)])
     p = xyz[point_index].to(torch.float64)
     lo = torch.stack([xyz[q].to(torch.float64).min(0).values for q in proposals])[which]
     hi = torch.stack([xyz[q].to(torch.float64).max(0).values for q in proposals])[which]

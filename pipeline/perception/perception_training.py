@@ -1,0 +1,169 @@
+"""Training of the 3D part perception network (docs/conventions.md §10): the methods `baseline` (render colours, no
+distillation) and `disco` (each view's colours drawn per epoch from the render and its generated, pixel-aligned
+variants, plus `distill_weight` · L_2D-3D from the frozen 2D teacher).
+
+Per epoch e: the train views in an order drawn from (seed, e); per view a colour source and augmentations drawn
+from (seed, e, view); Adam on the sum of the loss terms (ScoreNet and the NPCS head from epoch `warmup_epochs`).
+Validation: the held-out views with render colours, no augmentation, the same task terms (no distillation), and
+the semantic mIoU.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from models.encoder2d import DomainAdaptor, Encoder2D, SemanticAdaptor
+from models.perception_net import PerceptionNet
+from pipeline.perception.batch_losses import batch_losses, point_features
+from pipeline.perception.distill import distill_term
+from pipeline.perception.fit import FitResult, fit
+from pipeline.perception.inputs import sample_augmentation
+from pipeline.perception.metrics import confusion, majority_miou, mean_iou
+from pipeline.perception.view_data import View, ViewReader, ViewSelection, augmented, collate
+from pipeline.seeding import derive_seed, rng_for
+
+log = logging.getLogger(__name__)
+METHODS = ("baseline", "disco")
+TASK_TERMS = ("sem", "offset_l1", "offset_dir", "score", "npcs")
+SEED_STAGE = "perception"
+"""the seed namespace: the same for every method, so methods see the same views in the same order and start from
+the same weights"""
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Everything a run of `train_perception` depends on besides its data."""
+
+    method: str = "baseline"
+    feature_dim: int = 16
+    distill_weight: float = 1.0
+    epochs: int = 1
+    batch_size: int = 4
+    warmup_epochs: int = 0
+    patience: int = 10
+    learning_rate: float = 1e-3
+    voxel_size: float = 0.02
+    max_proposals: int = 64
+    distill_pixels: int = 1024
+    seed: int = 0
+    radius: float = 0.03
+    min_points: int = 5
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; choose one of {METHODS}")
+        if self.distill_weight < 0:
+            raise ValueError(f"distill_weight must be >= 0, got {self.distill_weight}")
+
+    @property
+    def distills(self) -> bool:
+        return self.method == "disco" and self.distill_weight > 0
+
+
+def build_modules(cfg: PerceptionConfig, teacher_dim: int = 512) -> dict[str, torch.nn.Module]:
+    """The trained modules, initialised from (seed, 'perception/init'): the network, and for distillation the
+    domain and semantic adaptors."""
+    torch.manual_seed(derive_seed(cfg.seed, SEED_STAGE, "init"))
+    modules: dict[str, torch.nn.Module] = {"net": PerceptionNet(cfg.feature_dim)}
+    if cfg.distills:
+        modules["domain"] = DomainAdaptor(teacher_dim, cfg.feature_dim)
+        modules["semantic"] = SemanticAdaptor(cfg.feature_dim)
+    return modules
+
+
+def _epoch_views(reader: ViewReader, cfg: PerceptionConfig, views: np.ndarray, epoch: int) -> list[View]:
+    out = []
+    for v in views.tolist():
+        rng = rng_for(cfg.seed, SEED_STAGE, f"{epoch}/{v}")
+        source = int(rng.integers(reader.n_sources)) if cfg.method == "disco" else 0
+        out.append(augmented(reader.view(v, source, with_crop=cfg.distills), sample_augmentation(rng), rng))
+    return out
+
+
+def train_perception(reader: ViewReader, selection: ViewSelection, cfg: PerceptionConfig, checkpoint: Path | None,
+                     teacher: Encoder2D | None = None, device: str | torch.device = "cpu", progress: bool = True
+                     ) -> tuple[FitResult, dict[str, torch.nn.Module]]:
+    """Train (or resume) one method; returns the fit and the modules (holding the best epoch's weights)."""
+    if cfg.distills and teacher is None:
+        raise ValueError("disco with distill_weight > 0 needs the trained 2D teacher")
+    if len(selection.train) == 0:
+        raise ValueError("no training views: no `train` object has a view with a GAPart")
+    modules = {k: m.to(device) for k, m in build_modules(cfg, teacher.out_dim if teacher else 512).items()}
+    if teacher is not None:
+        teacher.to(device).eval().requires_grad_(False)
+    net = modules["net"]
+    assert isinstance(net, PerceptionNet)
+    params = [p for m in modules.values() for p in m.parameters()]
+    optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
+    terms_of = (*TASK_TERMS, "distill")
+
+    def losses(views: list[View], epoch: int, step: int, with_distill: bool) -> dict[str, torch.Tensor]:
+        x = collate(views, device)
+        f = point_features(net, x, cfg.voxel_size)
+        warm = epoch >= cfg.warmup_epochs
+        terms = batch_losses(net, x, warm, warm, cfg.voxel_size, cfg.radius, cfg.min_points, cfg.max_proposals, f=f)
+        if with_distill:
+            g = torch.Generator().manual_seed(derive_seed(cfg.seed, SEED_STAGE, f"distill/{epoch}/{step}"))
+            assert teacher is not None
+            terms["distill"] = distill_term(f, x.batch, views, teacher, modules["domain"],  # type: ignore[arg-type]
+                                            modules["semantic"], cfg.distill_pixels, g)  # type: ignore[arg-type]
+        return terms
+
+    def train_epoch(epoch: int) -> dict[str, float]:
+        order = rng_for(cfg.seed, SEED_STAGE, f"order/{epoch}").permutation(selection.train)
+        steps = [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
+        sums = dict.fromkeys(("train_loss", *terms_of), 0.0)
+        bar = tqdm(steps, desc=f"{cfg.method} epoch {epoch + 1}/{cfg.epochs}", unit="step", leave=False,
+                   disable=not progress, dynamic_ncols=True)
+        for k, batch_views in enumerate(bar):
+            terms = losses(_epoch_views(reader, cfg, batch_views, epoch), epoch, k, cfg.distills)
+            total = sum(terms[t] for t in TASK_TERMS) + (cfg.distill_weight * terms["distill"]
+                                                         if "distill" in terms else 0.0)
+            optimizer.zero_grad(set_to_none=True)
+            total.backward()  # type: ignore[union-attr]
+            optimizer.step()
+            sums["train_loss"] += float(total)
+            for t in terms_of:
+                sums[t] += float(terms[t]) if t in terms else 0.0
+            bar.set_postfix({t: f"{sums[t] / (k + 1):.3f}" for t in ("train_loss", "sem", "distill")})
+        return {t: s / len(steps) for t, s in sums.items()}
+
+    def validate(epoch: int) -> dict[str, float]:
+        return validation(reader, selection.val if len(selection.val) else selection.train, net, cfg, epoch, device)
+
+    result = fit(modules, optimizer, train_epoch, validate, cfg.epochs, cfg.patience, checkpoint,
+                 track_from=cfg.warmup_epochs, name=f"TrainPerception[{cfg.method}]")
+    for name, m in modules.items():
+        m.load_state_dict(result.best_state[name])
+    result.extra["majority_miou"] = majority_miou(np.concatenate(
+        [reader.view(v).sem for v in (selection.val if len(selection.val) else selection.train).tolist()]))
+    return result, modules
+
+
+def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: PerceptionConfig, epoch: int,
+               device: str | torch.device = "cpu") -> dict[str, float]:
+    """Task loss terms (as `val_<term>`, their sum `val_loss`) and semantic `val_miou` / `val_accuracy` of `net`
+    on `views` (render colours, no augmentation)."""
+    sums = dict.fromkeys(TASK_TERMS, 0.0)
+    conf = np.zeros((10, 10), np.int64)
+    steps = [views[i:i + cfg.batch_size] for i in range(0, len(views), cfg.batch_size)]
+    warm = epoch >= cfg.warmup_epochs
+    for vs in steps:
+        x = collate([reader.view(v) for v in vs.tolist()], device)
+        f = point_features(net, x, cfg.voxel_size)
+        terms = batch_losses(net, x, warm, warm, cfg.voxel_size, cfg.radius, cfg.min_points, cfg.max_proposals, f=f)
+        for t in TASK_TERMS:
+            sums[t] += float(terms[t])
+        pred = net.heads(f)[0].argmax(1)
+        conf += confusion(pred.cpu().numpy(), x.sem.cpu().numpy())
+    out = {f"val_{t}": s / len(steps) for t, s in sums.items()}
+    out["val_loss"] = sum(out.values())
+    out["val_miou"] = mean_iou(conf)
+    out["val_accuracy"] = float(np.trace(conf) / max(conf.sum(), 1))
+    return out

@@ -1,0 +1,104 @@
+"""The base of the training stages (TrainTeacher2D, TrainPerception): a whole-store stage on the contract pattern.
+
+A training stage reads its views through `pipeline.perception.view_data`, trains with `pipeline.perception.fit`
+(checkpoint `checkpoint.pt` after every epoch in the stage's work area, so a killed run resumes to the same
+weights), and writes into its store every contract array (one value per epoch run), the best epoch's weights as
+`weights/<module>/<parameter>` arrays, and the figure `curves.png`. The work area goes once the store is
+committed. CUDA is used when torch sees it, the CPU otherwise.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import shutil
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from pipeline.perception.fit import FitResult
+from pipeline.perception.view_data import ViewReader, ViewSelection, select_views
+from pipeline.report.training_figure import training_figure
+from schemas import StageContract
+from stores import Store, StoreWriter, layout
+from tasks.base import StageTask
+
+log = logging.getLogger(__name__)
+FIGURE = "curves.png"
+
+
+def device() -> str:
+    """'cuda' where torch sees a GPU, else 'cpu'."""
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def read_weights(store: Store, module: str) -> dict[str, torch.Tensor]:
+    """The state dict of `module` stored under `weights/<module>/` of a training store."""
+    prefix = f"weights/{module}/"
+    out = {name[len(prefix):]: torch.from_numpy(np.asarray(arr[...]).copy()) for name, arr in store.arrays()
+           if name.startswith(prefix)}
+    if not out:
+        raise KeyError(f"{store.path} holds no weights of module {module!r}")
+    return out
+
+
+class TrainingStage(StageTask):
+    """Base of a training stage: set `contract`; `build` calls `train` and `write_run`."""
+
+    contract: ClassVar[StageContract]
+    PROFILE_FIELDS = ("val_fraction",)
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "contract" in cls.__dict__:
+            cls.STAGE = cls.contract.stage
+
+    @property
+    def checkpoint(self) -> Path:
+        return layout.work_path(self.root, self.STAGE, self.fingerprint) / "checkpoint.pt"
+
+    def views(self, inputs: Mapping[str, Store]) -> tuple[ViewReader, ViewSelection]:
+        """The reader over the upstream stores and the train / validation views (`select_views`)."""
+        p, a, r = inputs["points"], inputs["annotate"], inputs["render"]
+        selection = select_views(p.read("view_object"), a.read("view_has_part"), r.read("object_id"),
+                                 r.read("split"), self.prof.val_fraction, self.seed)
+        gen = inputs.get("generated")
+        reader = ViewReader(inputs, [s.key for s in gen.meta.skipped] if gen is not None else [])
+        log.info("%s: %d training views, %d validation views (objects %s), %d views without a GAPart left out",
+                 self.STAGE, len(selection.train), len(selection.val), selection.val_objects,
+                 selection.n_without_part)
+        return reader, selection
+
+    def write_run(self, writer: StoreWriter, result: FitResult, modules: Mapping[str, torch.nn.Module],
+                  title: str, chance_miou: float | None = None) -> None:
+        """Every contract array from the curves, the modules' (best) weights, the figure; the run's counts."""
+        self.computed, self.reused = result.epochs_run - result.resumed_epochs, result.resumed_epochs
+        for spec in self.contract.arrays:
+            values = result.curves.get(spec.name, [0.0] * result.epochs_run)
+            writer.write(spec.name, np.asarray(values, dtype=spec.dtype), dims=spec.dims)
+        for module, m in modules.items():
+            for key, t in m.state_dict().items():
+                arr = t.detach().cpu().numpy()
+                writer.write(f"weights/{module}/{key}", arr, dims=tuple(f"d{i}" for i in range(arr.ndim)))
+        buf = io.BytesIO()
+        fig = training_figure(result.curves, title, result.best_epoch, chance_miou)
+        fig.savefig(buf, format="png", dpi=90)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        (writer.path / FIGURE).write_bytes(buf.getvalue())
+
+    def meta_fields(self, result: FitResult, selection: ViewSelection) -> dict[str, Any]:
+        seconds = result.curves.get("seconds", [0.0])
+        return {"n_train_views": len(selection.train), "n_val_views": len(selection.val),
+                "val_objects": selection.val_objects, "epochs_run": result.epochs_run,
+                "best_epoch": result.best_epoch, "stopped_early": result.stopped_early,
+                "resumed_epochs": result.resumed_epochs, "device": device(),
+                "seconds_per_epoch": float(np.mean(seconds)) if seconds else 0.0,
+                "val_miou": float(result.curves["val_miou"][result.best_epoch])}
+
+    def after_commit(self) -> None:
+        shutil.rmtree(self.checkpoint.parent, ignore_errors=True)
