@@ -99,6 +99,8 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
         teacher.to(device).eval().requires_grad_(False)
     net = modules["net"]
     assert isinstance(net, PerceptionNet)
+    if checkpoint is None or not checkpoint.is_file():
+        start_from_prior(net, reader, selection.train)
     params = [p for m in modules.values() for p in m.parameters()]
     optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
     terms_of = (*TASK_TERMS, "distill")
@@ -144,6 +146,23 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
     result.extra["majority_miou"] = majority_miou(np.concatenate(
         [reader.view(v).sem for v in (selection.val if len(selection.val) else selection.train).tolist()]))
     return result, modules
+
+
+def class_prior(reader: ViewReader, views: np.ndarray, n_classes: int = 10, max_views: int = 64) -> np.ndarray:
+    """(C,) frequencies of the semantic classes over (at most `max_views`, evenly spaced) `views`, floored at 1e-4
+    and renormalised."""
+    pick = views[np.linspace(0, len(views) - 1, min(len(views), max_views)).round().astype(int)]
+    counts = sum(np.bincount(np.asarray(reader.annotate["sem"][int(v)]).astype(np.int64), minlength=n_classes)
+                 for v in pick.tolist())
+    prior = np.maximum(np.asarray(counts, np.float64) / max(float(np.sum(counts)), 1.0), 1e-4)
+    return prior / prior.sum()
+
+
+def start_from_prior(net: PerceptionNet, reader: ViewReader, views: np.ndarray) -> None:
+    """Set the semantic head's bias to the log class frequencies of the training views: the first steps are then
+    not spent learning how rare the parts are (the seed trains for 400 epochs; this profile for a few)."""
+    with torch.no_grad():
+        net.heads.semantic.bias.copy_(torch.from_numpy(np.log(class_prior(reader, views))))
 
 
 def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: PerceptionConfig, epoch: int,

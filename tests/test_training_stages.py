@@ -1,0 +1,139 @@
+"""The training stages on the smoke profile: what their stores hold, which views they read, and a training run killed
+mid-way (SIGKILL) resuming from its checkpoint to the weights of an uninterrupted run."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import luigi
+import numpy as np
+import pytest
+import torch
+
+import stores
+from models.encoder2d import Encoder2D
+from models.perception_net import PerceptionNet
+from pipeline.perception.view_data import ViewReader
+from tasks import MakeDataset, TrainPerception, TrainTeacher2D
+from tasks.training_stage import FIGURE, read_weights
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def build(task: luigi.Task) -> bool:
+    return bool(luigi.build([task], local_scheduler=True, log_level="WARNING"))
+
+
+@pytest.fixture(scope="module")
+def data_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The smoke dataset (points, annotate, generated), built once; tests copy it into roots of their own."""
+    root = tmp_path_factory.mktemp("data")
+    assert build(MakeDataset(profile="smoke", store_root=str(root)))
+    return root
+
+
+def copy_root(data_root: Path, dst: Path) -> Path:
+    shutil.copytree(data_root, dst, ignore=shutil.ignore_patterns("*.lock"))
+    return dst
+
+
+def test_teacher_and_disco_stores(data_root: Path, tmp_path: Path) -> None:
+    root = copy_root(data_root, tmp_path / "r")
+    task = TrainPerception(profile="smoke", store_root=str(root), method="disco")
+    assert set(task.upstream()) == {"points", "annotate", "render", "generated", "teacher"}
+    assert build(task)
+    t, p = stores.open("teacher", root=root), stores.open("perception", root=root)
+    for s in (t, p):
+        for name in ("epoch", "train_loss", "val_loss", "val_miou"):
+            assert s.read(name).shape == (s.stage_meta["epochs_run"],), name
+        assert (s.path / FIGURE).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert p.stage_meta["teacher"] == t.fingerprint and p.stage_meta["method"] == "disco"
+    assert np.all(p.read("distill")[:] > 0), "the distillation term was trained"
+    assert np.all(p.read("npcs")[: task.prof.warmup_epochs] == 0), "the NPCS head waits for its warm-up"
+    # the stored weights are the network: loaded into fresh modules they reproduce themselves
+    net = PerceptionNet(16)
+    net.load_state_dict(read_weights(p, "net"))
+    teacher = Encoder2D(width=int(t.stage_meta["width"]))
+    teacher.load_state_dict(read_weights(t, "teacher"))
+    assert {"domain", "semantic"} <= {k.split("/")[1] for k, _ in p.arrays() if k.startswith("weights/")}
+    assert not list((root / "perception").glob("*.work")), "the work area goes once the store is committed"
+
+
+def test_training_reads_train_objects_only(data_root: Path) -> None:
+    """Training and validation views come from `train` objects only, split by object, the same for every method;
+    the ablation without distillation does not need the teacher."""
+    base = TrainPerception(profile="smoke", store_root=str(data_root), method="baseline")
+    ablation = TrainPerception(profile="smoke", store_root=str(data_root), method="disco", distill_weight=0.0)
+    assert set(base.upstream()) == {"points", "annotate", "render"}
+    assert set(ablation.upstream()) == {"points", "annotate", "render", "generated"}
+    assert base.fingerprint == TrainPerception(profile="smoke", store_root=str(data_root), method="baseline",
+                                               distill_weight=0.5).fingerprint, "baseline ignores the weight"
+    inputs = {n: stores.open(n, root=data_root) for n in ("points", "annotate", "render")}
+    _, sel_b = base.views(inputs)
+    _, sel_a = ablation.views(inputs)
+    assert np.array_equal(sel_b.train, sel_a.train) and np.array_equal(sel_b.val, sel_a.val)
+    assert sel_b.val_objects == sel_a.val_objects
+    r, view_object = inputs["render"], inputs["points"].read("view_object")
+    split, ids = r.read("split"), r.read("object_id")
+    used = np.concatenate([sel_b.train, sel_b.val])
+    assert set(split[view_object[used]]) == {"train"}
+    assert set(ids[view_object[sel_b.val]]) == set(sel_b.val_objects)
+    assert not set(ids[view_object[sel_b.train]]) & set(sel_b.val_objects), "split by object"
+    assert inputs["annotate"].read("view_has_part")[used].all()
+
+
+def test_disco_views_take_generated_colours(data_root: Path) -> None:
+    inputs = {n: stores.open(n, root=data_root) for n in ("points", "annotate", "render", "generated")}
+    reader = ViewReader(inputs)
+    assert reader.n_sources == 2
+    a, b = reader.view(0, 0, with_crop=True), reader.view(0, 1, with_crop=True)
+    assert np.array_equal(a.xyz, b.xyz) and np.array_equal(a.sem, b.sem), "same points, same labels"
+    assert not np.array_equal(a.rgb, b.rgb), "another appearance"
+    assert np.allclose(a.rgb, inputs["points"]["rgb"][0] / 255.0), "source 0 is the render's colours"
+    assert a.crop is not None and a.crop.shape == (3, 224, 224)
+
+
+def _checkpoint_epoch(work: Path) -> int:
+    ck = list(work.glob("*.work/checkpoint.pt"))
+    return int(torch.load(ck[0], weights_only=False)["epoch"]) if ck else 0
+
+
+def test_killed_training_resumes_to_the_same_weights(data_root: Path, tmp_path: Path) -> None:
+    clean_root, killed_root = copy_root(data_root, tmp_path / "clean"), copy_root(data_root, tmp_path / "killed")
+    env = dict(os.environ, DISCO_STORE_ROOT=str(killed_root), DISCO_NO_LOG_FILE="1")
+    proc = subprocess.Popen([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "TrainPerception",
+                             "--profile", "smoke", "--no-lock"], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 300
+    try:
+        while time.time() < deadline:
+            if _checkpoint_epoch(killed_root / "perception") >= 1:
+                break
+            assert proc.poll() is None, "the run finished before it could be killed"
+            time.sleep(0.02)
+        else:
+            raise AssertionError("training wrote no checkpoint")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    kept = _checkpoint_epoch(killed_root / "perception")
+    epochs = TrainPerception(profile="smoke").prof.epochs
+    assert 1 <= kept < epochs, "killed mid-way"
+    assert not list((killed_root / "perception").glob("*.zarr"))
+    resumed = TrainPerception(profile="smoke", store_root=str(killed_root))
+    assert build(resumed)
+    assert (resumed.reused, resumed.computed) == (kept, epochs - kept), "epochs before the kill are not re-run"
+    clean = TrainPerception(profile="smoke", store_root=str(clean_root))
+    assert build(clean) and clean.computed == epochs
+    a, b = stores.open("perception", root=killed_root), stores.open("perception", root=clean_root)
+    assert a.fingerprint == b.fingerprint
+    wa, wb = read_weights(a, "net"), read_weights(b, "net")
+    assert wa.keys() == wb.keys()
+    assert all(torch.equal(wa[k], wb[k]) for k in wa), "the resumed run ends at the uninterrupted run's weights"
+    assert np.array_equal(a.read("train_loss"), b.read("train_loss"))
