@@ -11,7 +11,7 @@ LUIGI := $(VENV)/bin/luigi --module tasks
 STAGE ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup system dataset benchmark test test-all bench quality style status clean-stage clean-tmp scheduler \
+.PHONY: help setup setup-gpu system dataset benchmark test test-all bench quality style status clean-stage clean-tmp scheduler \
 	assets-sheet show-view show-generated
 
 help: ## list the targets
@@ -29,6 +29,14 @@ $(STAMP): pyproject.toml scripts/check_render.py
 	$(PIP) install -q -e '.[dev,gen]'
 	$(PY) scripts/check_render.py
 	@touch $@
+
+setup-gpu: setup ## on a CUDA machine: torch's CUDA 12.6 build and spconv-cu126 in place of the CPU wheels
+	$(PIP) install -q --force-reinstall 'torch==2.13.0' --index-url https://download.pytorch.org/whl/cu126 \
+		--extra-index-url https://pypi.org/simple
+	$(PIP) uninstall -q -y spconv cumm
+	$(PIP) install -q 'spconv-cu126==2.3.8'
+	$(PY) -c "import torch; from models.spconv_cpu import spconv; assert torch.cuda.is_available(), 'torch sees no GPU'; \
+		print('CUDA', torch.version.cuda, torch.cuda.get_device_name(0))"
 
 dataset: setup ## build the data half of the DAG for the profile (PROFILE=smoke|quick|paper)
 	$(LUIGI) MakeDataset $(PROFILE_ARG)

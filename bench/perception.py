@@ -59,6 +59,32 @@ def _step_seconds(fn: Any, repeats: int = 3, device: str = "cpu") -> float:
     return best
 
 
+def _peak_rss_gib(fn: Any) -> float:
+    """Peak resident memory (GiB) of this process above its level before, while `fn` runs (sampled every 5 ms)."""
+    import threading
+
+    import psutil
+
+    proc = psutil.Process()
+    base = peak = proc.memory_info().rss
+    done = threading.Event()
+
+    def sample() -> None:
+        nonlocal peak
+        while not done.is_set():
+            peak = max(peak, proc.memory_info().rss)
+            done.wait(0.005)
+
+    t = threading.Thread(target=sample, daemon=True)
+    t.start()
+    try:
+        fn()
+    finally:
+        done.set()
+        t.join()
+    return (peak - base) / 2**30
+
+
 def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]:
     torch.manual_seed(0)
     net = PerceptionNet(16, 7).to(device)
@@ -74,11 +100,11 @@ def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]
         F.conv3d(dense, weight, padding=1).square().mean().backward()
 
     t_dense = _step_seconds(dense_level, device=device)
-    for n in (1, 4):
+    for n, warm in ((1, False), (4, False), (4, True)):
         batch = _batch(xyz, rgb, n, device)
 
-        def step(batch: Batch = batch) -> None:
-            loss = sum(batch_losses(net, batch, with_score=False, with_npcs=False).values())
+        def step(batch: Batch = batch, warm: bool = warm) -> None:
+            loss = sum(batch_losses(net, batch, with_score=warm, with_npcs=warm, max_proposals=16).values())
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -86,9 +112,13 @@ def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]
         if device == "cuda":
             torch.cuda.reset_peak_memory_stats()
         t = _step_seconds(step, device=device)
-        mem = f", peak CUDA memory {torch.cuda.max_memory_allocated() / 2**30:.2f} GiB" if device == "cuda" else ""
-        rows.append(report(f"perception fwd+bwd, {len(idx)} voxels a view, batch {n} ({device})", t / n, "s/view",
-                           f"dense conv3d of the first level on the {g}^3 grid {t_dense:.3f} s{mem}",
+        if device == "cuda":
+            mem = f", peak CUDA memory {torch.cuda.max_memory_allocated() / 2**30:.2f} GiB"
+        else:
+            mem = f", peak memory +{_peak_rss_gib(step):.2f} GiB"
+        heads = "all heads (after warm-up, 16 proposals)" if warm else "point heads"
+        rows.append(report(f"perception fwd+bwd, {len(idx)} voxels a view, batch {n}, {heads} ({device})", t / n,
+                           "s/view", f"dense conv3d of the first level on the {g}^3 grid {t_dense:.3f} s{mem}",
                            t_dense / (t / n)))
     teacher = Encoder2D().to(device)
     topt = torch.optim.Adam(teacher.parameters(), lr=1e-3)

@@ -2,8 +2,17 @@
 
 from schemas.contracts import ArraySpec, StageContract, all_contracts, contract, register, stage_meta_model, task_name
 from schemas.profile import PROFILES, Profile, get_profile
-from schemas.stages import (AnnotateMeta, AssetsMeta, GeneratedMeta, PerceptionMeta, PointsMeta, RenderMeta, ReportMeta,
-                            TeacherMeta, TrainingMeta)
+from schemas.stages import (
+                            AnnotateMeta,
+                            AssetsMeta,
+                            GeneratedMeta,
+                            PerceptionMeta,
+                            PointsMeta,
+                            RenderMeta,
+                            ReportMeta,
+                            TeacherMeta,
+                            TrainingMeta,
+)
 from schemas.store_meta import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta
 
 __all__ = [

@@ -38,10 +38,13 @@ class Profile(BaseModel):
     learning_rate: float = Field(default=1e-3, gt=0, description="Adam")
     voxel_size: float = Field(default=0.02, gt=0, description="unit-ball units (the seed's 100^3 grid)")
     val_fraction: float = Field(default=0.1, ge=0, lt=1, description="train objects held out for early stopping")
+    class_weight_power: float = Field(default=0.0, ge=0, le=1, description="semantic cross-entropy weighted by "
+                                      "(1/class frequency)^power; 0 = plain, the seed's")
     max_proposals: int = Field(default=64, ge=1, description="proposals per batch for ScoreNet and the NPCS head")
     distill_pixels: int = Field(default=1024, ge=16, description="pixels per view in L_2D-3D (InfoNCE)")
     teacher_epochs: int = Field(default=1, ge=1)
     teacher_batch_size: int = Field(default=8, ge=1)
+    teacher_learning_rate: float = Field(default=1e-3, gt=0, description="Adam, for the 2D teacher")
     teacher_width: int = Field(default=64, ge=8, description="the 2D encoder's first stage width (ResNet-18: 64)")
 
 
@@ -60,7 +63,8 @@ PROFILES: dict[str, Profile] = {
         batch_size=2,
         warmup_epochs=1,
         patience=5,
-        learning_rate=2e-3,
+        learning_rate=1e-2,
+        class_weight_power=0.5,
         max_proposals=16,
         distill_pixels=128,
         teacher_epochs=2,
@@ -77,13 +81,14 @@ PROFILES: dict[str, Profile] = {
         image_size=800,
         n_points=20000,
         generated_variants=1,
-        epochs=20,
+        epochs=24,
         batch_size=4,
-        warmup_epochs=8,
+        warmup_epochs=12,
         patience=6,
-        learning_rate=5e-3,
+        learning_rate=1e-2,
         voxel_size=0.03,
-        max_proposals=16,
+        class_weight_power=0.5,
+        max_proposals=8,
         distill_pixels=1024,
         teacher_epochs=4,
         teacher_batch_size=8,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Mapping
+from typing import Any
 
 from schemas import ReportMeta
 from stores import Store, StoreWriter
@@ -14,6 +15,12 @@ from tasks.base import StageTask
 from tasks.generate import GenerateImages
 from tasks.points import SamplePoints
 from tasks.render import Render
+from tasks.train_perception import TrainPerception
+from tasks.train_teacher import TrainTeacher2D
+
+METHOD_RUNS: dict[str, dict[str, Any]] = {"baseline": {"method": "baseline"}, "disco_no_distill": {"method": "disco", "distill_weight": 0.0},
+               "disco": {"method": "disco"}}
+"""the trained rows of Table 1: name -> TrainPerception parameters (feature dimension: its default)"""
 
 log = logging.getLogger(__name__)
 
@@ -26,16 +33,24 @@ class RunBenchmark(StageTask):
     SEEDED = False
 
     def upstream(self) -> dict[str, StageTask]:
-        # The training, evaluation and manipulation stages are added here as they land.
+        # The evaluation and manipulation stages are added here as they land.
         return {"assets": self.assets(), "render": self.clone(Render), "points": self.clone(SamplePoints),
-                "annotate": self.clone(Annotate), "generated": self.clone(GenerateImages)}
+                "annotate": self.clone(Annotate), "generated": self.clone(GenerateImages),
+                "teacher": self.clone(TrainTeacher2D),
+                **{f"perception_{name}": self.clone(TrainPerception, **params) for name, params in METHOD_RUNS.items()}}
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> ReportMeta:
         rows = [{"stage": n, "fingerprint": inputs[n].fingerprint, "objects": inputs[n].meta.n_objects,
                  "skipped": len(inputs[n].meta.skipped)} for n in sorted(inputs)]
         for name in ("stage", "fingerprint", "objects", "skipped"):
             writer.write(name, [r[name] for r in rows], dims=("stage",))
+        keys = ("val_miou", "epochs_run", "best_epoch", "seconds_per_epoch", "majority_miou")
+        training = {n: {k: v for k, v in (inputs[n].stage_meta or {}).items() if k in keys} for n in sorted(inputs)
+                    if n == "teacher" or n.startswith("perception_")}
         writer.attrs["summary"] = json.dumps(rows)
+        writer.attrs["training"] = json.dumps(training)
         for r in rows:
             log.info("report: %s", r)
+        for n, t in training.items():
+            log.info("report: %s %s", n, t)
         return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})

@@ -31,7 +31,7 @@ class TrainPerception(TrainingStage):
 
     contract = stages.PERCEPTION
     PROFILE_FIELDS = ("val_fraction", "epochs", "batch_size", "warmup_epochs", "patience", "learning_rate",
-                      "voxel_size", "max_proposals", "distill_pixels")
+                      "voxel_size", "max_proposals", "distill_pixels", "class_weight_power")
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z, the per-point feature dimension (Table 1: 16/32/64)")
     distill_weight = luigi.FloatParameter(default=1.0, description="weight of L_2D-3D (disco only; 0: generated "
@@ -65,7 +65,7 @@ class TrainPerception(TrainingStage):
             distill_weight=float(self.distill_weight) if self.method == "disco" else 0.0, epochs=p.epochs,
             batch_size=p.batch_size, warmup_epochs=p.warmup_epochs, patience=p.patience,
             learning_rate=p.learning_rate, voxel_size=p.voxel_size, max_proposals=p.max_proposals,
-            distill_pixels=p.distill_pixels, seed=self.seed)
+            distill_pixels=p.distill_pixels, class_weight_power=p.class_weight_power, seed=self.seed)
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> PerceptionMeta:
         cfg = self.config()

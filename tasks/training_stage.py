@@ -12,7 +12,7 @@ from __future__ import annotations
 import io
 import logging
 import shutil
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -49,7 +49,7 @@ class TrainingStage(StageTask):
     """Base of a training stage: set `contract`; `build` calls `train` and `write_run`."""
 
     contract: ClassVar[StageContract]
-    PROFILE_FIELDS = ("val_fraction",)
+    PROFILE_FIELDS: ClassVar[Sequence[str]] = ("val_fraction",)
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

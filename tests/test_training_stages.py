@@ -20,7 +20,7 @@ import stores
 from models.encoder2d import Encoder2D
 from models.perception_net import PerceptionNet
 from pipeline.perception.view_data import ViewReader
-from tasks import MakeDataset, TrainPerception, TrainTeacher2D
+from tasks import MakeDataset, TrainPerception
 from tasks.training_stage import FIGURE, read_weights
 
 REPO = Path(__file__).resolve().parent.parent

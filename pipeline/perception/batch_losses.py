@@ -51,16 +51,17 @@ def proposals(xyz: torch.Tensor, offsets: torch.Tensor, labels: torch.Tensor, ba
 
 
 def batch_losses(net: PerceptionNet, x: Batch, with_score: bool, with_npcs: bool, voxel: float = 0.02,
-                 radius: float = 0.03, min_points: int = 5, max_proposals: int = 64, f: torch.Tensor | None = None
-                 ) -> dict[str, torch.Tensor]:
+                 radius: float = 0.03, min_points: int = 5, max_proposals: int = 64, f: torch.Tensor | None = None,
+                 class_weight: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Every loss term of the batch: sem (cross-entropy), offset_l1, offset_dir, and after their warm-up score
     (BCE against the soft IoU target) and npcs (symmetry-aware, on the points of each proposal's matched
     ground-truth instance, in that instance's class channel). `f`: the batch's point features if the caller has
-    them already (`point_features`; distillation uses them too)."""
+    them already (`point_features`; distillation uses them too). `class_weight` (10,): weights of the semantic
+    cross-entropy (None: plain)."""
     if f is None:
         f = point_features(net, x, voxel)
     sem_logits, offsets = net.heads(f)
-    out = {"sem": F.cross_entropy(sem_logits, x.sem.long())}
+    out = {"sem": F.cross_entropy(sem_logits, x.sem.long(), weight=class_weight)}
     centre = torch.zeros_like(x.xyz)
     for i in torch.unique(x.ins[x.ins >= 0]).tolist():
         m = x.ins == i

@@ -52,6 +52,7 @@ class PerceptionConfig:
     max_proposals: int = 64
     distill_pixels: int = 1024
     seed: int = 0
+    class_weight_power: float = 0.0
     radius: float = 0.03
     min_points: int = 5
 
@@ -99,8 +100,11 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
         teacher.to(device).eval().requires_grad_(False)
     net = modules["net"]
     assert isinstance(net, PerceptionNet)
+    prior = class_prior(reader, selection.train)
+    weight = class_weights(prior, cfg.class_weight_power)
+    class_weight = None if cfg.class_weight_power == 0 else torch.from_numpy(weight).to(torch.float32).to(device)
     if checkpoint is None or not checkpoint.is_file():
-        start_from_prior(net, reader, selection.train)
+        start_from_prior(net, prior * weight)
     params = [p for m in modules.values() for p in m.parameters()]
     optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
     terms_of = (*TASK_TERMS, "distill")
@@ -109,7 +113,8 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
         x = collate(views, device)
         f = point_features(net, x, cfg.voxel_size)
         warm = epoch >= cfg.warmup_epochs
-        terms = batch_losses(net, x, warm, warm, cfg.voxel_size, cfg.radius, cfg.min_points, cfg.max_proposals, f=f)
+        terms = batch_losses(net, x, warm, warm, cfg.voxel_size, cfg.radius, cfg.min_points, cfg.max_proposals, f=f,
+                             class_weight=class_weight)
         if with_distill:
             g = torch.Generator().manual_seed(derive_seed(cfg.seed, SEED_STAGE, f"distill/{epoch}/{step}"))
             assert teacher is not None
@@ -137,7 +142,8 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
         return {t: s / len(steps) for t, s in sums.items()}
 
     def validate(epoch: int) -> dict[str, float]:
-        return validation(reader, selection.val if len(selection.val) else selection.train, net, cfg, epoch, device)
+        return validation(reader, selection.val if len(selection.val) else selection.train, net, cfg, epoch, device,
+                          class_weight)
 
     result = fit(modules, optimizer, train_epoch, validate, cfg.epochs, cfg.patience, checkpoint,
                  track_from=cfg.warmup_epochs, name=f"TrainPerception[{cfg.method}]")
@@ -158,15 +164,23 @@ def class_prior(reader: ViewReader, views: np.ndarray, n_classes: int = 10, max_
     return prior / prior.sum()
 
 
-def start_from_prior(net: PerceptionNet, reader: ViewReader, views: np.ndarray) -> None:
-    """Set the semantic head's bias to the log class frequencies of the training views: the first steps are then
-    not spent learning how rare the parts are (the seed trains for 400 epochs; this profile for a few)."""
+def class_weights(prior: np.ndarray, power: float) -> np.ndarray:
+    """(C,) weights of the semantic cross-entropy: (1 / frequency)^power, normalised to a frequency-weighted mean
+    of 1 (power 0: plain cross-entropy, the seed's)."""
+    w = np.power(1.0 / prior, power)
+    return w / float(np.sum(w * prior))
+
+
+def start_from_prior(net: PerceptionNet, frequencies: np.ndarray) -> None:
+    """Set the semantic head's bias to the log of `frequencies` (C,) (the training views' class frequencies, times
+    the class weights: the constant prediction that minimises the weighted loss), so the first steps are not spent
+    learning how rare the parts are (the seed trains for 400 epochs; `quick` for a few)."""
     with torch.no_grad():
-        net.heads.semantic.bias.copy_(torch.from_numpy(np.log(class_prior(reader, views))))
+        net.heads.semantic.bias.copy_(torch.from_numpy(np.log(frequencies / frequencies.sum())))
 
 
 def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: PerceptionConfig, epoch: int,
-               device: str | torch.device = "cpu") -> dict[str, float]:
+               device: str | torch.device = "cpu", class_weight: torch.Tensor | None = None) -> dict[str, float]:
     """Task loss terms (as `val_<term>`, their sum `val_loss`) and semantic `val_miou` / `val_accuracy` of `net`
     on `views` (render colours, no augmentation)."""
     sums = dict.fromkeys(TASK_TERMS, 0.0)
@@ -176,7 +190,8 @@ def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: P
     for vs in steps:
         x = collate([reader.view(v) for v in vs.tolist()], device)
         f = point_features(net, x, cfg.voxel_size)
-        terms = batch_losses(net, x, warm, warm, cfg.voxel_size, cfg.radius, cfg.min_points, cfg.max_proposals, f=f)
+        terms = batch_losses(net, x, warm, warm, cfg.voxel_size, cfg.radius, cfg.min_points, cfg.max_proposals, f=f,
+                             class_weight=class_weight)
         for t in TASK_TERMS:
             sums[t] += float(terms[t])
         pred = net.heads(f)[0].argmax(1)

@@ -26,7 +26,6 @@ from pipeline.perception.voxels import crop_pixels
 from pipeline.seeding import derive_seed
 
 
-
 class ArraySource(Protocol):
     """What a reader needs of a store (`stores.Store` is one): whole arrays by name, and lazy arrays to slice."""
 
@@ -168,6 +167,7 @@ class ViewReader:
         if self._gen_rows is None or not 0 < source < self.n_sources:
             raise ValueError(f"colour source {source} does not exist (sources: 0 .. {self.n_sources - 1})")
         row = int(self._gen_rows[rv])
+        assert self.generated is not None
         if row < 0:
             raise ValueError(f"view {v} has no generated images (its object was skipped by GenerateImages)")
         return np.asarray(self.generated["rgb"][row, source - 1])
