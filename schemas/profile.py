@@ -67,7 +67,7 @@ PROFILES: dict[str, Profile] = {
         class_weight_power=0.5,
         max_proposals=16,
         distill_pixels=128,
-        teacher_epochs=2,
+        teacher_epochs=1,
         teacher_batch_size=4,
         teacher_width=16,
     ),

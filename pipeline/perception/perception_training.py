@@ -3,14 +3,15 @@ distillation) and `disco` (each view's colours drawn per epoch from the render a
 variants, plus `distill_weight` · L_2D-3D from the frozen 2D teacher).
 
 Per epoch e: the train views in an order drawn from (seed, e); per view a colour source and augmentations drawn
-from (seed, e, view); Adam on the sum of the loss terms (ScoreNet and the NPCS head from epoch `warmup_epochs`).
-Validation: the held-out views with render colours, no augmentation, the same task terms (no distillation), and
+from (seed, e, view); Adam on the sum of the loss terms (ScoreNet and the NPCS head from epoch `warmup_epochs`),
+its rate on a cosine from `learning_rate` to a tenth of it over the epoch limit (`learning_rate`). Validation: the held-out views with render colours, no augmentation, the same task terms (no distillation), and
 the semantic mIoU.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -123,6 +124,8 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
         return terms
 
     def train_epoch(epoch: int) -> dict[str, float]:
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(cfg, epoch)
         order = rng_for(cfg.seed, SEED_STAGE, f"order/{epoch}").permutation(selection.train)
         steps = [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
         sums = dict.fromkeys(("train_loss", *terms_of), 0.0)
@@ -152,6 +155,13 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
     result.extra["majority_miou"] = majority_miou(np.concatenate(
         [reader.view(v).sem for v in (selection.val if len(selection.val) else selection.train).tolist()]))
     return result, modules
+
+
+def learning_rate(cfg: PerceptionConfig, epoch: int) -> float:
+    """The learning rate of `epoch` (0-based): cosine from `learning_rate` down to a tenth of it at the last epoch
+    of the limit. A function of the epoch alone, so a resumed run sets the same rate."""
+    progress = epoch / max(cfg.epochs - 1, 1)
+    return cfg.learning_rate * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * progress)))
 
 
 def class_prior(reader: ViewReader, views: np.ndarray, n_classes: int = 10, max_views: int = 64) -> np.ndarray:
