@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
+
+import psutil
 
 log = logging.getLogger("bench")
 
@@ -40,3 +43,25 @@ def report(name: str, value: float, unit: str, reference: str, ratio: float | No
     log.info("%-44s %10.3f %-8s %s  vs %s %s", name, value, unit, ratio_txt, reference, f"(target {target})"
              if target else "")
     return row
+
+
+def peak_rss(fn: Callable[[], Any]) -> tuple[float, int]:
+    """(seconds, peak RSS of this process in bytes while `fn()` ran), RSS sampled every 20 ms."""
+    proc = psutil.Process()
+    peak = proc.memory_info().rss
+    stop = threading.Event()
+
+    def sample() -> None:
+        nonlocal peak
+        while not stop.is_set():
+            peak = max(peak, proc.memory_info().rss)
+            time.sleep(0.02)
+
+    th = threading.Thread(target=sample, daemon=True)
+    th.start()
+    t0 = time.perf_counter()
+    fn()
+    seconds = time.perf_counter() - t0
+    stop.set()
+    th.join()
+    return seconds, peak

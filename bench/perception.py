@@ -14,7 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from bench.common import report
+from bench.common import peak_rss, report
 from models.encoder2d import Encoder2D
 from models.perception_net import PerceptionNet
 from pipeline.assets.generate import write_generated
@@ -59,32 +59,6 @@ def _step_seconds(fn: Any, repeats: int = 3, device: str = "cpu") -> float:
     return best
 
 
-def _peak_rss_gib(fn: Any) -> float:
-    """Peak resident memory (GiB) of this process above its level before, while `fn` runs (sampled every 5 ms)."""
-    import threading
-
-    import psutil
-
-    proc = psutil.Process()
-    base = peak = proc.memory_info().rss
-    done = threading.Event()
-
-    def sample() -> None:
-        nonlocal peak
-        while not done.is_set():
-            peak = max(peak, proc.memory_info().rss)
-            done.wait(0.005)
-
-    t = threading.Thread(target=sample, daemon=True)
-    t.start()
-    try:
-        fn()
-    finally:
-        done.set()
-        t.join()
-    return (peak - base) / 2**30
-
-
 def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]:
     torch.manual_seed(0)
     net = PerceptionNet(16, 7).to(device)
@@ -115,7 +89,7 @@ def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]
         if device == "cuda":
             mem = f", peak CUDA memory {torch.cuda.max_memory_allocated() / 2**30:.2f} GiB"
         else:
-            mem = f", peak memory +{_peak_rss_gib(step):.2f} GiB"
+            mem = f", peak memory {peak_rss(step)[1] / 2**30:.2f} GiB (process RSS)"
         heads = "all heads (after warm-up, 16 proposals)" if warm else "point heads"
         rows.append(report(f"perception fwd+bwd, {len(idx)} voxels a view, batch {n}, {heads} ({device})", t / n,
                            "s/view", f"dense conv3d of the first level on the {g}^3 grid {t_dense:.3f} s{mem}",

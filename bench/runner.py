@@ -9,42 +9,16 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-import threading
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import psutil
 import zarr
 
-from bench.common import report
+from bench.common import peak_rss, report
 from schemas import PROFILES
 
 PROFILE = "bench-runner"
-
-
-def _peak(fn: Callable[[], Any]) -> tuple[float, int]:
-    """(seconds, peak RSS of this process in bytes while `fn()` ran), RSS sampled every 20 ms."""
-    proc = psutil.Process()
-    peak = proc.memory_info().rss
-    stop = threading.Event()
-
-    def sample() -> None:
-        nonlocal peak
-        while not stop.is_set():
-            peak = max(peak, proc.memory_info().rss)
-            time.sleep(0.02)
-
-    th = threading.Thread(target=sample, daemon=True)
-    th.start()
-    t0 = time.perf_counter()
-    fn()
-    seconds = time.perf_counter() - t0
-    stop.set()
-    th.join()
-    return seconds, peak
 
 
 def _loop(task: Any, out: Path | None = None) -> None:
@@ -108,7 +82,7 @@ def run() -> list[dict[str, Any]]:
                     "stage": lambda task=task: _stage(task, root)}
             for _ in range(2):  # alternated, best of 2: drift of the machine affects all alike
                 for name, fn in runs.items():
-                    t, m = _peak(fn)
+                    t, m = peak_rss(fn)
                     best[name], mem[name] = min(best[name], t), max(mem[name], m)
             assert luigi.build([task], local_scheduler=True, log_level="WARNING")
             n = task.output().open(verify="none").meta.n_objects

@@ -3,43 +3,24 @@
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import luigi
 import numpy as np
 import pytest
-from store_helpers import chunk_checksums
+from store_helpers import chunk_checksums, kill_luigi_when
 
 import stores
 from pipeline.assets.generate import write_generated
 from tasks import Annotate, Render
 
-REPO = Path(__file__).resolve().parent.parent
-
 
 def test_killed_render_resumes_with_the_same_bytes(tmp_path: Path) -> None:
     killed_root, clean_root = tmp_path / "killed", tmp_path / "clean"
     env = dict(os.environ, DISCO_STORE_ROOT=str(killed_root), DISCO_DASK_MODE="sync", DISCO_NO_LOG_FILE="1")
-    proc = subprocess.Popen([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "Render", "--profile",
-                             "smoke", "--no-lock"], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    deadline = time.time() + 240
-    try:
-        while time.time() < deadline:
-            done = list((killed_root / "render").glob("*.work/*.done.json"))
-            if len(done) >= 8:
-                break
-            assert proc.poll() is None, "the run finished before it could be killed"
-            time.sleep(0.05)
-        else:
-            raise AssertionError("render made no progress")
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+    kill_luigi_when(["Render", "--profile", "smoke"], env,
+                    lambda: len(list((killed_root / "render").glob("*.work/*.done.json"))) >= 8, 240,
+                    "render made no progress")
     assert not list((killed_root / "render").glob("*.zarr")), "no store under the final name after the kill"
     kept = len(list((killed_root / "render").glob("*.work/*.done.json")))
     assert kept >= 8

@@ -5,16 +5,13 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import luigi
 import numpy as np
 import pytest
 import torch
+from store_helpers import kill_luigi_when
 
 import stores
 from models.encoder2d import Encoder2D
@@ -22,8 +19,6 @@ from models.perception_net import PerceptionNet
 from pipeline.perception.view_data import ViewReader
 from tasks import MakeDataset, TrainPerception
 from tasks.training_stage import FIGURE, read_weights
-
-REPO = Path(__file__).resolve().parent.parent
 
 
 def build(task: luigi.Task) -> bool:
@@ -107,21 +102,8 @@ def _checkpoint_epoch(work: Path) -> int:
 def test_killed_training_resumes_to_the_same_weights(data_root: Path, tmp_path: Path) -> None:
     clean_root, killed_root = copy_root(data_root, tmp_path / "clean"), copy_root(data_root, tmp_path / "killed")
     env = dict(os.environ, DISCO_STORE_ROOT=str(killed_root), DISCO_NO_LOG_FILE="1")
-    proc = subprocess.Popen([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "TrainPerception",
-                             "--profile", "smoke", "--no-lock"], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.time() + 300
-    try:
-        while time.time() < deadline:
-            if _checkpoint_epoch(killed_root / "perception") >= 1:
-                break
-            assert proc.poll() is None, "the run finished before it could be killed"
-            time.sleep(0.02)
-        else:
-            raise AssertionError("training wrote no checkpoint")
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+    kill_luigi_when(["TrainPerception", "--profile", "smoke"], env,
+                    lambda: _checkpoint_epoch(killed_root / "perception") >= 1, 300, "training wrote no checkpoint")
     kept = _checkpoint_epoch(killed_root / "perception")
     epochs = TrainPerception(profile="smoke").prof.epochs
     assert 1 <= kept < epochs, "killed mid-way"
