@@ -14,6 +14,7 @@ import stores
 from pipeline.geometry.boxes import points_in_box
 from pipeline.geometry.camera import backproject, intrinsics
 from pipeline.geometry.npcs import npcs_to_points
+from pipeline.render.views import AMBIENT_BASE, BACKGROUND_RGB
 from schemas import get_profile
 from tasks import Annotate, MakeDataset
 
@@ -55,7 +56,10 @@ def test_render_store(root: Path) -> None:
     ok = np.isnan(q) | ((q >= lo - 1e-5) & (q <= hi + 1e-5))
     assert ok.all()
     amb = r.read("ambient")
-    assert amb.min() >= 0.1 * 0.6 - 1e-6 and amb.max() <= 0.9 * 0.6 + 1e-6 and np.ptp(amb) > 0.05
+    assert amb.min() >= 0.1 * AMBIENT_BASE - 1e-6 and amb.max() <= 0.9 * AMBIENT_BASE + 1e-6 and np.ptp(amb) > 0.05
+    assert AMBIENT_BASE == 0.5, "the reference's ambient level before dimming"
+    bg = r["depth"][0] == 0
+    assert np.all(r["rgb"][0][bg] == BACKGROUND_RGB), "one fixed background colour, whatever the light"
 
 
 def test_points_store(root: Path) -> None:

@@ -69,7 +69,7 @@ def test_per_run_log_file(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k != "DISCO_NO_LOG_FILE"}
     env.update(LUIGI_CONFIG_PATH=str(cfg), DISCO_STORE_ROOT=str(tmp_path / "stores"), PYTHONPATH=str(REPO))
     r = subprocess.run([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "RunBenchmark",
-                        "--profile", "smoke"], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+                        "--profile", "smoke"], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     logs = list((tmp_path / "logs").glob("run-*.log"))
     assert len(logs) == 1

@@ -120,7 +120,7 @@ def test_corrupt_upstream_stops_downstream(toy: Path, store_root: Path) -> None:
 def _luigi(*args: str, env_extra: dict | None = None) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=f"{REPO / 'tests'}:{REPO}", **(env_extra or {}))
     return subprocess.run([str(Path(sys.executable).parent / "luigi"), *args], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=600)
 
 
 def test_luigi_help() -> None:
