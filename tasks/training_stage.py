@@ -67,9 +67,9 @@ class TrainingStage(StageTask):
                                  r.read("split"), self.prof.val_fraction, self.seed)
         gen = inputs.get("generated")
         reader = ViewReader(inputs, [s.key for s in gen.meta.skipped] if gen is not None else [])
-        log.info("%s: %d training views, %d validation views (objects %s), %d views without a GAPart left out",
-                 self.STAGE, len(selection.train), len(selection.val), selection.val_objects,
-                 selection.n_without_part)
+        log.info("%s: %d training views, %d validation views (objects %s), %d views without a GAPart left out; "
+                 "device %s, %d torch threads", self.STAGE, len(selection.train), len(selection.val),
+                 selection.val_objects, selection.n_without_part, device(), torch.get_num_threads())
         return reader, selection
 
     def write_run(self, writer: StoreWriter, result: FitResult, modules: Mapping[str, torch.nn.Module],

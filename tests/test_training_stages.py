@@ -3,8 +3,11 @@ mid-way (SIGKILL) resuming from its checkpoint to the weights of an uninterrupte
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import luigi
@@ -99,22 +102,34 @@ def _checkpoint_epoch(work: Path) -> int:
     return int(torch.load(ck[0], weights_only=False)["epoch"]) if ck else 0
 
 
+def _luigi_run(args: list[str], env: dict[str, str]) -> dict[str, object]:
+    """Run `luigi --module tasks ARGS` to the end; returns the stage's JSON log line."""
+    r = subprocess.run([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", *args, "--no-lock"],
+                       cwd=Path(__file__).resolve().parent.parent, env=env, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = [ln for ln in r.stderr.splitlines() if '"stage": "perception"' in ln]
+    assert lines, r.stderr[-3000:]
+    return dict(json.loads(lines[-1][lines[-1].index("{"):]))
+
+
 def test_killed_training_resumes_to_the_same_weights(data_root: Path, tmp_path: Path) -> None:
+    """Every run in a process of its own with the same thread count (CPU float sums depend on it; see
+    docs/conventions.md §10)."""
     clean_root, killed_root = copy_root(data_root, tmp_path / "clean"), copy_root(data_root, tmp_path / "killed")
-    env = dict(os.environ, DISCO_STORE_ROOT=str(killed_root), DISCO_NO_LOG_FILE="1")
-    kill_luigi_when(["TrainPerception", "--profile", "smoke"], env,
+    env = dict(os.environ, DISCO_NO_LOG_FILE="1", OMP_NUM_THREADS="2")
+    killed_env = dict(env, DISCO_STORE_ROOT=str(killed_root))
+    kill_luigi_when(["TrainPerception", "--profile", "smoke"], killed_env,
                     lambda: _checkpoint_epoch(killed_root / "perception") >= 1, 300, "training wrote no checkpoint")
     kept = _checkpoint_epoch(killed_root / "perception")
     epochs = TrainPerception(profile="smoke").prof.epochs
     assert 1 <= kept < epochs, "killed mid-way"
     assert not list((killed_root / "perception").glob("*.zarr"))
-    resumed = TrainPerception(profile="smoke", store_root=str(killed_root))
-    assert build(resumed)
-    assert (resumed.reused, resumed.computed) == (kept, epochs - kept), "epochs before the kill are not re-run"
-    clean = TrainPerception(profile="smoke", store_root=str(clean_root))
-    assert build(clean) and clean.computed == epochs
+    resumed = _luigi_run(["TrainPerception", "--profile", "smoke"], killed_env)
+    assert (resumed["reused"], resumed["computed"]) == (kept, epochs - kept), "epochs before the kill are not re-run"
+    clean = _luigi_run(["TrainPerception", "--profile", "smoke"], dict(env, DISCO_STORE_ROOT=str(clean_root)))
+    assert clean["computed"] == epochs and clean["fingerprint"] == resumed["fingerprint"]
     a, b = stores.open("perception", root=killed_root), stores.open("perception", root=clean_root)
-    assert a.fingerprint == b.fingerprint
     wa, wb = read_weights(a, "net"), read_weights(b, "net")
     assert wa.keys() == wb.keys()
     assert all(torch.equal(wa[k], wb[k]) for k in wa), "the resumed run ends at the uninterrupted run's weights"
