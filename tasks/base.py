@@ -87,6 +87,12 @@ class StageTask(luigi.Task):
     assets_root = luigi.Parameter(default="", description="empty: procedural objects; a folder of GAPartNet-format "
                                   "objects: import those (ImportGAPartNet)")
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        contract = cls.__dict__.get("contract")
+        if contract is not None:  # a stage with a contract is the contract's: one name, never two that disagree
+            cls.STAGE = contract.stage
+
     # -- identity ----------------------------------------------------------------------------------------------
     @property
     def profile_name(self) -> str:

@@ -90,11 +90,6 @@ class PerItemStage(StageTask):
     contract: ClassVar[StageContract]
     function: ClassVar[Callable[..., tuple[dict[str, np.ndarray], dict[str, Any]]]]
 
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if "contract" in cls.__dict__:  # the stage is the contract's: one name, never two that disagree
-            cls.STAGE = cls.contract.stage
-
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         raise NotImplementedError
 

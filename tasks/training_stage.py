@@ -51,11 +51,6 @@ class TrainingStage(StageTask):
     contract: ClassVar[StageContract]
     PROFILE_FIELDS: ClassVar[Sequence[str]] = ("val_fraction",)
 
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if "contract" in cls.__dict__:
-            cls.STAGE = cls.contract.stage
-
     @property
     def checkpoint(self) -> Path:
         return layout.work_path(self.root, self.STAGE, self.fingerprint) / "checkpoint.pt"
