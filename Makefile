@@ -50,8 +50,8 @@ show-view: setup ## figure of one annotated view: make show-view VIEW=3 (writes 
 show-generated: setup ## the rendered views and their generated images with prompts: make show-generated VIEWS="0 9 40"
 	$(PY) -m tasks.figures_cli show-generated --views $(or $(VIEWS),0 1 2 3)
 
-benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark)
-	$(LUIGI) RunBenchmark $(PROFILE_ARG)
+benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark --workers 2)
+	$(LUIGI) RunBenchmark --workers 2 $(PROFILE_ARG)
 
 test: setup ## the test suite (smoke profile, slow tests excluded)
 	$(PY) -m pytest -q

@@ -92,6 +92,10 @@ class DomainAdaptor(nn.Module):
         out: torch.Tensor = self.proj(f)
         return out
 
+    def per_pixel(self, f: torch.Tensor) -> torch.Tensor:
+        """The same layer on features listed per pixel: (P,512) -> (P,z)."""
+        return F.linear(f, self.proj.weight.flatten(1), self.proj.bias)
+
 
 class SemanticAdaptor(nn.Module):
     """3D features laid on the crop's 223x223 pixel grid -> 112x112 (one 3x3 convolution, stride 2, padding 1)."""

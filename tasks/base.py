@@ -30,7 +30,7 @@ import numpy as np
 from pipeline.skip import SkipObject
 from schemas import Profile, StageMeta, all_contracts, get_profile
 from stores import Store, StoreError, StoreWriter, is_valid, layout, open_store, store_root
-from stores.config import REPO_ROOT
+from stores.config import REPO_ROOT, read_cfg
 from stores.fingerprint import fingerprint
 from stores.fspath import StorePath
 from stores.locks import stage_lock
@@ -92,6 +92,15 @@ class StageTask(luigi.Task):
         contract = cls.__dict__.get("contract")
         if contract is not None:  # a stage with a contract is the contract's: one name, never two that disagree
             cls.STAGE = contract.stage
+
+    MACHINE_SHARE: ClassVar[float] = 1.0
+    """the fraction of the machine's units ([resources] machine in luigi.cfg) this stage holds while it runs: 1 =
+    alone (the data stages, whose Dask workers use every core); a training run holds one unit"""
+
+    @property
+    def resources(self) -> dict[str, int]:  # type: ignore[override]
+        total = machine_units()
+        return {"machine": max(1, min(total, round(total * self.MACHINE_SHARE)))}
 
     # -- identity ----------------------------------------------------------------------------------------------
     @property
@@ -253,6 +262,11 @@ class StageTask(luigi.Task):
             self.set_progress_percentage(round(100.0 * done / max(total, 1), 1))
         if message and callable(getattr(self, "set_status_message", None)):
             self.set_status_message(message)
+
+
+def machine_units() -> int:
+    """[resources] machine of luigi.cfg (default 2): the units a stage's `resources` are counted in."""
+    return max(1, int(read_cfg("resources", "machine", "2") or "2"))
 
 
 def views_by_object(view_object: np.ndarray) -> dict[int, list[int]]:

@@ -26,7 +26,7 @@ class TrainTeacher2D(TrainingStage):
 
     contract = stages.TEACHER
     PROFILE_FIELDS = ("val_fraction", "teacher_epochs", "teacher_batch_size", "teacher_width",
-                      "teacher_learning_rate", "patience")
+                      "teacher_learning_rate", "patience", "class_weight_power")
     backbone = luigi.Parameter(default="", description="optional checkpoint file on disk to start the encoder from "
                                "(a state dict; never downloaded)")
 
@@ -47,7 +47,8 @@ class TrainTeacher2D(TrainingStage):
         reader, selection = self.views(inputs)
         p = self.prof
         cfg = TeacherConfig(epochs=p.teacher_epochs, batch_size=p.teacher_batch_size, patience=p.patience,
-                            learning_rate=p.teacher_learning_rate, width=p.teacher_width, seed=self.seed)
+                            learning_rate=p.teacher_learning_rate, width=p.teacher_width, seed=self.seed,
+                            class_weight_power=p.class_weight_power)
         result, teacher = train_teacher(reader, selection, cfg, self.checkpoint, device(),
                                         backbone=str(self.backbone) or None)
         self.write_run(writer, result, {"teacher": teacher}, f"TrainTeacher2D ({self.profile_name})")

@@ -4,13 +4,15 @@ A training stage reads its views through `pipeline.perception.view_data`, trains
 (checkpoint `checkpoint.pt` after every epoch in the stage's work area, so a killed run resumes to the same
 weights), and writes into its store every contract array (one value per epoch run), the best epoch's weights as
 `weights/<module>/<parameter>` arrays, and the figure `curves.png`. The work area goes once the store is
-committed. CUDA is used when torch sees it, the CPU otherwise.
+committed. CUDA is used when torch sees it, the CPU otherwise, with `training_threads()` torch threads; a training
+run holds half the machine's units (luigi.cfg [resources]), so two runs train side by side.
 """
 
 from __future__ import annotations
 
 import io
 import logging
+import os
 import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -24,6 +26,7 @@ from pipeline.perception.view_data import ViewReader, ViewSelection, select_view
 from pipeline.report.training_figure import training_figure
 from schemas import StageContract
 from stores import Store, StoreWriter, layout
+from stores.config import read_cfg
 from tasks.base import StageTask
 
 log = logging.getLogger(__name__)
@@ -33,6 +36,16 @@ FIGURE = "curves.png"
 def device() -> str:
     """'cuda' where torch sees a GPU, else 'cpu'."""
     return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def training_threads() -> int:
+    """torch threads of a training run on the CPU: $DISCO_TRAIN_THREADS, else [training] threads of luigi.cfg
+    (default 1; see there why)."""
+    value = os.environ.get("DISCO_TRAIN_THREADS") or read_cfg("training", "threads", "1") or "1"
+    n = int(value)
+    if n < 1:
+        raise ValueError(f"[training] threads must be >= 1, got {value!r}")
+    return n
 
 
 def read_weights(store: Store, module: str) -> dict[str, torch.Tensor]:
@@ -50,6 +63,12 @@ class TrainingStage(StageTask):
 
     contract: ClassVar[StageContract]
     PROFILE_FIELDS: ClassVar[Sequence[str]] = ("val_fraction",)
+    MACHINE_SHARE: ClassVar[float] = 0.5  # two training runs side by side (luigi.cfg [resources], [training])
+
+    def run(self) -> None:
+        if device() == "cpu":
+            torch.set_num_threads(training_threads())
+        super().run()
 
     @property
     def checkpoint(self) -> Path:

@@ -3,6 +3,7 @@ padded grid), gradients to every parameter, and a few optimisation steps that lo
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from models.sparse_unet import SparseUNet
@@ -54,3 +55,20 @@ def test_feature_dim_scales_the_channels() -> None:
     g = grid_size(0.02, 3)
     assert net(sparse_tensor(feats, idx, [g, g, g], 1)).features.shape == (len(idx), 32)
     assert net.unet.inner is not None and net.unet.inner.down_blocks[0].body[2].out_channels == 64
+
+
+def test_unique_rows_equals_torch_unique_dim0() -> None:
+    """The fast mixed-radix `unique_rows` against its slow reference, `torch.unique(dim=0)`: the same sorted rows
+    and the same inverse, on voxel keys with duplicates, on a single row, and with a wide batch column."""
+    from pipeline.perception.voxels import unique_rows
+
+    g = torch.Generator().manual_seed(3)
+    cases = [torch.randint(0, 9, (5000, 4), generator=g), torch.randint(0, 200, (3000, 4), generator=g),
+             torch.tensor([[0, 5, 1, 2]]), torch.cat([torch.randint(0, 4, (100, 1), generator=g) * 10_000,
+                                                      torch.randint(0, 3, (100, 3), generator=g)], 1)]
+    for keys in cases:
+        rows, inverse = unique_rows(keys)
+        ref_rows, ref_inverse = torch.unique(keys, dim=0, return_inverse=True)
+        assert torch.equal(rows, ref_rows) and torch.equal(inverse, ref_inverse)
+    with pytest.raises(ValueError, match="non-negative"):
+        unique_rows(torch.tensor([[0, -1]]))

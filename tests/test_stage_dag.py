@@ -135,7 +135,8 @@ def test_failing_task_exits_nonzero() -> None:
 
 
 def test_run_benchmark_cli(store_root: Path) -> None:
-    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke")
+    """`make benchmark`'s command: two Luigi workers (the training runs side by side, the data stages alone)."""
+    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2")
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"stage": "report"' in r.stderr
     assert stores.open("report").meta.stage == "report"

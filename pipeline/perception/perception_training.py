@@ -22,7 +22,8 @@ from tqdm.auto import tqdm
 from models.encoder2d import DomainAdaptor, Encoder2D, SemanticAdaptor
 from models.perception_net import PerceptionNet
 from pipeline.perception.batch_losses import batch_losses, point_features
-from pipeline.perception.distill import distill_term
+from pipeline.perception.class_balance import class_prior, class_weights, start_from_prior, weight_tensor
+from pipeline.perception.distill import TeacherCache, distill_term
 from pipeline.perception.fit import FitResult, fit
 from pipeline.perception.inputs import sample_augmentation
 from pipeline.perception.metrics import confusion, majority_miou, mean_iou
@@ -56,6 +57,9 @@ class PerceptionConfig:
     class_weight_power: float = 0.0
     radius: float = 0.03
     min_points: int = 5
+    teacher_cache_mb: int = 4096
+    """memory for the frozen teacher's features (`distill.TeacherCache`); a bigger cache changes no value, only
+    how often the teacher runs"""
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -79,13 +83,18 @@ def build_modules(cfg: PerceptionConfig, teacher_dim: int = 512) -> dict[str, to
     return modules
 
 
-def _epoch_views(reader: ViewReader, cfg: PerceptionConfig, views: np.ndarray, epoch: int) -> list[View]:
-    out = []
+def _epoch_views(reader: ViewReader, cfg: PerceptionConfig, views: np.ndarray, epoch: int,
+                 cache: TeacherCache | None = None) -> tuple[list[View], list[int]]:
+    """The batch's views, augmented, and their colour sources, drawn from (seed, epoch, view). A view is read with
+    its crop only when the teacher's features of it are not cached yet."""
+    out, sources = [], []
     for v in views.tolist():
         rng = rng_for(cfg.seed, SEED_STAGE, f"{epoch}/{v}")
         source = int(rng.integers(reader.n_sources)) if cfg.method == "disco" else 0
-        out.append(augmented(reader.view(v, source, with_crop=cfg.distills), sample_augmentation(rng), rng))
-    return out
+        with_crop = cache is not None and not cache.has(v, source)
+        out.append(augmented(reader.view(v, source, with_crop=with_crop), sample_augmentation(rng), rng))
+        sources.append(source)
+    return out, sources
 
 
 def train_perception(reader: ViewReader, selection: ViewSelection, cfg: PerceptionConfig, checkpoint: Path | None,
@@ -97,20 +106,21 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
     if len(selection.train) == 0:
         raise ValueError("no training views: no `train` object has a view with a GAPart")
     modules = {k: m.to(device) for k, m in build_modules(cfg, teacher.out_dim if teacher else 512).items()}
-    if teacher is not None:
-        teacher.to(device).eval().requires_grad_(False)
+    cache = None
+    if teacher is not None and cfg.distills:
+        cache = TeacherCache(teacher.to(device), cfg.teacher_cache_mb << 20, device)
     net = modules["net"]
     assert isinstance(net, PerceptionNet)
     prior = class_prior(reader, selection.train)
-    weight = class_weights(prior, cfg.class_weight_power)
-    class_weight = None if cfg.class_weight_power == 0 else torch.from_numpy(weight).to(torch.float32).to(device)
+    class_weight = weight_tensor(prior, cfg.class_weight_power, device)
     if checkpoint is None or not checkpoint.is_file():
-        start_from_prior(net, prior * weight)
+        start_from_prior(net.heads.semantic.bias, prior * class_weights(prior, cfg.class_weight_power))
     params = [p for m in modules.values() for p in m.parameters()]
     optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
     terms_of = (*TASK_TERMS, "distill")
 
-    def losses(views: list[View], epoch: int, step: int, with_distill: bool) -> dict[str, torch.Tensor]:
+    def losses(views: list[View], sources: list[int], epoch: int, step: int, with_distill: bool
+               ) -> dict[str, torch.Tensor]:
         x = collate(views, device)
         f = point_features(net, x, cfg.voxel_size)
         warm = epoch >= cfg.warmup_epochs
@@ -118,8 +128,9 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
                              class_weight=class_weight)
         if with_distill:
             g = torch.Generator().manual_seed(derive_seed(cfg.seed, SEED_STAGE, f"distill/{epoch}/{step}"))
-            assert teacher is not None
-            terms["distill"] = distill_term(f, x.batch, views, teacher, modules["domain"],  # type: ignore[arg-type]
+            assert cache is not None
+            targets = [cache.features(v, s) for v, s in zip(views, sources, strict=True)]
+            terms["distill"] = distill_term(f, x.batch, views, targets, modules["domain"],  # type: ignore[arg-type]
                                             modules["semantic"], cfg.distill_pixels, g)  # type: ignore[arg-type]
         return terms
 
@@ -132,13 +143,13 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
         bar = tqdm(steps, desc=f"{cfg.method} epoch {epoch + 1}/{cfg.epochs}", unit="step", leave=False,
                    disable=not progress, dynamic_ncols=True)
         for k, batch_views in enumerate(bar):
-            terms = losses(_epoch_views(reader, cfg, batch_views, epoch), epoch, k, cfg.distills)
+            terms = losses(*_epoch_views(reader, cfg, batch_views, epoch, cache), epoch, k, cfg.distills)
             total = sum(terms[t] for t in TASK_TERMS) + (cfg.distill_weight * terms["distill"]
                                                          if "distill" in terms else 0.0)
             optimizer.zero_grad(set_to_none=True)
             total.backward()  # type: ignore[union-attr]
             optimizer.step()
-            sums["train_loss"] += float(total)
+            sums["train_loss"] += float(total.detach())  # type: ignore[union-attr]
             for t in terms_of:
                 sums[t] += float(terms[t]) if t in terms else 0.0
             bar.set_postfix({t: f"{sums[t] / (k + 1):.3f}" for t in ("train_loss", "sem", "distill")})
@@ -162,31 +173,6 @@ def learning_rate(cfg: PerceptionConfig, epoch: int) -> float:
     of the limit. A function of the epoch alone, so a resumed run sets the same rate."""
     progress = epoch / max(cfg.epochs - 1, 1)
     return cfg.learning_rate * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * progress)))
-
-
-def class_prior(reader: ViewReader, views: np.ndarray, n_classes: int = 10, max_views: int = 64) -> np.ndarray:
-    """(C,) frequencies of the semantic classes over (at most `max_views`, evenly spaced) `views`, floored at 1e-4
-    and renormalised."""
-    pick = views[np.linspace(0, len(views) - 1, min(len(views), max_views)).round().astype(int)]
-    counts = sum(np.bincount(np.asarray(reader.annotate["sem"][int(v)]).astype(np.int64), minlength=n_classes)
-                 for v in pick.tolist())
-    prior = np.maximum(np.asarray(counts, np.float64) / max(float(np.sum(counts)), 1.0), 1e-4)
-    return prior / prior.sum()
-
-
-def class_weights(prior: np.ndarray, power: float) -> np.ndarray:
-    """(C,) weights of the semantic cross-entropy: (1 / frequency)^power, normalised to a frequency-weighted mean
-    of 1 (power 0: plain cross-entropy, the seed's)."""
-    w = np.power(1.0 / prior, power)
-    return w / float(np.sum(w * prior))
-
-
-def start_from_prior(net: PerceptionNet, frequencies: np.ndarray) -> None:
-    """Set the semantic head's bias to the log of `frequencies` (C,) (the training views' class frequencies, times
-    the class weights: the constant prediction that minimises the weighted loss), so the first steps are not spent
-    learning how rare the parts are (the seed trains for 400 epochs; `quick` for a few)."""
-    with torch.no_grad():
-        net.heads.semantic.bias.copy_(torch.from_numpy(np.log(frequencies / frequencies.sum())))
 
 
 def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: PerceptionConfig, epoch: int,

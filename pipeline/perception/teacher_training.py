@@ -1,7 +1,8 @@
 """Training of the 2D teacher E2D (docs/conventions.md §10): 2D part segmentation of 224x224 crops around the
 object, from the render and its generated variants (appearance diversity is what the teacher is for), supervised
 at the 112x112 pixels that hold points with those points' semantic labels (0-9; pixels without a point are not
-supervised).
+supervised), class-weighted like the 3D network (`class_balance`, `class_weight_power`), its head's bias starting at
+the weighted prior.
 
 Per epoch e: the train views in an order drawn from (seed, e); per view a colour source, a horizontal flip (p = 0.5)
 and a brightness / contrast jitter drawn from (seed, e, view). Validation: the held-out views with render colours,
@@ -19,6 +20,7 @@ import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from models.encoder2d import Encoder2D
+from pipeline.perception.class_balance import class_prior, class_weights, start_from_prior, weight_tensor
 from pipeline.perception.fit import FitResult, fit
 from pipeline.perception.metrics import confusion, mean_iou
 from pipeline.perception.view_data import GRID_2D, ViewReader, ViewSelection
@@ -35,6 +37,7 @@ class TeacherConfig:
     learning_rate: float = 1e-3
     width: int = 64
     seed: int = 0
+    class_weight_power: float = 0.0
 
 
 def crop_and_labels(reader: ViewReader, v: int, source: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -65,6 +68,10 @@ def train_teacher(reader: ViewReader, selection: ViewSelection, cfg: TeacherConf
     teacher = Encoder2D(width=cfg.width)
     if backbone:
         teacher.load_backbone(backbone)
+    prior = class_prior(reader, selection.train)
+    class_weight = weight_tensor(prior, cfg.class_weight_power, device)
+    if checkpoint is None or not checkpoint.is_file():
+        start_from_prior(teacher.seg.bias, prior * class_weights(prior, cfg.class_weight_power))
     teacher.to(device)
     optimizer = torch.optim.Adam(teacher.parameters(), lr=cfg.learning_rate)
     val_views = selection.val if len(selection.val) else selection.train
@@ -83,7 +90,7 @@ def train_teacher(reader: ViewReader, selection: ViewSelection, cfg: TeacherConf
                 crops.append(c)
                 labels.append(lab)
             _, logits = teacher(torch.stack(crops).to(device))
-            loss = F.cross_entropy(logits, torch.stack(labels).to(device), ignore_index=-1)
+            loss = F.cross_entropy(logits, torch.stack(labels).to(device), weight=class_weight, ignore_index=-1)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -98,7 +105,7 @@ def train_teacher(reader: ViewReader, selection: ViewSelection, cfg: TeacherConf
             crops, labels = zip(*(crop_and_labels(reader, v, 0) for v in vs.tolist()), strict=True)
             lab = torch.stack(labels).to(device)
             _, logits = teacher(torch.stack(crops).to(device))
-            total += float(F.cross_entropy(logits, lab, ignore_index=-1))
+            total += float(F.cross_entropy(logits, lab, weight=class_weight, ignore_index=-1))
             m = lab >= 0
             conf += confusion(logits.argmax(1)[m].cpu().numpy(), lab[m].cpu().numpy())
         return {"val_loss": total / len(steps), "val_miou": mean_iou(conf),

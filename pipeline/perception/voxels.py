@@ -17,6 +17,29 @@ def grid_size(voxel: float, levels: int) -> int:
     return int(math.ceil(math.ceil(2.0 / voxel) / step) * step)
 
 
+def unique_rows(keys: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """`torch.unique(keys, dim=0, return_inverse=True)` for (N,D) non-negative int64 rows, through one int64 key
+    per row (mixed radix, so the numeric order of the keys is the rows' lexicographic order and the result is the
+    same): `unique(dim=0)` sorts rows and costs ~10x more. Returns the sorted distinct rows (M,D) and inverse (N,)."""
+    if keys.ndim != 2 or len(keys) == 0:
+        return torch.unique(keys, dim=0, return_inverse=True)
+    if bool((keys < 0).any()):
+        raise ValueError("unique_rows needs non-negative rows")
+    radix = keys.max(0).values + 1
+    if float(torch.prod(radix.to(torch.float64))) >= 2.0 ** 62:
+        return torch.unique(keys, dim=0, return_inverse=True)
+    flat = torch.zeros(len(keys), dtype=torch.int64, device=keys.device)
+    for d in range(keys.shape[1]):
+        flat = flat * radix[d] + keys[:, d]
+    uniq_flat, inverse = torch.unique(flat, return_inverse=True)
+    rows = torch.empty(len(uniq_flat), keys.shape[1], dtype=torch.int64, device=keys.device)
+    rest = uniq_flat
+    for d in range(keys.shape[1] - 1, -1, -1):
+        rows[:, d] = rest % radix[d]
+        rest = rest // radix[d]
+    return rows, inverse
+
+
 def voxelize(xyz: torch.Tensor, features: torch.Tensor, voxel: float, batch: torch.Tensor | None = None
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Mean-pool point features into voxels.
@@ -31,8 +54,7 @@ def voxelize(xyz: torch.Tensor, features: torch.Tensor, voxel: float, batch: tor
         raise ValueError("xyz must lie in the unit ball frame, within [-1, 1]")
     b = torch.zeros(len(xyz), dtype=torch.int64, device=xyz.device) if batch is None else batch.to(torch.int64)
     cells = torch.floor((xyz.to(torch.float64) + 1.0) / voxel).to(torch.int64).clamp_(0, int(math.ceil(2 / voxel)) - 1)
-    keys = torch.cat([b[:, None], cells], 1)
-    uniq, inverse = torch.unique(keys, dim=0, return_inverse=True)
+    uniq, inverse = unique_rows(torch.cat([b[:, None], cells], 1))
     summed = torch.zeros(len(uniq), features.shape[1], dtype=features.dtype, device=features.device)
     summed.index_add_(0, inverse, features)
     counts = torch.bincount(inverse, minlength=len(uniq)).to(features.dtype)
@@ -86,7 +108,7 @@ def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[t
     hi = torch.stack([xyz[q].to(torch.float64).max(0).values for q in proposals])[which]
     span = (hi - lo).max(1, keepdim=True).values.clamp_min(1e-9)
     cells = torch.floor((p - lo) / span * size).to(torch.int64).clamp_(0, size - 1)
-    uniq, inverse = torch.unique(torch.cat([which[:, None], cells], 1), dim=0, return_inverse=True)
+    uniq, inverse = unique_rows(torch.cat([which[:, None], cells], 1))
     summed = torch.zeros(len(uniq), features.shape[1], dtype=features.dtype, device=features.device)
     summed.index_add_(0, inverse, features[point_index])
     counts = torch.bincount(inverse, minlength=len(uniq)).to(features.dtype)

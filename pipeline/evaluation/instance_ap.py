@@ -1,0 +1,110 @@
+"""Part instance segmentation AP (docs/conventions.md §9): per-class average precision over a split's views at
+point-set IoU thresholds, mAP and AP50, from predictions only.
+
+Matching: per class, the predictions of every view in order of decreasing score (equal scores keep their input
+order: view, then prediction index) each take the unmatched ground truth of the same class and view with the
+highest IoU, a true positive when that IoU is strictly greater than the threshold. AP is the area under the
+precision envelope (precision at recall r = the best precision at any recall ≥ r), with the precision-recall points
+taken after each run of equal scores (a tie is one operating point). A class with ground truth but no prediction has
+AP 0; a class without ground truth in the evaluated views has no AP (NaN) and is left out of the means.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from pipeline.perception.clustering import mask_iou
+
+N_PART_CLASSES = 9
+IOU_THRESHOLDS = tuple(np.round(np.arange(0.50, 0.951, 0.05), 2).tolist())
+"""0.50, 0.55, ..., 0.95"""
+
+
+def average_precision(scores: np.ndarray, tp: np.ndarray, n_gt: int) -> float:
+    """AP of one class: scores (K,) and tp (K,) bool of its predictions in matching order, n_gt ground truths."""
+    if n_gt == 0:
+        return float("nan")
+    if len(scores) == 0:
+        return 0.0
+    order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
+    s, hit = np.asarray(scores, np.float64)[order], np.asarray(tp, bool)[order]
+    ctp, cfp = np.cumsum(hit), np.cumsum(~hit)
+    last = np.r_[s[1:] != s[:-1], True]  # the end of each run of equal scores
+    recall = ctp[last] / n_gt
+    precision = ctp[last] / (ctp[last] + cfp[last])
+    envelope = np.maximum.accumulate(precision[::-1])[::-1]
+    steps = np.diff(np.r_[0.0, recall])
+    return float(np.sum(steps * envelope))
+
+
+def _match_class(scores: list[float], ious: list[np.ndarray], views: list[int], gt_of_view: dict[int, int],
+                 threshold: float) -> np.ndarray:
+    """tp (K,) for one class: predictions in order of decreasing score (stable), each with its (G_v,) IoUs
+    against its view's ground truths of the class."""
+    order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
+    taken = {v: np.zeros(g, bool) for v, g in gt_of_view.items()}
+    tp = np.zeros(len(scores), bool)
+    for k in order.tolist():
+        v, iou = views[k], ious[k]
+        if len(iou) == 0:
+            continue
+        free = np.where(taken[v], -1.0, iou)
+        j = int(np.argmax(free))
+        if free[j] > threshold:
+            taken[v][j] = True
+            tp[k] = True
+    return tp
+
+
+def instance_ap(pred_masks: Sequence[np.ndarray], pred_classes: Sequence[np.ndarray],
+                pred_scores: Sequence[np.ndarray], gt_masks: Sequence[np.ndarray], gt_classes: Sequence[np.ndarray],
+                iou_thresholds: Sequence[float] = IOU_THRESHOLDS) -> dict[str, object]:
+    """AP per IoU threshold and part class over views. Each argument is a list over views: pred_masks (P,N) bool,
+    pred_classes (P,) ints 1-9, pred_scores (P,) floats, gt_masks (G,N) bool, gt_classes (G,) ints 1-9 (N: the
+    view's points). Returns {"ap": (T,9) float, NaN where a class has no ground truth in the views (column c is
+    part class c + 1), "mAP": mean over the thresholds and the classes with ground truth (NaN if none), "AP50": the
+    same at IoU 0.5 (NaN if 0.5 is not a threshold), "classes": the number of classes averaged}."""
+    n = len(pred_masks)
+    if not all(len(x) == n for x in (pred_classes, pred_scores, gt_masks, gt_classes)):
+        raise ValueError("every argument must be a list over the same views")
+    thresholds = [float(t) for t in iou_thresholds]
+    per_class: dict[int, tuple[list[float], list[np.ndarray], list[int]]] = {c: ([], [], []) for c in
+                                                                              range(1, N_PART_CLASSES + 1)}
+    gt_count = np.zeros(N_PART_CLASSES + 1, np.int64)
+    gt_per_view: dict[int, dict[int, int]] = {c: {} for c in range(1, N_PART_CLASSES + 1)}
+    for v in range(n):
+        pm, pc, ps = np.asarray(pred_masks[v], bool), np.asarray(pred_classes[v], np.int64), np.asarray(
+            pred_scores[v], np.float64)
+        gm, gc = np.asarray(gt_masks[v], bool), np.asarray(gt_classes[v], np.int64)
+        if len(pc) != len(pm) or len(ps) != len(pm) or len(gc) != len(gm):
+            raise ValueError(f"view {v}: masks, classes and scores disagree in length")
+        if pm.size and gm.size and pm.shape[1] != gm.shape[1]:
+            raise ValueError(f"view {v}: predicted and ground-truth masks cover different points")
+        for arr, what in ((pc, "predicted"), (gc, "ground-truth")):
+            if len(arr) and (arr.min() < 1 or arr.max() > N_PART_CLASSES):
+                raise ValueError(f"view {v}: {what} classes must be part classes 1-{N_PART_CLASSES}")
+        iou = mask_iou(pm, gm) if len(pm) and len(gm) else np.zeros((len(pm), len(gm)))
+        for c in range(1, N_PART_CLASSES + 1):
+            g = np.flatnonzero(gc == c)
+            gt_count[c] += len(g)
+            gt_per_view[c][v] = len(g)
+            scores, ious, views = per_class[c]
+            for k in np.flatnonzero(pc == c).tolist():
+                scores.append(float(ps[k]))
+                ious.append(iou[k, g])
+                views.append(v)
+    ap = np.full((len(thresholds), N_PART_CLASSES), np.nan)
+    for c in range(1, N_PART_CLASSES + 1):
+        if gt_count[c] == 0:
+            continue
+        scores, ious, views = per_class[c]
+        for i, thr in enumerate(thresholds):
+            tp = _match_class(scores, ious, views, gt_per_view[c], thr)
+            ap[i, c - 1] = average_precision(np.asarray(scores), tp, int(gt_count[c]))
+    has = ~np.isnan(ap[0]) if len(thresholds) else np.zeros(N_PART_CLASSES, bool)
+    m_ap = float(np.nanmean(ap[:, has])) if has.any() else float("nan")
+    at50 = [i for i, t in enumerate(thresholds) if abs(t - 0.5) < 1e-9]
+    ap50 = float(np.nanmean(ap[at50[0], has])) if at50 and has.any() else float("nan")
+    return {"ap": ap, "mAP": m_ap, "AP50": ap50, "classes": int(has.sum())}
