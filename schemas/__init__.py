@@ -5,6 +5,7 @@ from schemas.profile import PROFILES, Profile, get_profile
 from schemas.stages import (
                             AnnotateMeta,
                             AssetsMeta,
+                            EvaluateMeta,
                             GeneratedMeta,
                             PerceptionMeta,
                             PointsMeta,
@@ -22,6 +23,7 @@ __all__ = [
     "AnnotateMeta",
     "ArraySpec",
     "AssetsMeta",
+    "EvaluateMeta",
     "GeneratedMeta",
     "PointsMeta",
     "Profile",

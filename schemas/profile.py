@@ -46,6 +46,11 @@ class Profile(BaseModel):
     teacher_batch_size: int = Field(default=8, ge=1)
     teacher_learning_rate: float = Field(default=1e-3, gt=0, description="Adam, for the 2D teacher")
     teacher_width: int = Field(default=64, ge=8, description="the 2D encoder's first stage width (ResNet-18: 64)")
+    # evaluation (Evaluate; docs/conventions.md §9)
+    pose_inlier_threshold: float = Field(default=0.02, gt=0, description="RANSAC inlier distance of the NPCS pose "
+                                         "fit, unit-ball units")
+    ransac_iterations: int = Field(default=100, ge=1)
+    bootstrap_samples: int = Field(default=1000, ge=0, description="resamplings of objects for the 95 % intervals")
 
 
 PROFILES: dict[str, Profile] = {
@@ -70,6 +75,8 @@ PROFILES: dict[str, Profile] = {
         teacher_epochs=1,
         teacher_batch_size=4,
         teacher_width=16,
+        ransac_iterations=50,
+        bootstrap_samples=50,
     ),
     "quick": Profile(
         name="quick",

@@ -89,6 +89,22 @@ class PerceptionMeta(TrainingMeta):
     """fingerprint of the teacher store distillation used ('' without distillation)"""
 
 
+class EvaluateMeta(StageMeta):
+    STAGE = "evaluate"
+    method: str
+    feature_dim: int
+    distill_weight: float
+    perception: str
+    """fingerprint of the evaluated perception store"""
+    splits: list[str]
+    n_views: dict[str, int]
+    n_predictions: int
+    inlier_threshold: float
+    bootstrap_samples: int
+    classes_without_gt: dict[str, list[str]]
+    """per split: the part classes with no ground-truth instance there (left out of its mAP / AP50)"""
+
+
 class ReportMeta(StageMeta):
     STAGE = "report"
     stages: dict[str, str]
@@ -190,6 +206,43 @@ PERCEPTION = register(StageContract(
                        ("sem", "offset_l1", "offset_dir", "score", "npcs", "distill")),
             *(A(f"val_{t}", "float64", EPOCH, doc="validation loss term") for t in
               ("sem", "offset_l1", "offset_dir", "score", "npcs")))))
+
+VIEW, PRED, ROW = ("view",), ("prediction",), ("row",)
+EVALUATE = register(StageContract(
+    stage="evaluate", task="Evaluate", meta=EvaluateMeta,
+    doc="predictions only, on the intra_test and outer_test views of one method's network: per view and point, per "
+        "predicted instance (pose, box, joint, its match and pose errors), and one summary row per split. "
+        "Markdown tables ap_per_class.md and pose.md and figures segmentation_<split>.png beside the arrays",
+    arrays=(A("view", "int64", VIEW, doc="row of the points store"), A("view_split", "str", VIEW),
+            A("view_object", "str", VIEW),
+            A("pred_sem", "int8", ("view", "point"), chunk_lead=1, doc="0 background (foreground score < 0.4)"),
+            A("pred_fg", "float32", ("view", "point"), chunk_lead=1, doc="1 - p(others)"),
+            A("pred_ins", "int32", ("view", "point"), chunk_lead=1, fill_value=-1,
+              doc="row of the prediction table, -1 none"),
+            A("pred_npcs", "float32", ("view", "point", "xyz"), chunk_lead=1),
+            A("pred_view", "int64", PRED, doc="row of the points store"), A("pred_split", "str", PRED),
+            A("pred_class", "int8", PRED), A("pred_score", "float32", PRED),
+            A("pred_n_points", "int32", PRED), A("pred_pose_ok", "bool", PRED),
+            A("pred_R", "float64", ("prediction", "i", "j"), doc="camera frame, part axes as columns"),
+            A("pred_t", "float64", ("prediction", "xyz"), doc="box centre, metres"),
+            A("pred_size", "float64", ("prediction", "xyz"), doc="metres"),
+            A("pred_bbox", "float64", ("prediction", "corner", "xyz"), doc="GAPartNet corner order"),
+            A("pred_joint_type", "str", PRED), A("pred_joint_axis", "float64", ("prediction", "xyz")),
+            A("pred_joint_origin", "float64", ("prediction", "xyz")),
+            A("pred_match", "int64", PRED, doc="row of the annotate instance table (IoU > 0.5, same class), -1 none"),
+            A("pred_match_iou", "float64", PRED),
+            *(A(e, "float64", PRED, doc="NaN when unmatched or undefined") for e in
+              ("rot_err_deg", "trans_err_cm", "scale_err", "iou_3d", "axis_err_deg", "origin_err_cm")),
+            A("ap_threshold", "float64", ("threshold",)),
+            A("method", "str", ROW), A("feature_dim", "int64", ROW), A("distill_weight", "float64", ROW),
+            A("split", "str", ROW), A("mAP", "float64", ROW), A("AP50", "float64", ROW), A("mIoU", "float64", ROW),
+            A("mAP_ci", "float64", ("row", "bound"), doc="95 % bootstrap interval over objects"),
+            A("AP50_ci", "float64", ("row", "bound")), A("mIoU_ci", "float64", ("row", "bound")),
+            A("ap", "float64", ("row", "threshold", "part_class"), doc="NaN: no ground truth in the split"),
+            A("class_iou", "float64", ("row", "class")),
+            A("n_ap_classes", "int64", ROW), A("n_iou_classes", "int64", ROW), A("n_views", "int64", ROW),
+            A("n_objects", "int64", ROW), A("n_matched", "int64", ROW),
+            A("acc_5_5", "float64", ROW), A("acc_10_10", "float64", ROW))))
 
 REPORT = register(StageContract(
     stage="report", task="RunBenchmark", meta=ReportMeta,

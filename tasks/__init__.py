@@ -8,6 +8,7 @@ from tasks.assets import GenerateAssets
 from tasks.base import SkipObject, StageTask, StoreTarget, all_stage_tasks
 from tasks.config import pipeline, setup_run_log
 from tasks.dataset import MakeDataset
+from tasks.evaluate import Evaluate
 from tasks.generate import GenerateImages
 from tasks.import_gapartnet import ImportGAPartNet
 from tasks.points import SamplePoints
@@ -21,6 +22,7 @@ setup_run_log()
 
 __all__ = [
     "Annotate",
+    "Evaluate",
     "GenerateAssets",
     "GenerateImages",
     "ImportGAPartNet",

@@ -8,10 +8,12 @@ import logging
 from collections.abc import Mapping
 from typing import Any
 
+from pipeline.report.eval_tables import table1_markdown
 from schemas import ReportMeta
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
 from tasks.base import StageTask
+from tasks.evaluate import Evaluate
 from tasks.generate import GenerateImages
 from tasks.points import SamplePoints
 from tasks.render import Render
@@ -23,6 +25,19 @@ METHOD_RUNS: dict[str, dict[str, Any]] = {"baseline": {"method": "baseline"}, "d
 """the trained rows of Table 1: name -> TrainPerception parameters (feature dimension: its default)"""
 
 log = logging.getLogger(__name__)
+METHOD_LABELS = {"baseline": "baseline (GAPartNet)", "disco_no_distill": "disco, no distillation (w = 0)",
+                 "disco": "disco"}
+
+
+def evaluation_row(name: str, store: Store) -> dict[str, Any]:
+    """One Table 1 line from an `evaluate` store's summary rows."""
+    split = [str(x) for x in store.read("split")]
+    row: dict[str, Any] = {"method": METHOD_LABELS.get(name, name), "feature_dim": int(store.read("feature_dim")[0])}
+    for i, s in enumerate(split):
+        row[s] = {k: float(store.read(k)[i]) for k in ("mAP", "AP50", "mIoU")}
+        row[s]["mAP_ci"] = [float(x) for x in store.read("mAP_ci")[i]]
+        row[s]["n_ap_classes"] = int(store.read("n_ap_classes")[i])
+    return row
 
 
 class RunBenchmark(StageTask):
@@ -37,7 +52,8 @@ class RunBenchmark(StageTask):
         return {"assets": self.assets(), "render": self.clone(Render), "points": self.clone(SamplePoints),
                 "annotate": self.clone(Annotate), "generated": self.clone(GenerateImages),
                 "teacher": self.clone(TrainTeacher2D),
-                **{f"perception_{name}": self.clone(TrainPerception, **params) for name, params in METHOD_RUNS.items()}}
+                **{f"perception_{name}": self.clone(TrainPerception, **params) for name, params in METHOD_RUNS.items()},
+                **{f"evaluate_{name}": self.clone(Evaluate, **params) for name, params in METHOD_RUNS.items()}}
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> ReportMeta:
         rows = [{"stage": n, "fingerprint": inputs[n].fingerprint, "objects": inputs[n].meta.n_objects,
@@ -49,6 +65,10 @@ class RunBenchmark(StageTask):
                     if n == "teacher" or n.startswith("perception_")}
         writer.attrs["summary"] = json.dumps(rows)
         writer.attrs["training"] = json.dumps(training)
+        table1 = table1_markdown([evaluation_row(name, inputs[f"evaluate_{name}"]) for name in METHOD_RUNS])
+        writer.attrs["table1"] = table1
+        (writer.path / "table1.md").write_text(table1)
+        log.info("report: Table 1\n%s", table1)
         for r in rows:
             log.info("report: %s", r)
         for n, t in training.items():

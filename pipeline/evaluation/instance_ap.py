@@ -12,6 +12,7 @@ AP 0; a class without ground truth in the evaluated views has no AP (NaN) and is
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -58,6 +59,62 @@ def _match_class(scores: list[float], ious: list[np.ndarray], views: list[int], 
     return tp
 
 
+@dataclass(frozen=True)
+class ViewRecord:
+    """One view's predictions prepared for matching: per prediction its class (1-9), score and IoUs with the view's
+    ground truths of its class; the view's ground-truth count per class (index 0 unused)."""
+
+    classes: np.ndarray
+    scores: np.ndarray
+    ious: tuple[np.ndarray, ...]
+    gt_per_class: np.ndarray
+
+
+def view_record(pred_masks: np.ndarray, pred_classes: np.ndarray, pred_scores: np.ndarray, gt_masks: np.ndarray,
+                gt_classes: np.ndarray, view: int = 0) -> ViewRecord:
+    """`ViewRecord` of one view (arguments as in `instance_ap`, for one view); raises ValueError on bad input."""
+    pm, pc = np.asarray(pred_masks, bool), np.asarray(pred_classes, np.int64)
+    ps, gm, gc = np.asarray(pred_scores, np.float64), np.asarray(gt_masks, bool), np.asarray(gt_classes, np.int64)
+    if len(pc) != len(pm) or len(ps) != len(pm) or len(gc) != len(gm):
+        raise ValueError(f"view {view}: masks, classes and scores disagree in length")
+    if pm.size and gm.size and pm.shape[1] != gm.shape[1]:
+        raise ValueError(f"view {view}: predicted and ground-truth masks cover different points")
+    for arr, what in ((pc, "predicted"), (gc, "ground-truth")):
+        if len(arr) and (arr.min() < 1 or arr.max() > N_PART_CLASSES):
+            raise ValueError(f"view {view}: {what} classes must be part classes 1-{N_PART_CLASSES}")
+    iou = mask_iou(pm, gm) if len(pm) and len(gm) else np.zeros((len(pm), len(gm)))
+    ious = tuple(iou[k, gc == pc[k]] for k in range(len(pc)))
+    return ViewRecord(pc, ps, ious, np.bincount(gc, minlength=N_PART_CLASSES + 1))
+
+
+def ap_from_records(records: Sequence[ViewRecord], iou_thresholds: Sequence[float] = IOU_THRESHOLDS
+                    ) -> dict[str, object]:
+    """`instance_ap` of prepared views (a view may appear more than once: the bootstrap resamples them)."""
+    thresholds = [float(t) for t in iou_thresholds]
+    gt_count = np.sum([r.gt_per_class for r in records], axis=0) if records else np.zeros(N_PART_CLASSES + 1)
+    ap = np.full((len(thresholds), N_PART_CLASSES), np.nan)
+    for c in range(1, N_PART_CLASSES + 1):
+        if gt_count[c] == 0:
+            continue
+        scores: list[float] = []
+        ious: list[np.ndarray] = []
+        views: list[int] = []
+        for v, r in enumerate(records):
+            for k in np.flatnonzero(r.classes == c).tolist():
+                scores.append(float(r.scores[k]))
+                ious.append(r.ious[k])
+                views.append(v)
+        gt_of_view = {v: int(r.gt_per_class[c]) for v, r in enumerate(records)}
+        for i, thr in enumerate(thresholds):
+            tp = _match_class(scores, ious, views, gt_of_view, thr)
+            ap[i, c - 1] = average_precision(np.asarray(scores), tp, int(gt_count[c]))
+    has = ~np.isnan(ap[0]) if len(thresholds) else np.zeros(N_PART_CLASSES, bool)
+    m_ap = float(np.mean(ap[:, has])) if has.any() else float("nan")
+    at50 = [i for i, t in enumerate(thresholds) if abs(t - 0.5) < 1e-9]
+    ap50 = float(np.mean(ap[at50[0], has])) if at50 and has.any() else float("nan")
+    return {"ap": ap, "mAP": m_ap, "AP50": ap50, "classes": int(has.sum())}
+
+
 def instance_ap(pred_masks: Sequence[np.ndarray], pred_classes: Sequence[np.ndarray],
                 pred_scores: Sequence[np.ndarray], gt_masks: Sequence[np.ndarray], gt_classes: Sequence[np.ndarray],
                 iou_thresholds: Sequence[float] = IOU_THRESHOLDS) -> dict[str, object]:
@@ -69,42 +126,6 @@ def instance_ap(pred_masks: Sequence[np.ndarray], pred_classes: Sequence[np.ndar
     n = len(pred_masks)
     if not all(len(x) == n for x in (pred_classes, pred_scores, gt_masks, gt_classes)):
         raise ValueError("every argument must be a list over the same views")
-    thresholds = [float(t) for t in iou_thresholds]
-    per_class: dict[int, tuple[list[float], list[np.ndarray], list[int]]] = {c: ([], [], []) for c in
-                                                                              range(1, N_PART_CLASSES + 1)}
-    gt_count = np.zeros(N_PART_CLASSES + 1, np.int64)
-    gt_per_view: dict[int, dict[int, int]] = {c: {} for c in range(1, N_PART_CLASSES + 1)}
-    for v in range(n):
-        pm, pc, ps = np.asarray(pred_masks[v], bool), np.asarray(pred_classes[v], np.int64), np.asarray(
-            pred_scores[v], np.float64)
-        gm, gc = np.asarray(gt_masks[v], bool), np.asarray(gt_classes[v], np.int64)
-        if len(pc) != len(pm) or len(ps) != len(pm) or len(gc) != len(gm):
-            raise ValueError(f"view {v}: masks, classes and scores disagree in length")
-        if pm.size and gm.size and pm.shape[1] != gm.shape[1]:
-            raise ValueError(f"view {v}: predicted and ground-truth masks cover different points")
-        for arr, what in ((pc, "predicted"), (gc, "ground-truth")):
-            if len(arr) and (arr.min() < 1 or arr.max() > N_PART_CLASSES):
-                raise ValueError(f"view {v}: {what} classes must be part classes 1-{N_PART_CLASSES}")
-        iou = mask_iou(pm, gm) if len(pm) and len(gm) else np.zeros((len(pm), len(gm)))
-        for c in range(1, N_PART_CLASSES + 1):
-            g = np.flatnonzero(gc == c)
-            gt_count[c] += len(g)
-            gt_per_view[c][v] = len(g)
-            scores, ious, views = per_class[c]
-            for k in np.flatnonzero(pc == c).tolist():
-                scores.append(float(ps[k]))
-                ious.append(iou[k, g])
-                views.append(v)
-    ap = np.full((len(thresholds), N_PART_CLASSES), np.nan)
-    for c in range(1, N_PART_CLASSES + 1):
-        if gt_count[c] == 0:
-            continue
-        scores, ious, views = per_class[c]
-        for i, thr in enumerate(thresholds):
-            tp = _match_class(scores, ious, views, gt_per_view[c], thr)
-            ap[i, c - 1] = average_precision(np.asarray(scores), tp, int(gt_count[c]))
-    has = ~np.isnan(ap[0]) if len(thresholds) else np.zeros(N_PART_CLASSES, bool)
-    m_ap = float(np.nanmean(ap[:, has])) if has.any() else float("nan")
-    at50 = [i for i, t in enumerate(thresholds) if abs(t - 0.5) < 1e-9]
-    ap50 = float(np.nanmean(ap[at50[0], has])) if at50 and has.any() else float("nan")
-    return {"ap": ap, "mAP": m_ap, "AP50": ap50, "classes": int(has.sum())}
+    records = [view_record(pred_masks[v], pred_classes[v], pred_scores[v], gt_masks[v], gt_classes[v], v)
+               for v in range(n)]
+    return ap_from_records(records, iou_thresholds)

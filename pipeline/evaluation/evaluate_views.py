@@ -1,0 +1,147 @@
+"""Evaluation of test views (docs/conventions.md §9): predictions of each view (`inference.predict_view`), a pose
+per predicted instance (`inference.fit_pose`), each prediction matched to a ground-truth instance, and the pose
+errors of the matched ones. Reads the points, annotate and render stores through `ArraySource`; the ground truth is
+used only to score, after the predictions are made.
+
+Matching for pose errors: a prediction is matched to the ground-truth instance of its view with the highest
+point-set IoU, when that IoU exceeds 0.5 and the classes agree (the symmetry group that the rotation error
+minimises over is the class's).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from models.perception_net import PerceptionNet
+from pipeline.evaluation.inference import InferenceConfig, PartPose, ViewPrediction, fit_pose, predict_view
+from pipeline.evaluation.instance_ap import ViewRecord, view_record
+from pipeline.evaluation.pose_errors import axis_angle_error, box_iou_3d, line_distance, rotation_error
+from pipeline.perception.clustering import mask_iou
+from pipeline.perception.inputs import network_input
+from pipeline.perception.metrics import confusion
+from pipeline.perception.view_data import ArraySource
+from pipeline.seeding import derive_seed
+
+log = logging.getLogger(__name__)
+MATCH_IOU = 0.5
+POSE_ERRORS = ("rot_err_deg", "trans_err_cm", "scale_err", "iou_3d", "axis_err_deg", "origin_err_cm")
+
+
+@dataclass
+class GroundTruth:
+    """One view's ground-truth part instances: masks (G,N), classes (G,), R (G,3,3), t (G,3), size (G,3), joint
+    type (G,), axis (G,3), origin (G,3), and their rows in the annotate store's instance table."""
+
+    masks: np.ndarray
+    classes: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    size: np.ndarray
+    joint_type: np.ndarray
+    axis: np.ndarray
+    origin: np.ndarray
+    rows: np.ndarray
+
+
+@dataclass
+class ViewResult:
+    """Everything evaluated on one view."""
+
+    view: int
+    prediction: ViewPrediction
+    poses: list[PartPose]
+    match: np.ndarray
+    """(K,) the matched ground-truth instance (index into the view's GroundTruth), -1 none"""
+    match_iou: np.ndarray
+    errors: dict[str, np.ndarray]
+    """POSE_ERRORS -> (K,) per prediction, NaN when unmatched or undefined"""
+    record: ViewRecord
+    confusion: np.ndarray
+    gt_classes: np.ndarray
+    extra: dict[str, object] = field(default_factory=dict)
+
+
+class GroundTruthReader:
+    """Per-view ground truth from the annotate store."""
+
+    def __init__(self, annotate: ArraySource) -> None:
+        self.annotate = annotate
+        iv = np.asarray(annotate.read("inst_view"))
+        ii = np.asarray(annotate.read("inst_index"))
+        order = np.lexsort((ii, iv))
+        self._rows, self._view = order, iv[order]
+        self._arrays = {name: np.asarray(annotate.read(name)) for name in
+                        ("inst_index", "inst_class", "inst_R", "inst_t", "inst_size", "inst_joint_type",
+                         "inst_joint_axis", "inst_joint_origin")}
+
+    def view(self, v: int) -> tuple[np.ndarray, GroundTruth]:
+        """(sem (N,), the view's instances)."""
+        sem = np.asarray(self.annotate["sem"][v]).astype(np.int64)
+        ins = np.asarray(self.annotate["ins"][v]).astype(np.int64)
+        s, e = np.searchsorted(self._view, [v, v + 1])
+        rows = self._rows[s:e]
+        a = {k: arr[rows] for k, arr in self._arrays.items()}
+        masks = np.stack([ins == i for i in a["inst_index"].tolist()]) if len(rows) else np.zeros((0, len(ins)), bool)
+        return sem, GroundTruth(masks, a["inst_class"].astype(np.int64), a["inst_R"], a["inst_t"], a["inst_size"],
+                                a["inst_joint_type"], a["inst_joint_axis"], a["inst_joint_origin"], rows)
+
+
+def pose_errors(pose: PartPose, gt: GroundTruth, g: int, part_class: int) -> dict[str, float]:
+    """The pose errors of one fitted pose against ground-truth instance g (metres to cm; NaN where undefined:
+    a failed fit, a fixed part's joint, a prismatic joint's origin)."""
+    nan = float("nan")
+    out = dict.fromkeys(POSE_ERRORS, nan)
+    if not pose.ok:
+        return out
+    out["rot_err_deg"] = rotation_error(pose.R, gt.R[g], part_class)
+    out["trans_err_cm"] = 100.0 * float(np.linalg.norm(pose.t - gt.t[g]))
+    out["scale_err"] = float(np.mean(np.abs(pose.size - gt.size[g]) / np.maximum(gt.size[g], 1e-9)))
+    out["iou_3d"] = box_iou_3d((pose.R, pose.t, pose.size), (gt.R[g], gt.t[g], gt.size[g]))
+    if pose.joint_axis is not None and str(gt.joint_type[g]) != "fixed":
+        out["axis_err_deg"] = axis_angle_error(pose.joint_axis, gt.axis[g])
+        if pose.joint_type == "revolute" and pose.joint_origin is not None:
+            out["origin_err_cm"] = 100.0 * line_distance(pose.joint_origin, pose.joint_axis, gt.origin[g], gt.axis[g])
+    return out
+
+
+def evaluate_views(net: PerceptionNet, inputs: Mapping[str, ArraySource], views: Sequence[int],
+                   cfg: InferenceConfig, seed: int, device: str | torch.device = "cpu", progress: bool = True
+                   ) -> list[ViewResult]:
+    """Evaluate points views `views` (rows of the points store) with `net`."""
+    points = inputs["points"]
+    center, radius = np.asarray(points.read("center")), np.asarray(points.read("radius"))
+    truth = GroundTruthReader(inputs["annotate"])
+    out = []
+    for v in tqdm(list(views), desc="evaluate", unit="view", disable=not progress, dynamic_ncols=True):
+        xyz, rgb = network_input(np.asarray(points["xyz"][v]), np.asarray(points["rgb"][v]), center[v],
+                                 float(radius[v]))
+        pred = predict_view(net, xyz, rgb, cfg, device)
+        poses = [fit_pose(pred.npcs[m], xyz[m], int(c), center[v], float(radius[v]), cfg,
+                          derive_seed(seed, "evaluate", f"pose/{v}/{k}"))
+                 for k, (m, c) in enumerate(zip(pred.masks, pred.classes, strict=True))]
+        sem, gt = truth.view(v)  # ground truth from here on: scoring only
+        iou = mask_iou(pred.masks, gt.masks) if len(pred.masks) and len(gt.masks) else np.zeros(
+            (len(pred.masks), len(gt.masks)))
+        same = pred.classes[:, None] == gt.classes[None, :]
+        cand = np.where(same, iou, -1.0)
+        match = np.full(len(pred.masks), -1, np.int64)
+        match_iou = np.zeros(len(pred.masks))
+        if cand.size:
+            best = cand.argmax(1)
+            best_iou = cand[np.arange(len(best)), best]
+            ok = best_iou > MATCH_IOU
+            match[ok], match_iou[ok] = best[ok], best_iou[ok]
+        errors = {k: np.full(len(pred.masks), np.nan) for k in POSE_ERRORS}
+        for k in np.flatnonzero(match >= 0).tolist():
+            for name, value in pose_errors(poses[k], gt, int(match[k]), int(pred.classes[k])).items():
+                errors[name][k] = value
+        out.append(ViewResult(int(v), pred, poses, match, match_iou, errors,
+                              view_record(pred.masks, pred.classes, pred.scores, gt.masks, gt.classes, int(v)),
+                              confusion(pred.sem, sem), gt.classes, {"gt": gt}))
+    return out

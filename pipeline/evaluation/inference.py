@@ -1,0 +1,155 @@
+"""Part instances and poses of one view from the network's predictions only (docs/conventions.md §9, §10).
+
+Per view: per-point features, the semantic and offset heads; the foreground score of a point is 1 − p(others) (the
+seed's), a point below `fg_threshold` (0.4) is background and every other point takes its most likely part class;
+dual-set clustering of the foreground by predicted class; ScoreNet's score per proposal; proposals with fewer than
+`min_points` points or a score below `score_threshold` (0.09) are dropped; NMS at point-set IoU `nms_iou` (0.3);
+the NPCS head's channel of each kept instance's predicted class. Nothing here reads a label.
+
+Poses (`fit_pose`): RANSAC over Umeyama similarities from the predicted NPCS to the observed points (unit-ball
+frame, inlier threshold in unit-ball units), the box from the inliers' NPCS extent, metric through the view's
+centre and radius, the joint from the box by the class recipe (`pipeline.assets.recipes.joint_from_box`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from models.heads import NPCSHead
+from models.perception_net import PerceptionNet
+from pipeline.assets.recipes import joint_from_box
+from pipeline.geometry.similarity import ransac_similarity
+from pipeline.perception.batch_losses import Batch, point_features
+from pipeline.perception.clustering import dual_set_proposals, nms
+from pipeline.perception.voxels import proposal_voxels
+
+
+@dataclass(frozen=True)
+class InferenceConfig:
+    """The seed's inference thresholds (docs/conventions.md §10) and the pose fit's."""
+
+    voxel_size: float = 0.02
+    radius: float = 0.03
+    min_points: int = 5
+    fg_threshold: float = 0.4
+    score_threshold: float = 0.09
+    nms_iou: float = 0.3
+    pose_min_points: int = 10
+    inlier_threshold: float = 0.02
+    """RANSAC inlier distance, unit-ball units"""
+    ransac_iterations: int = 100
+
+
+@dataclass
+class ViewPrediction:
+    """One view's predictions: sem (N,) 0-9 (0 background), fg_score (N,), and per kept instance K: masks (K,N)
+    bool, classes (K,) 1-9, scores (K,), npcs (N,3) (each instance point's NPCS in its class channel, 0 elsewhere)."""
+
+    sem: np.ndarray
+    fg_score: np.ndarray
+    masks: np.ndarray
+    classes: np.ndarray
+    scores: np.ndarray
+    npcs: np.ndarray
+
+
+@dataclass
+class PartPose:
+    """A fitted part pose in the view's camera frame (metres): R (3,3) part axes as columns, t (3,) box centre,
+    size (3,), scale s (metres per NPCS unit), the inlier mask over the instance's points, the joint (type, unit
+    axis, a point on it; None for fixed parts) and whether the fit succeeded."""
+
+    R: np.ndarray
+    t: np.ndarray
+    size: np.ndarray
+    scale: float
+    inliers: np.ndarray
+    joint_type: str
+    joint_axis: np.ndarray | None
+    joint_origin: np.ndarray | None
+    ok: bool = True
+    reason: str = ""
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+def single_view_batch(xyz: np.ndarray, rgb: np.ndarray, device: str | torch.device = "cpu") -> Batch:
+    """A `Batch` of one view for inference: xyz (N,3) unit ball, rgb (N,3) in [0,1]; the label fields are empty."""
+    n = len(xyz)
+    t = torch.from_numpy(np.asarray(xyz, np.float32)).to(device)
+    return Batch(t, torch.from_numpy(np.asarray(rgb, np.float32)).to(device),
+                 torch.zeros(n, dtype=torch.int64, device=device), torch.zeros(n, dtype=torch.int64, device=device),
+                 torch.full((n,), -1, dtype=torch.int64, device=device), torch.zeros(n, 3, device=device),
+                 torch.zeros(0, dtype=torch.int64, device=device))
+
+
+@torch.no_grad()
+def predict_view(net: PerceptionNet, xyz: np.ndarray, rgb: np.ndarray, cfg: InferenceConfig,
+                 device: str | torch.device = "cpu") -> ViewPrediction:
+    """Instances of one view: xyz (N,3) unit-ball frame, rgb (N,3) in [0,1] (`pipeline.perception.inputs`)."""
+    net.eval()
+    x = single_view_batch(xyz, rgb, device)
+    f = point_features(net, x, cfg.voxel_size)
+    logits, offsets = net.heads(f)
+    prob = torch.softmax(logits, 1)
+    fg = 1.0 - prob[:, 0]
+    part = prob[:, 1:].argmax(1) + 1
+    sem = torch.where(fg >= cfg.fg_threshold, part, torch.zeros_like(part))
+    n = len(xyz)
+    sem_np, fg_np = sem.cpu().numpy().astype(np.int64), fg.cpu().numpy().astype(np.float32)
+    empty = ViewPrediction(sem_np, fg_np, np.zeros((0, n), bool), np.zeros(0, np.int64), np.zeros(0, np.float32),
+                           np.zeros((n, 3), np.float32))
+    props = [p for p in dual_set_proposals(x.xyz.cpu().numpy(), offsets.cpu().numpy(), sem_np, cfg.radius,
+                                           cfg.min_points) if len(p) >= cfg.min_points]
+    if not props:
+        return empty
+    tprops = [torch.from_numpy(p).to(device) for p in props]
+    idx, vfeat, inverse, point_index = proposal_voxels(x.xyz, f, tprops)
+    scores = torch.sigmoid(net.scorenet(idx, vfeat, len(props))).cpu().numpy().astype(np.float32)
+    classes = np.array([np.bincount(sem_np[p], minlength=10)[1:].argmax() + 1 for p in props], np.int64)
+    masks = np.zeros((len(props), n), bool)
+    for k, p in enumerate(props):
+        masks[k, p] = True
+    keep = np.flatnonzero(scores >= cfg.score_threshold)
+    if len(keep) == 0:
+        return empty
+    kept = keep[nms(masks[keep], scores[keep], cfg.nms_iou)]
+    pred_all = net.npcs(idx, vfeat, len(props), inverse)  # (sum n_k, 9, 3)
+    which = torch.cat([torch.full((len(p),), k, device=device) for k, p in enumerate(props)])
+    entry_class = torch.from_numpy(classes).to(device)[which]
+    chosen = NPCSHead.select(pred_all, entry_class).cpu().numpy()
+    which_np, point_np = which.cpu().numpy(), point_index.cpu().numpy()
+    npcs = np.zeros((n, 3), np.float32)
+    for k in kept[::-1].tolist():  # the higher-scored instance wins a shared point
+        sel = which_np == k
+        npcs[point_np[sel]] = chosen[sel]
+    return ViewPrediction(sem_np, fg_np, masks[kept], classes[kept], scores[kept], npcs)
+
+
+def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndarray, radius: float,
+             cfg: InferenceConfig, seed: int) -> PartPose:
+    """The pose of one instance from its points' predicted NPCS (n,3) and unit-ball coordinates xyz (n,3); center
+    (3,) and radius (metres) undo the unit-ball normalisation. NPCS = Rᵀ(p − t₀)/s, so p = s R npcs + t₀; the box is
+    the inliers' NPCS extent (min to max per axis) mapped by the similarity."""
+    center = np.asarray(center, np.float64)
+    nan3 = np.full(3, np.nan)
+    fail = PartPose(np.full((3, 3), np.nan), nan3, nan3, float("nan"), np.zeros(len(npcs), bool), "", None, None,
+                    ok=False)
+    if len(npcs) < max(cfg.pose_min_points, 3):
+        fail.reason = "too few points"
+        return fail
+    try:
+        s, R, t0, inliers = ransac_similarity(npcs, xyz, cfg.inlier_threshold, cfg.ransac_iterations, seed)
+    except ValueError as exc:
+        fail.reason = str(exc)
+        return fail
+    lo, hi = npcs[inliers].min(0), npcs[inliers].max(0)
+    centre_npcs = (lo + hi) / 2
+    t_ub = s * R @ centre_npcs + t0
+    size = s * (hi - lo) * radius
+    t = t_ub * radius + center
+    jtype, axis, origin = joint_from_box(int(part_class), R, t, size)
+    return PartPose(R, t, size, s * radius, inliers, jtype, axis, origin,
+                    extra={"inlier_fraction": float(inliers.mean())})

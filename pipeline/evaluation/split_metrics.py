@@ -1,0 +1,99 @@
+"""Metrics of one evaluation split (docs/conventions.md §9): AP per class and threshold, mAP, AP50 and mIoU, each
+with a 95 % bootstrap interval over objects (views of a resampled object come along together), and the pose
+accuracies of the matched instances."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.evaluation.evaluate_views import ViewResult
+from pipeline.evaluation.instance_ap import IOU_THRESHOLDS, ap_from_records
+from pipeline.perception.metrics import class_iou
+
+
+@dataclass
+class SplitMetrics:
+    """mAP, AP50, mIoU (fractions) with intervals (2,), AP (T,9), class IoU (10,), the counts of classes averaged,
+    and the pose accuracies at 5°5cm and 10°10cm over matched instances (NaN when none)."""
+
+    mAP: float
+    AP50: float
+    mIoU: float
+    mAP_ci: np.ndarray
+    AP50_ci: np.ndarray
+    mIoU_ci: np.ndarray
+    ap: np.ndarray
+    class_iou: np.ndarray
+    n_ap_classes: int
+    n_iou_classes: int
+    n_views: int
+    n_objects: int
+    n_matched: int
+    acc_5_5: float
+    acc_10_10: float
+
+
+def bootstrap_interval(groups: np.ndarray, statistic: Callable[[np.ndarray], Sequence[float]], samples: int,
+                       seed: int, level: float = 0.95) -> np.ndarray:
+    """(S,2) the central `level` percentile interval of each of the S values `statistic` returns, over `samples`
+    resamplings of the groups with replacement (the statistic gets the member indices of the drawn groups, repeats
+    included). groups (V,) the group of each member. NaN values are ignored; NaN rows where every value is NaN."""
+    groups = np.asarray(groups)
+    uniq = np.unique(groups)
+    width = len(statistic(np.arange(len(groups))))
+    if len(uniq) == 0 or samples < 1:
+        return np.full((width, 2), np.nan)
+    members = [np.flatnonzero(groups == g) for g in uniq]
+    rng = np.random.default_rng(seed)
+    values = np.empty((samples, width))
+    for b in range(samples):
+        pick = rng.integers(0, len(uniq), len(uniq))
+        values[b] = statistic(np.concatenate([members[i] for i in pick]))
+    tail = 100 * (1 - level) / 2
+    out = np.full((width, 2), np.nan)
+    for j in range(width):
+        if np.isfinite(values[:, j]).any():
+            out[j] = np.nanpercentile(values[:, j], [tail, 100 - tail])
+    return out
+
+
+def split_metrics(results: Sequence[ViewResult], objects: np.ndarray, samples: int, seed: int,
+                  iou_thresholds: Sequence[float] = IOU_THRESHOLDS) -> SplitMetrics:
+    """Metrics of the views `results` of one split; objects (V,) the object of each (the bootstrap's groups)."""
+    records = [r.record for r in results]
+    conf = np.stack([r.confusion for r in results]) if results else np.zeros((0, 10, 10), np.int64)
+
+    def ap_of(idx: np.ndarray) -> dict[str, object]:
+        return ap_from_records([records[i] for i in idx.tolist()], iou_thresholds)
+
+    def miou_of(idx: np.ndarray) -> float:
+        iou = class_iou(conf[idx].sum(0))
+        return float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan")
+
+    everything = np.arange(len(results))
+    full = ap_of(everything)
+    iou = class_iou(conf.sum(0)) if len(results) else np.full(10, np.nan)
+    rot = np.concatenate([r.errors["rot_err_deg"][r.match >= 0] for r in results]) if results else np.zeros(0)
+    trans = np.concatenate([r.errors["trans_err_cm"][r.match >= 0] for r in results]) if results else np.zeros(0)
+
+    def accuracy(deg: float, cm: float) -> float:
+        """the fraction of matched instances within both bounds (a failed fit counts as a miss)"""
+        if len(rot) == 0:
+            return float("nan")
+        return float(np.mean((np.nan_to_num(rot, nan=np.inf) <= deg) & (np.nan_to_num(trans, nan=np.inf) <= cm)))
+
+    def stats(idx: np.ndarray) -> tuple[float, float, float]:
+        ap = ap_of(idx)
+        return float(ap["mAP"]), float(ap["AP50"]), miou_of(idx)  # type: ignore[arg-type]
+
+    ci = bootstrap_interval(objects, stats, samples, seed)
+    return SplitMetrics(
+        mAP=float(full["mAP"]), AP50=float(full["AP50"]),  # type: ignore[arg-type]
+        mIoU=float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan"),
+        mAP_ci=ci[0], AP50_ci=ci[1], mIoU_ci=ci[2],
+        ap=np.asarray(full["ap"]), class_iou=iou, n_ap_classes=int(full["classes"]),  # type: ignore[call-overload]
+        n_iou_classes=int(np.isfinite(iou).sum()), n_views=len(results), n_objects=len(np.unique(objects)),
+        n_matched=len(rot), acc_5_5=accuracy(5.0, 5.0), acc_10_10=accuracy(10.0, 10.0))
