@@ -15,6 +15,7 @@ from typing import Any
 
 import luigi
 import numpy as np
+import torch
 
 from models.perception_net import PerceptionNet
 from pipeline.evaluation.evaluate_views import POSE_ERRORS, ViewResult, evaluate_views
@@ -33,7 +34,7 @@ from tasks.base import StageTask
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.train_perception import TrainPerception
-from tasks.training_stage import device, read_weights
+from tasks.training_stage import device, read_weights, training_threads
 
 log = logging.getLogger(__name__)
 SPLITS = ("intra_test", "outer_test")
@@ -44,9 +45,15 @@ class Evaluate(StageTask):
 
     contract = stages.EVALUATE
     PROFILE_FIELDS = ("pose_inlier_threshold", "ransac_iterations", "bootstrap_samples")
+    MACHINE_SHARE = 0.5  # single-threaded numpy / torch work: two evaluations side by side, like training runs
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z of the evaluated network (as TrainPerception)")
     distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
+
+    def run(self) -> None:
+        if device() == "cpu":  # the thread count of training, so predictions match across runs bit for bit
+            torch.set_num_threads(training_threads())
+        super().run()
 
     def upstream(self) -> dict[str, StageTask]:
         return {"perception": self.clone(TrainPerception), "points": self.clone(SamplePoints),

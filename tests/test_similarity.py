@@ -80,3 +80,26 @@ def test_ransac_is_deterministic_for_a_seed_and_checks_its_arguments() -> None:
         ransac_similarity(src, dst, 0.0)
     with pytest.raises(ValueError, match="3 inliers"):
         ransac_similarity(src, rng.normal(0, 10, (60, 3)), 1e-9, 20)
+
+
+def test_batched_umeyama_and_ransac_equal_their_plain_references() -> None:
+    from pipeline.geometry.similarity import ransac_similarity_reference, umeyama_batch
+
+    rng = np.random.default_rng(11)
+    src = rng.uniform(-0.5, 0.5, (50, 4, 3))
+    src[3] = np.outer(np.arange(4.0), [1.0, 2.0, 3.0])  # collinear: invalid
+    dst = src * 1.7 + rng.normal(0, 0.05, src.shape)
+    s, R, t, valid = umeyama_batch(src, dst)
+    assert not valid[3] and valid.sum() == 49
+    for b in np.flatnonzero(valid):
+        s1, R1, t1 = umeyama(src[b], dst[b])
+        assert np.isclose(s[b], s1) and np.allclose(R[b], R1) and np.allclose(t[b], t1)
+    for seed in range(4):
+        sim = _random_similarity(rng)
+        a = rng.uniform(-0.5, 0.5, (120 if seed % 2 else 40, 3))
+        b = sim[0] * a @ sim[1].T + sim[2]
+        b[: len(a) // 3] += rng.normal(0, sim[0], (len(a) // 3, 3))
+        fast = ransac_similarity(a, b, 0.01 * sim[0], 60, seed)
+        slow = ransac_similarity_reference(a, b, 0.01 * sim[0], 60, seed)
+        assert np.array_equal(fast[3], slow[3])
+        assert np.isclose(fast[0], slow[0]) and np.allclose(fast[1], slow[1]) and np.allclose(fast[2], slow[2])

@@ -40,38 +40,46 @@ def average_precision(scores: np.ndarray, tp: np.ndarray, n_gt: int) -> float:
     return float(np.sum(steps * envelope))
 
 
-def _match_class(scores: list[float], ious: list[np.ndarray], views: list[int], gt_of_view: dict[int, int],
-                 threshold: float) -> np.ndarray:
-    """tp (K,) for one class: predictions in order of decreasing score (stable), each with its (G_v,) IoUs
-    against its view's ground truths of the class."""
-    order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
-    taken = {v: np.zeros(g, bool) for v, g in gt_of_view.items()}
-    tp = np.zeros(len(scores), bool)
-    for k in order.tolist():
-        v, iou = views[k], ious[k]
-        if len(iou) == 0:
-            continue
-        free = np.where(taken[v], -1.0, iou)
-        j = int(np.argmax(free))
-        if free[j] > threshold:
-            taken[v][j] = True
-            tp[k] = True
-    return tp
-
-
 @dataclass(frozen=True)
 class ViewRecord:
-    """One view's predictions prepared for matching: per prediction its class (1-9), score and IoUs with the view's
-    ground truths of its class; the view's ground-truth count per class (index 0 unused)."""
+    """One view's predictions prepared for AP: their classes (P,) 1-9, scores (P,), tp (T,P) bool (true positive at
+    each threshold of `thresholds`, matched within the view), and the view's ground-truth count per class (index 0
+    unused). Matching stays within a view, so a view's true positives do not depend on the other views: the
+    bootstrap reuses them."""
 
     classes: np.ndarray
     scores: np.ndarray
-    ious: tuple[np.ndarray, ...]
+    tp: np.ndarray
     gt_per_class: np.ndarray
+    thresholds: tuple[float, ...]
+
+
+def match_view(iou: np.ndarray, pred_classes: np.ndarray, pred_scores: np.ndarray, gt_classes: np.ndarray,
+               thresholds: Sequence[float]) -> np.ndarray:
+    """(T,P) true positives of one view: per class, predictions in order of decreasing score (stable) each take the
+    unmatched ground truth of the class with the highest IoU, when it is strictly greater than the threshold.
+    iou (P,G) point-set IoU."""
+    tp = np.zeros((len(thresholds), len(pred_classes)), bool)
+    for c in np.unique(pred_classes).tolist():
+        preds = np.flatnonzero(pred_classes == c)
+        preds = preds[np.argsort(-pred_scores[preds], kind="stable")]
+        gts = np.flatnonzero(gt_classes == c)
+        if len(gts) == 0:
+            continue
+        sub = iou[np.ix_(preds, gts)]
+        for i, thr in enumerate(thresholds):
+            taken = np.zeros(len(gts), bool)
+            for row, k in enumerate(preds.tolist()):
+                free = np.where(taken, -1.0, sub[row])
+                j = int(np.argmax(free))
+                if free[j] > thr:
+                    taken[j] = True
+                    tp[i, k] = True
+    return tp
 
 
 def view_record(pred_masks: np.ndarray, pred_classes: np.ndarray, pred_scores: np.ndarray, gt_masks: np.ndarray,
-                gt_classes: np.ndarray, view: int = 0) -> ViewRecord:
+                gt_classes: np.ndarray, view: int = 0, thresholds: Sequence[float] = IOU_THRESHOLDS) -> ViewRecord:
     """`ViewRecord` of one view (arguments as in `instance_ap`, for one view); raises ValueError on bad input."""
     pm, pc = np.asarray(pred_masks, bool), np.asarray(pred_classes, np.int64)
     ps, gm, gc = np.asarray(pred_scores, np.float64), np.asarray(gt_masks, bool), np.asarray(gt_classes, np.int64)
@@ -83,31 +91,28 @@ def view_record(pred_masks: np.ndarray, pred_classes: np.ndarray, pred_scores: n
         if len(arr) and (arr.min() < 1 or arr.max() > N_PART_CLASSES):
             raise ValueError(f"view {view}: {what} classes must be part classes 1-{N_PART_CLASSES}")
     iou = mask_iou(pm, gm) if len(pm) and len(gm) else np.zeros((len(pm), len(gm)))
-    ious = tuple(iou[k, gc == pc[k]] for k in range(len(pc)))
-    return ViewRecord(pc, ps, ious, np.bincount(gc, minlength=N_PART_CLASSES + 1))
+    thr = tuple(float(t) for t in thresholds)
+    return ViewRecord(pc, ps, match_view(iou, pc, ps, gc, thr), np.bincount(gc, minlength=N_PART_CLASSES + 1), thr)
 
 
-def ap_from_records(records: Sequence[ViewRecord], iou_thresholds: Sequence[float] = IOU_THRESHOLDS
-                    ) -> dict[str, object]:
+def ap_from_records(records: Sequence[ViewRecord]) -> dict[str, object]:
     """`instance_ap` of prepared views (a view may appear more than once: the bootstrap resamples them)."""
-    thresholds = [float(t) for t in iou_thresholds]
-    gt_count = np.sum([r.gt_per_class for r in records], axis=0) if records else np.zeros(N_PART_CLASSES + 1)
+    if not records:
+        raise ValueError("no views")
+    thresholds = records[0].thresholds
+    if any(r.thresholds != thresholds for r in records):
+        raise ValueError("the views were prepared at different IoU thresholds")
+    gt_count = np.sum([r.gt_per_class for r in records], axis=0)
+    classes = np.concatenate([r.classes for r in records])
+    scores = np.concatenate([r.scores for r in records])
+    tp = np.concatenate([r.tp for r in records], axis=1)
     ap = np.full((len(thresholds), N_PART_CLASSES), np.nan)
     for c in range(1, N_PART_CLASSES + 1):
         if gt_count[c] == 0:
             continue
-        scores: list[float] = []
-        ious: list[np.ndarray] = []
-        views: list[int] = []
-        for v, r in enumerate(records):
-            for k in np.flatnonzero(r.classes == c).tolist():
-                scores.append(float(r.scores[k]))
-                ious.append(r.ious[k])
-                views.append(v)
-        gt_of_view = {v: int(r.gt_per_class[c]) for v, r in enumerate(records)}
-        for i, thr in enumerate(thresholds):
-            tp = _match_class(scores, ious, views, gt_of_view, thr)
-            ap[i, c - 1] = average_precision(np.asarray(scores), tp, int(gt_count[c]))
+        m = classes == c
+        for i in range(len(thresholds)):
+            ap[i, c - 1] = average_precision(scores[m], tp[i, m], int(gt_count[c]))
     has = ~np.isnan(ap[0]) if len(thresholds) else np.zeros(N_PART_CLASSES, bool)
     m_ap = float(np.mean(ap[:, has])) if has.any() else float("nan")
     at50 = [i for i, t in enumerate(thresholds) if abs(t - 0.5) < 1e-9]
@@ -126,6 +131,8 @@ def instance_ap(pred_masks: Sequence[np.ndarray], pred_classes: Sequence[np.ndar
     n = len(pred_masks)
     if not all(len(x) == n for x in (pred_classes, pred_scores, gt_masks, gt_classes)):
         raise ValueError("every argument must be a list over the same views")
-    records = [view_record(pred_masks[v], pred_classes[v], pred_scores[v], gt_masks[v], gt_classes[v], v)
-               for v in range(n)]
-    return ap_from_records(records, iou_thresholds)
+    if n == 0:
+        raise ValueError("no views")
+    records = [view_record(pred_masks[v], pred_classes[v], pred_scores[v], gt_masks[v], gt_classes[v], v,
+                           iou_thresholds) for v in range(n)]
+    return ap_from_records(records)

@@ -60,14 +60,19 @@ def bootstrap_interval(groups: np.ndarray, statistic: Callable[[np.ndarray], Seq
     return out
 
 
-def split_metrics(results: Sequence[ViewResult], objects: np.ndarray, samples: int, seed: int,
-                  iou_thresholds: Sequence[float] = IOU_THRESHOLDS) -> SplitMetrics:
-    """Metrics of the views `results` of one split; objects (V,) the object of each (the bootstrap's groups)."""
+def split_metrics(results: Sequence[ViewResult], objects: np.ndarray, samples: int, seed: int) -> SplitMetrics:
+    """Metrics of the views `results` of one split; objects (V,) the object of each (the bootstrap's groups). A
+    split without views gets NaN metrics."""
+    if not results:
+        nan2 = np.full(2, np.nan)
+        return SplitMetrics(float("nan"), float("nan"), float("nan"), nan2, nan2, nan2,
+                            np.full((len(IOU_THRESHOLDS), 9), np.nan), np.full(10, np.nan), 0, 0, 0, 0, 0,
+                            float("nan"), float("nan"))
     records = [r.record for r in results]
     conf = np.stack([r.confusion for r in results]) if results else np.zeros((0, 10, 10), np.int64)
 
     def ap_of(idx: np.ndarray) -> dict[str, object]:
-        return ap_from_records([records[i] for i in idx.tolist()], iou_thresholds)
+        return ap_from_records([records[i] for i in idx.tolist()])
 
     def miou_of(idx: np.ndarray) -> float:
         iou = class_iou(conf[idx].sum(0))

@@ -44,26 +44,55 @@ def residuals(src: np.ndarray, dst: np.ndarray, s: float, R: np.ndarray, t: np.n
     return np.linalg.norm(dst - (s * src @ R.T + t), axis=1)
 
 
+def umeyama_batch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`umeyama` for B point sets at once: src, dst (B,k,3), k ≥ 3. Returns s (B,), R (B,3,3), t (B,3) and valid
+    (B,) bool (False where `umeyama` would raise: coincident or collinear points; those entries are undefined)."""
+    src, dst = np.asarray(src, np.float64), np.asarray(dst, np.float64)
+    mu_s, mu_d = src.mean(1, keepdims=True), dst.mean(1, keepdims=True)
+    a, b = src - mu_s, dst - mu_d
+    k = src.shape[1]
+    var_s = (a * a).sum((1, 2)) / k
+    cov = np.einsum("bki,bkj->bij", b, a) / k
+    U, D, Vt = np.linalg.svd(cov)
+    sign = np.where(np.linalg.det(U) * np.linalg.det(Vt) < 0, -1.0, 1.0)
+    E = np.ones((len(src), 3))
+    E[:, 2] = sign
+    R = np.einsum("bij,bj,bjk->bik", U, E, Vt)
+    valid = (var_s > 1e-18) & (D[:, 1] > 1e-12 * np.maximum(D[:, 0], 1e-300))
+    s = (D * E).sum(1) / np.where(valid, var_s, 1.0)
+    t = mu_d[:, 0] - s[:, None] * np.einsum("bij,bj->bi", R, mu_s[:, 0])
+    return s, R, t, valid
+
+
 def ransac_similarity(src: np.ndarray, dst: np.ndarray, threshold: float, iterations: int = 200, seed: int = 0
                       ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """A similarity from src (N,3) to dst (N,3) robust to gross outliers: `iterations` hypotheses, each Umeyama on
-    `MIN_SAMPLE` points drawn with numpy's generator seeded by `seed`; the hypothesis with the most inliers
-    (residual < `threshold`, in dst units; ties: the smaller summed inlier residual) is refit on its inliers, and
-    the inliers are recounted under the refit. Returns (s, R, t, inliers (N,) bool). Raises ValueError when
-    N < 3 or no hypothesis has 3 inliers."""
-    src, dst = np.asarray(src, np.float64), np.asarray(dst, np.float64)
-    if src.ndim != 2 or src.shape[1] != 3 or src.shape != dst.shape:
-        raise ValueError(f"src and dst must both be (N,3), got {src.shape} and {dst.shape}")
-    if threshold <= 0 or iterations < 1:
-        raise ValueError(f"threshold must be > 0 and iterations >= 1, got {threshold}, {iterations}")
-    n = len(src)
-    if n < 3:
-        raise ValueError(f"a similarity needs at least 3 points, got {n}")
-    rng = np.random.default_rng(seed)
-    k = min(MIN_SAMPLE, n)
+    `MIN_SAMPLE` points drawn with numpy's generator seeded by `seed` (all hypotheses solved at once,
+    `umeyama_batch`); the hypothesis with the most inliers (residual < `threshold`, in dst units; ties: the smaller
+    summed inlier residual, then the earlier hypothesis) is refit on its inliers, and the inliers are recounted under
+    the refit. Returns (s, R, t, inliers (N,) bool). Raises ValueError when N < 3 or no hypothesis has 3 inliers.
+    `ransac_similarity_reference` is the same, one hypothesis at a time."""
+    src, dst, n = _check_ransac(src, dst, threshold, iterations)
+    samples = _samples(n, iterations, seed)
+    s, R, t, valid = umeyama_batch(src[samples], dst[samples])
+    pred = s[:, None, None] * np.einsum("bij,nj->bni", R, src) + t[:, None, :]
+    r = np.linalg.norm(dst[None] - pred, axis=2)  # (B,N)
+    inl = (r < threshold) & valid[:, None]
+    count = inl.sum(1)
+    spent = np.where(inl, r, 0.0).sum(1)
+    order = np.lexsort((np.arange(len(count)), spent, -count))
+    best = int(order[0])
+    if not valid[best] or count[best] < 3:
+        raise ValueError("RANSAC found no hypothesis with 3 inliers")
+    return _refit(src, dst, inl[best], threshold)
+
+
+def ransac_similarity_reference(src: np.ndarray, dst: np.ndarray, threshold: float, iterations: int = 200,
+                                seed: int = 0) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """The slow, plain `ransac_similarity`: the same samples, one `umeyama` per hypothesis."""
+    src, dst, n = _check_ransac(src, dst, threshold, iterations)
     best: tuple[int, float, np.ndarray] | None = None
-    for _ in range(iterations):
-        pick = rng.choice(n, k, replace=False)
+    for pick in _samples(n, iterations, seed):
         try:
             s, R, t = umeyama(src[pick], dst[pick])
         except ValueError:
@@ -75,11 +104,37 @@ def ransac_similarity(src: np.ndarray, dst: np.ndarray, threshold: float, iterat
             best = (score[0], score[1], inl)
     if best is None or best[0] < 3:
         raise ValueError("RANSAC found no hypothesis with 3 inliers")
-    inliers = best[2]
-    for _ in range(3):  # refit on the inliers, recount; stop when the set no longer changes
-        s, R, t = umeyama(src[inliers], dst[inliers])
+    return _refit(src, dst, best[2], threshold)
+
+
+def _check_ransac(src: np.ndarray, dst: np.ndarray, threshold: float, iterations: int
+                  ) -> tuple[np.ndarray, np.ndarray, int]:
+    src, dst = np.asarray(src, np.float64), np.asarray(dst, np.float64)
+    if src.ndim != 2 or src.shape[1] != 3 or src.shape != dst.shape:
+        raise ValueError(f"src and dst must both be (N,3), got {src.shape} and {dst.shape}")
+    if threshold <= 0 or iterations < 1:
+        raise ValueError(f"threshold must be > 0 and iterations >= 1, got {threshold}, {iterations}")
+    if len(src) < 3:
+        raise ValueError(f"a similarity needs at least 3 points, got {len(src)}")
+    return src, dst, len(src)
+
+
+def _samples(n: int, iterations: int, seed: int) -> np.ndarray:
+    """(iterations, min(MIN_SAMPLE, n)) distinct point indices per hypothesis, from `seed`."""
+    rng = np.random.default_rng(seed)
+    k = min(MIN_SAMPLE, n)
+    return np.argsort(rng.random((iterations, n)), axis=1)[:, :k] if n <= 64 else np.stack(
+        [rng.choice(n, k, replace=False) for _ in range(iterations)])
+
+
+def _refit(src: np.ndarray, dst: np.ndarray, inliers: np.ndarray, threshold: float
+           ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Refit on the inliers and recount, until the set no longer changes (at most 3 rounds)."""
+    s, R, t = umeyama(src[inliers], dst[inliers])
+    for _ in range(3):
         again = residuals(src, dst, s, R, t) < threshold
         if again.sum() < 3 or np.array_equal(again, inliers):
             break
         inliers = again
+        s, R, t = umeyama(src[inliers], dst[inliers])
     return s, R, t, inliers

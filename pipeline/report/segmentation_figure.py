@@ -34,8 +34,9 @@ def pick_views(results: Sequence[ViewResult], n_views: int) -> list[int]:
 
 
 def segmentation_figure(results: Sequence[ViewResult], inputs: Mapping[str, ArraySource], title: str,
-                        n_views: int = 4) -> Any:
-    """Figure of `n_views` sample views (rows) x 6 panels (pc, pred sem, gt sem, pred ins, gt ins, pred bbox)."""
+                        n_views: int = 4, max_boxes: int = 12) -> Any:
+    """Figure of `n_views` sample views (rows) x 6 panels (pc, pred sem, gt sem, pred ins, gt ins, pred bbox: the
+    boxes of the `max_boxes` best-scored instances, coloured by predicted class)."""
     points, annotate, render = inputs["points"], inputs["annotate"], inputs["render"]
     rv = np.asarray(points.read("render_view"))
     chosen = pick_views(results, n_views)
@@ -54,11 +55,12 @@ def segmentation_figure(results: Sequence[ViewResult], inputs: Mapping[str, Arra
         colours = [rgb, np.stack([_class_colour(c) for c in r.prediction.sem]),
                    np.stack([_class_colour(c) for c in gt_sem]), _instance_colours(pred_ins),
                    _instance_colours(np.where(gt_ins >= 0, gt_ins, -1)), rgb * 0.5 + 0.5]
-        names = ["pc", "pred sem", "gt sem", "pred ins", "gt ins", "pred bbox"]
+        names = ["pc", "pred sem", "gt sem", "pred ins", "gt ins", f"pred bbox (top {max_boxes} by score)"]
         lo, hi = pixel.min(0) - 10, pixel.max(0) + 10
         for c, (name, col) in enumerate(zip(names, colours, strict=True)):
             ax = axes[row, c]
-            ax.scatter(pixel[:, 1], pixel[:, 0], c=np.clip(col, 0, 1), s=0.3, marker=".", linewidths=0)
+            ax.scatter(pixel[:, 1], pixel[:, 0], c=np.clip(col, 0, 1), s=2.0, marker="s", linewidths=0,
+                       rasterized=True)
             ax.set_xlim(lo[1], hi[1])
             ax.set_ylim(hi[0], lo[0])
             ax.set_aspect("equal")
@@ -67,8 +69,9 @@ def segmentation_figure(results: Sequence[ViewResult], inputs: Mapping[str, Arra
             if row == 0:
                 ax.set_title(name)
         ax = axes[row, 5]
+        top = set(np.argsort(-r.prediction.scores, kind="stable")[:max_boxes].tolist())
         for k, pose in enumerate(r.poses):
-            if not pose.ok:
+            if not pose.ok or k not in top:
                 continue
             uv = project(box_corners(pose.R, pose.t, pose.size), K)  # (8,2) (u, v) = (col, row)
             colour = _class_colour(int(r.prediction.classes[k]))
