@@ -7,10 +7,10 @@ import logging
 import sys
 from pathlib import Path
 
-from bench import assets, dataset, generate, perception, runner, scaleout, store_io
+from bench import assets, dataset, evaluation, generate, perception, runner, scaleout, store_io
 
 SUITES = {"store": store_io.run, "assets": assets.run, "dataset": dataset.run,
-          "generate": generate.run, "runner": runner.run, "perception": perception.run,
+          "generate": generate.run, "runner": runner.run, "perception": perception.run, "evaluation": evaluation.run,
           "scaleout": scaleout.run}
 
 

@@ -80,7 +80,7 @@ PROFILES: dict[str, Profile] = {
     ),
     "quick": Profile(
         name="quick",
-        description="the default main job on a 2-core CPU machine, end to end in about half an hour",
+        description="the default main job on a 2-core CPU machine, end to end in about 40 minutes",
         objects_per_category=8,
         intra_test_per_category=1,
         objects_per_unseen_category=2,

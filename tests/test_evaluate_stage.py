@@ -13,12 +13,9 @@ import pytest
 
 import stores
 from models.perception_net import PerceptionNet
-from pipeline.assets.recipes import joint_from_box
-from pipeline.evaluation import instance_ap, rotation_error
-from pipeline.evaluation.evaluate_views import evaluate_views
-from pipeline.evaluation.inference import InferenceConfig, fit_pose
-from pipeline.evaluation.pose_errors import axis_angle_error
-from pipeline.perception.inputs import network_input
+from pipeline.evaluation.evaluate_views import evaluate_views, oracle_predictor
+from pipeline.evaluation.inference import InferenceConfig
+from pipeline.evaluation.split_metrics import split_metrics
 from tasks import Evaluate, MakeDataset
 from tasks.training_stage import read_weights
 
@@ -106,40 +103,39 @@ def test_predictions_do_not_depend_on_the_labels(evaluated: Path) -> None:
         "the shuffled labels must change the scores (else this test shows nothing)"
 
 
-def test_ground_truth_as_prediction_scores_perfectly_and_fits_exact_rotations(evaluated: Path) -> None:
-    points, annotate = stores.open("points", root=evaluated), stores.open("annotate", root=evaluated)
-    iv, ii, ic = (np.asarray(annotate.read(n)) for n in ("inst_view", "inst_index", "inst_class"))
-    R_gt, S_gt = np.asarray(annotate.read("inst_R")), np.asarray(annotate.read("inst_size"))
-    axis_gt, jtype = np.asarray(annotate.read("inst_joint_axis")), np.asarray(annotate.read("inst_joint_type"))
-    center, radius = np.asarray(points.read("center")), np.asarray(points.read("radius"))
-    views = sorted(set(iv.tolist()))[:6]
-    masks, classes = [], []
+def test_ground_truth_as_prediction_scores_perfectly_through_the_same_path(evaluated: Path) -> None:
+    """The annotate store's ground truth dressed as predictions (`oracle_predictor`) through `evaluate_views` and
+    `split_metrics`, the path the network's predictions take: mAP 1, AP50 1, mIoU 1, every instance matched with
+    rotation error 0 and joint axis error 0, and translation / scale error 0 wherever the visible points reach a
+    face on every axis (the box is the symmetric NPCS extent)."""
+    inputs: Mapping[str, Any] = {n: stores.open(n, root=evaluated) for n in ("points", "annotate", "render")}
+    annotate = inputs["annotate"]
+    views = [int(v) for v in np.asarray(stores.open("evaluate", root=evaluated).read("view"))]
     cfg = InferenceConfig(inlier_threshold=1e-3, ransac_iterations=20)
-    checked = 0
-    for v in views:
-        ins = np.asarray(annotate["ins"][v])
-        rows = np.flatnonzero(iv == v)
-        masks.append(np.stack([ins == ii[r] for r in rows]))
-        classes.append(ic[rows].astype(int))
-        xyz, _ = network_input(np.asarray(points["xyz"][v]), np.asarray(points["rgb"][v]), center[v],
-                               float(radius[v]))
-        npcs = np.asarray(annotate["npcs"][v])
-        for r in rows:
-            m = ins == ii[r]
-            if m.sum() < 20:
+    results = evaluate_views(oracle_predictor(annotate), inputs, views, cfg, seed=0, progress=False)
+    objects = np.asarray(stores.open("evaluate", root=evaluated).read("view_object"))
+    m = split_metrics(results, objects, samples=20, seed=0)
+    assert m.mAP == pytest.approx(1.0) and m.AP50 == pytest.approx(1.0) and m.mIoU == pytest.approx(1.0)
+    assert m.n_matched == sum(len(r.gt_classes) for r in results) > 10
+    size_gt = np.asarray(annotate.read("inst_size"))
+    exact = 0
+    for r in results:
+        gt = r.extra["gt"]
+        npcs = np.asarray(annotate["npcs"][r.view])
+        for k, pose in enumerate(r.poses):
+            if int(r.prediction.masks[k].sum()) < cfg.pose_min_points:
                 continue
-            pose = fit_pose(npcs[m].astype(np.float64), xyz[m].astype(np.float64), int(ic[r]), center[v],
-                            float(radius[v]), cfg, seed=1)
-            assert pose.ok and pose.inliers.mean() > 0.99
-            assert rotation_error(pose.R, R_gt[r], int(ic[r])) < 0.05
-            assert pose.scale == pytest.approx(float(np.linalg.norm(S_gt[r])), rel=1e-3)
-            jt, axis, _ = joint_from_box(int(ic[r]), pose.R, pose.t, pose.size)
-            if str(jtype[r]) != "fixed":
-                assert axis is not None and axis_angle_error(axis, axis_gt[r]) < 0.1
-            checked += 1
-    assert checked >= 3
-    perfect = instance_ap(masks, classes, [np.ones(len(c)) for c in classes], masks, classes)
-    assert perfect["mAP"] == pytest.approx(1.0) and perfect["AP50"] == pytest.approx(1.0)
+            assert pose.ok and r.match[k] == k
+            assert r.errors["rot_err_deg"][k] < 0.05
+            if np.isfinite(r.errors["axis_err_deg"][k]):
+                assert r.errors["axis_err_deg"][k] < 0.05
+            row = gt.rows[k]
+            reach = np.abs(npcs[r.prediction.masks[k]]).max(0) * 2 * np.linalg.norm(size_gt[row])
+            if np.allclose(reach, size_gt[row], rtol=1e-3):
+                assert r.errors["trans_err_cm"][k] < 0.05 and r.errors["scale_err"][k] < 1e-3
+                assert r.errors["iou_3d"][k] > 0.99
+                exact += 1
+    assert exact >= 5
 
 
 def test_evaluate_follows_the_network_it_names(evaluated: Path) -> None:

@@ -11,7 +11,7 @@ minimises over is the class's).
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -110,10 +110,33 @@ def pose_errors(pose: PartPose, gt: GroundTruth, g: int, part_class: int) -> dic
     return out
 
 
-def evaluate_views(net: PerceptionNet, inputs: Mapping[str, ArraySource], views: Sequence[int],
+Predictor = Callable[[np.ndarray, np.ndarray, int], ViewPrediction]
+"""(xyz (N,3) unit ball, rgb (N,3) in [0,1], view) -> the view's predictions"""
+
+
+def network_predictor(net: PerceptionNet, cfg: InferenceConfig, device: str | torch.device = "cpu") -> Predictor:
+    """The trained network as a `Predictor` (`inference.predict_view`); it is given no label."""
+    return lambda xyz, rgb, v: predict_view(net, xyz, rgb, cfg, device)
+
+
+def oracle_predictor(annotate: ArraySource) -> Predictor:
+    """The ground truth of the annotate store dressed as predictions (score 1 per instance, its class, its NPCS):
+    what a perfect network would output. For testing the evaluation path only."""
+    truth = GroundTruthReader(annotate)
+
+    def predict(xyz: np.ndarray, rgb: np.ndarray, v: int) -> ViewPrediction:
+        sem, gt = truth.view(v)
+        return ViewPrediction(sem, (sem > 0).astype(np.float32), gt.masks, gt.classes,
+                              np.ones(len(gt.classes), np.float32), np.asarray(annotate["npcs"][v], np.float32))
+
+    return predict
+
+
+def evaluate_views(net: PerceptionNet | Predictor, inputs: Mapping[str, ArraySource], views: Sequence[int],
                    cfg: InferenceConfig, seed: int, device: str | torch.device = "cpu", progress: bool = True
                    ) -> list[ViewResult]:
-    """Evaluate points views `views` (rows of the points store) with `net`."""
+    """Evaluate points views `views` (rows of the points store) with `net` (or any `Predictor`)."""
+    predict = network_predictor(net, cfg, device) if isinstance(net, PerceptionNet) else net
     points = inputs["points"]
     center, radius = np.asarray(points.read("center")), np.asarray(points.read("radius"))
     truth = GroundTruthReader(inputs["annotate"])
@@ -121,7 +144,7 @@ def evaluate_views(net: PerceptionNet, inputs: Mapping[str, ArraySource], views:
     for v in tqdm(list(views), desc="evaluate", unit="view", disable=not progress, dynamic_ncols=True):
         xyz, rgb = network_input(np.asarray(points["xyz"][v]), np.asarray(points["rgb"][v]), center[v],
                                  float(radius[v]))
-        pred = predict_view(net, xyz, rgb, cfg, device)
+        pred = predict(xyz, rgb, int(v))
         poses = [fit_pose(pred.npcs[m], xyz[m], int(c), center[v], float(radius[v]), cfg,
                           derive_seed(seed, "evaluate", f"pose/{v}/{k}"))
                  for k, (m, c) in enumerate(zip(pred.masks, pred.classes, strict=True))]

@@ -131,8 +131,10 @@ def predict_view(net: PerceptionNet, xyz: np.ndarray, rgb: np.ndarray, cfg: Infe
 def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndarray, radius: float,
              cfg: InferenceConfig, seed: int) -> PartPose:
     """The pose of one instance from its points' predicted NPCS (n,3) and unit-ball coordinates xyz (n,3); center
-    (3,) and radius (metres) undo the unit-ball normalisation. NPCS = Rᵀ(p − t₀)/s, so p = s R npcs + t₀; the box is
-    the inliers' NPCS extent (min to max per axis) mapped by the similarity."""
+    (3,) and radius (metres) undo the unit-ball normalisation. NPCS = Rᵀ(p − t₀)/s with t₀ the box centre and s its
+    diagonal, so p = s R npcs + t₀: the box is centred at t₀ and spans the inliers' NPCS extent symmetrically,
+    2·max|npcs| per axis times s. (The min-to-max extent would move the centre towards the visible side of a
+    partially seen part; the symmetric one is exact as soon as each axis's visible points reach one face.)"""
     center = np.asarray(center, np.float64)
     nan3 = np.full(3, np.nan)
     fail = PartPose(np.full((3, 3), np.nan), nan3, nan3, float("nan"), np.zeros(len(npcs), bool), "", None, None,
@@ -145,11 +147,9 @@ def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndar
     except ValueError as exc:
         fail.reason = str(exc)
         return fail
-    lo, hi = npcs[inliers].min(0), npcs[inliers].max(0)
-    centre_npcs = (lo + hi) / 2
-    t_ub = s * R @ centre_npcs + t0
-    size = s * (hi - lo) * radius
-    t = t_ub * radius + center
+    half = np.abs(npcs[inliers]).max(0)  # NPCS is centred on the box: its extent is symmetric about the origin
+    size = 2.0 * s * half * radius
+    t = t0 * radius + center
     jtype, axis, origin = joint_from_box(int(part_class), R, t, size)
     return PartPose(R, t, size, s * radius, inliers, jtype, axis, origin,
                     extra={"inlier_fraction": float(inliers.mean())})

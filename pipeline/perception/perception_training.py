@@ -151,7 +151,7 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
             optimizer.step()
             sums["train_loss"] += float(total.detach())  # type: ignore[union-attr]
             for t in terms_of:
-                sums[t] += float(terms[t]) if t in terms else 0.0
+                sums[t] += float(terms[t].detach()) if t in terms else 0.0
             bar.set_postfix({t: f"{sums[t] / (k + 1):.3f}" for t in ("train_loss", "sem", "distill")})
         return {t: s / len(steps) for t, s in sums.items()}
 

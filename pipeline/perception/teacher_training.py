@@ -71,6 +71,7 @@ def train_teacher(reader: ViewReader, selection: ViewSelection, cfg: TeacherConf
     prior = class_prior(reader, selection.train)
     class_weight = weight_tensor(prior, cfg.class_weight_power, device)
     if checkpoint is None or not checkpoint.is_file():
+        assert teacher.seg.bias is not None
         start_from_prior(teacher.seg.bias, prior * class_weights(prior, cfg.class_weight_power))
     teacher.to(device)
     optimizer = torch.optim.Adam(teacher.parameters(), lr=cfg.learning_rate)

@@ -25,7 +25,7 @@ def _pct(x: float) -> str:
     return "–" if not np.isfinite(x) else f"{100 * x:.1f}"
 
 
-def _ci(ci: Sequence[float]) -> str:
+def _ci(ci: Sequence[float] | np.ndarray) -> str:
     return "" if not np.all(np.isfinite(ci)) else f" [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
 
 

@@ -1,0 +1,42 @@
+"""The evaluation's cost per view on this machine: inference (the network, clustering, ScoreNet, NMS, the NPCS head)
+and the RANSAC pose fit of every kept instance, against the network's forward pass alone (voxelise, sparse UNet,
+point heads) on the same 20,000-point view in the same run. The network is randomly initialised (its proposals are
+as many as an untrained ScoreNet keeps: a pessimistic count)."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from bench.common import best_of, report
+from bench.perception import _view
+from models.perception_net import PerceptionNet
+from pipeline.evaluation.inference import InferenceConfig, fit_pose, predict_view, single_view_batch
+from pipeline.perception.batch_losses import point_features
+
+
+def run() -> list[dict[str, Any]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        xyz, rgb = _view(Path(tmp))
+    torch.manual_seed(0)
+    net = PerceptionNet(16).eval()
+    cfg = InferenceConfig(voxel_size=0.03)
+    x = single_view_batch(xyz, rgb)
+    with torch.no_grad():
+        forward = best_of(lambda: net.heads(point_features(net, x, cfg.voxel_size)))
+    pred = predict_view(net, xyz, rgb, cfg)
+    infer = best_of(lambda: predict_view(net, xyz, rgb, cfg))
+
+    def poses() -> None:
+        for k, (m, c) in enumerate(zip(pred.masks, pred.classes, strict=True)):
+            fit_pose(pred.npcs[m], xyz[m], int(c), np.zeros(3), 1.0, cfg, k)
+
+    pose = best_of(poses, repeats=1)
+    ref = f"network forward alone {forward:.3f} s"
+    return [report("evaluate: inference per view (quick voxel)", infer, "s", ref, infer / forward),
+            report(f"evaluate: RANSAC poses per view ({len(pred.classes)} inst.)", pose, "s", ref, pose / forward),
+            report("evaluate: whole view", infer + pose, "s", ref, (infer + pose) / forward)]
