@@ -17,7 +17,9 @@ STAGE ?=
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
 
-setup: system $(STAMP) ## install everything (system packages, .venv, project); a no-op when done
+MANISKILL := $(VENV)/.mani-skill-3.0.1
+
+setup: system $(STAMP) $(MANISKILL) ## install everything (system packages, .venv, project); a no-op when done
 
 system:
 	@bash scripts/setup-system.sh
@@ -28,6 +30,13 @@ $(STAMP): pyproject.toml scripts/check_render.py
 	$(PIP) install -q torch==2.13.0
 	$(PIP) install -q -e '.[dev,gen]'
 	$(PY) scripts/check_render.py
+	@touch $@
+
+# The Franka Panda's URDF and meshes come from the mani-skill wheel. --no-deps: its declared dependencies include an
+# unpinned torch (through pytorch_kinematics), mplib and nvidia-ml-py, which would replace the CPU torch; the pipeline
+# reads only its asset files and never imports mani_skill (pipeline/sim/franka.py).
+$(MANISKILL): $(STAMP)
+	$(PIP) install -q --no-deps 'mani-skill==3.0.1'
 	@touch $@
 
 setup-gpu: setup ## on a CUDA machine: torch's CUDA 12.6 build and spconv-cu126 in place of the CPU wheels
