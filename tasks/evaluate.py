@@ -15,7 +15,6 @@ from typing import Any
 
 import luigi
 import numpy as np
-import torch
 
 from models.perception_net import PerceptionNet
 from pipeline.evaluation.evaluate_views import POSE_ERRORS, ViewResult, evaluate_views
@@ -34,7 +33,7 @@ from tasks.base import StageTask
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.train_perception import TrainPerception
-from tasks.training_stage import device, read_weights, training_threads
+from tasks.training_stage import device, read_weights, use_training_threads
 
 log = logging.getLogger(__name__)
 SPLITS = ("intra_test", "outer_test")
@@ -51,8 +50,7 @@ class Evaluate(StageTask):
     distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
 
     def run(self) -> None:
-        if device() == "cpu":  # the thread count of training, so predictions match across runs bit for bit
-            torch.set_num_threads(training_threads())
+        use_training_threads()  # the thread count of training, so predictions match across runs bit for bit
         super().run()
 
     def upstream(self) -> dict[str, StageTask]:
@@ -72,7 +70,7 @@ class Evaluate(StageTask):
         net.load_state_dict(read_weights(perception, "net"))
         net.to(device()).eval()
         p = self.prof
-        cfg = InferenceConfig(voxel_size=p.voxel_size, pose_min_points=10, inlier_threshold=p.pose_inlier_threshold,
+        cfg = InferenceConfig(voxel_size=p.voxel_size, inlier_threshold=p.pose_inlier_threshold,
                               ransac_iterations=p.ransac_iterations)
         view_object = np.asarray(points.read("view_object"))
         object_ids, object_split = np.asarray(render.read("object_id")), np.asarray(render.read("split"))
@@ -114,9 +112,9 @@ class Evaluate(StageTask):
             "pred_match", "pred_match_iou", *POSE_ERRORS)}
         for i, r in enumerate(flat):
             pr = r.prediction
-            gt_rows = r.extra["gt"].rows  # type: ignore[attr-defined]
-            for k in range(len(pr.classes))[::-1]:  # the higher-scored instance wins a shared point
-                pred_ins[i, pr.masks[k]] = len(rows["pred_view"]) + k
+            gt_rows = r.gt.rows
+            own = pr.point_instance()
+            pred_ins[i] = np.where(own >= 0, own + len(rows["pred_view"]), -1)
             for k, pose in enumerate(r.poses):
                 rows["pred_view"].append(r.view)
                 rows["pred_split"].append(str(object_split[view_object[r.view]]))

@@ -8,6 +8,8 @@ import logging
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from pipeline.report.eval_tables import table1_markdown
 from schemas import ReportMeta
 from stores import Store, StoreWriter
@@ -31,12 +33,13 @@ METHOD_LABELS = {"baseline": "baseline (GAPartNet)", "disco_no_distill": "disco,
 
 def evaluation_row(name: str, store: Store) -> dict[str, Any]:
     """One Table 1 line from an `evaluate` store's summary rows."""
-    split = [str(x) for x in store.read("split")]
-    row: dict[str, Any] = {"method": METHOD_LABELS.get(name, name), "feature_dim": int(store.read("feature_dim")[0])}
-    for i, s in enumerate(split):
-        row[s] = {k: float(store.read(k)[i]) for k in ("mAP", "AP50", "mIoU")}
-        row[s]["mAP_ci"] = [float(x) for x in store.read("mAP_ci")[i]]
-        row[s]["n_ap_classes"] = int(store.read("n_ap_classes")[i])
+    cols = {k: np.asarray(store.read(k)) for k in ("split", "feature_dim", "mAP", "AP50", "mIoU", "mAP_ci",
+                                                   "n_ap_classes")}
+    row: dict[str, Any] = {"method": METHOD_LABELS.get(name, name), "feature_dim": int(cols["feature_dim"][0])}
+    for i, s in enumerate(str(x) for x in cols["split"]):
+        row[s] = {k: float(cols[k][i]) for k in ("mAP", "AP50", "mIoU")}
+        row[s]["mAP_ci"] = [float(x) for x in cols["mAP_ci"][i]]
+        row[s]["n_ap_classes"] = int(cols["n_ap_classes"][i])
     return row
 
 

@@ -48,6 +48,13 @@ def training_threads() -> int:
     return n
 
 
+def use_training_threads() -> None:
+    """On the CPU, set torch's thread count to `training_threads()` (training and evaluation stages, at their
+    start)."""
+    if device() == "cpu":
+        torch.set_num_threads(training_threads())
+
+
 def read_weights(store: Store, module: str) -> dict[str, torch.Tensor]:
     """The state dict of `module` stored under `weights/<module>/` of a training store."""
     prefix = f"weights/{module}/"
@@ -66,8 +73,7 @@ class TrainingStage(StageTask):
     MACHINE_SHARE: ClassVar[float] = 0.5  # two training runs side by side (luigi.cfg [resources], [training])
 
     def run(self) -> None:
-        if device() == "cpu":
-            torch.set_num_threads(training_threads())
+        use_training_threads()
         super().run()
 
     @property

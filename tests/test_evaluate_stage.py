@@ -116,11 +116,11 @@ def test_ground_truth_as_prediction_scores_perfectly_through_the_same_path(evalu
     objects = np.asarray(stores.open("evaluate", root=evaluated).read("view_object"))
     m = split_metrics(results, objects, samples=20, seed=0)
     assert m.mAP == pytest.approx(1.0) and m.AP50 == pytest.approx(1.0) and m.mIoU == pytest.approx(1.0)
-    assert m.n_matched == sum(len(r.gt_classes) for r in results) > 10
+    assert m.n_matched == sum(len(r.gt.classes) for r in results) > 10
     size_gt = np.asarray(annotate.read("inst_size"))
     exact = 0
     for r in results:
-        gt = r.extra["gt"]
+        gt = r.gt
         npcs = np.asarray(annotate["npcs"][r.view])
         for k, pose in enumerate(r.poses):
             if int(r.prediction.masks[k].sum()) < cfg.pose_min_points:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -63,8 +63,8 @@ class ViewResult:
     """POSE_ERRORS -> (K,) per prediction, NaN when unmatched or undefined"""
     record: ViewRecord
     confusion: np.ndarray
-    gt_classes: np.ndarray
-    extra: dict[str, object] = field(default_factory=dict)
+    gt: GroundTruth
+    """the view's ground-truth instances (scoring only)"""
 
 
 class GroundTruthReader:
@@ -166,5 +166,5 @@ def evaluate_views(net: PerceptionNet | Predictor, inputs: Mapping[str, ArraySou
                 errors[name][k] = value
         out.append(ViewResult(int(v), pred, poses, match, match_iou, errors,
                               view_record(pred.masks, pred.classes, pred.scores, gt.masks, gt.classes, int(v)),
-                              confusion(pred.sem, sem), gt.classes, {"gt": gt}))
+                              confusion(pred.sem, sem), gt))
     return out

@@ -13,7 +13,7 @@ centre and radius, the joint from the box by the class recipe (`pipeline.assets.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -55,6 +55,14 @@ class ViewPrediction:
     scores: np.ndarray
     npcs: np.ndarray
 
+    def point_instance(self) -> np.ndarray:
+        """(N,) int the kept instance each point belongs to, -1 none; where instances share a point the
+        higher-scored one (the earlier: they are in NMS order) owns it."""
+        out = np.full(len(self.sem), -1, np.int64)
+        for k in range(len(self.classes))[::-1]:
+            out[self.masks[k]] = k
+        return out
+
 
 @dataclass
 class PartPose:
@@ -72,7 +80,6 @@ class PartPose:
     joint_origin: np.ndarray | None
     ok: bool = True
     reason: str = ""
-    extra: dict[str, float] = field(default_factory=dict)
 
 
 def single_view_batch(xyz: np.ndarray, rgb: np.ndarray, device: str | torch.device = "cpu") -> Batch:
@@ -101,8 +108,7 @@ def predict_view(net: PerceptionNet, xyz: np.ndarray, rgb: np.ndarray, cfg: Infe
     sem_np, fg_np = sem.cpu().numpy().astype(np.int64), fg.cpu().numpy().astype(np.float32)
     empty = ViewPrediction(sem_np, fg_np, np.zeros((0, n), bool), np.zeros(0, np.int64), np.zeros(0, np.float32),
                            np.zeros((n, 3), np.float32))
-    props = [p for p in dual_set_proposals(x.xyz.cpu().numpy(), offsets.cpu().numpy(), sem_np, cfg.radius,
-                                           cfg.min_points) if len(p) >= cfg.min_points]
+    props = dual_set_proposals(x.xyz.cpu().numpy(), offsets.cpu().numpy(), sem_np, cfg.radius, cfg.min_points)
     if not props:
         return empty
     tprops = [torch.from_numpy(p).to(device) for p in props]
@@ -151,5 +157,4 @@ def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndar
     size = 2.0 * s * half * radius
     t = t0 * radius + center
     jtype, axis, origin = joint_from_box(int(part_class), R, t, size)
-    return PartPose(R, t, size, s * radius, inliers, jtype, axis, origin,
-                    extra={"inlier_fraction": float(inliers.mean())})
+    return PartPose(R, t, size, s * radius, inliers, jtype, axis, origin)

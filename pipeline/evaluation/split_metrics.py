@@ -36,6 +36,14 @@ class SplitMetrics:
     acc_10_10: float
 
 
+def pose_accuracy(rot_deg: np.ndarray, trans_cm: np.ndarray, deg: float, cm: float) -> float:
+    """The fraction of matched instances (rot_deg, trans_cm (M,)) within both bounds; a failed fit (NaN) counts
+    as a miss; NaN when there are none."""
+    if len(rot_deg) == 0:
+        return float("nan")
+    return float(np.mean((np.nan_to_num(rot_deg, nan=np.inf) <= deg) & (np.nan_to_num(trans_cm, nan=np.inf) <= cm)))
+
+
 def bootstrap_interval(groups: np.ndarray, statistic: Callable[[np.ndarray], Sequence[float]], samples: int,
                        seed: int, level: float = 0.95) -> np.ndarray:
     """(S,2) the central `level` percentile interval of each of the S values `statistic` returns, over `samples`
@@ -43,15 +51,13 @@ def bootstrap_interval(groups: np.ndarray, statistic: Callable[[np.ndarray], Seq
     included). groups (V,) the group of each member. NaN values are ignored; NaN rows where every value is NaN."""
     groups = np.asarray(groups)
     uniq = np.unique(groups)
-    width = len(statistic(np.arange(len(groups))))
     if len(uniq) == 0 or samples < 1:
-        return np.full((width, 2), np.nan)
+        return np.full((len(statistic(np.arange(len(groups)))), 2), np.nan)
     members = [np.flatnonzero(groups == g) for g in uniq]
     rng = np.random.default_rng(seed)
-    values = np.empty((samples, width))
-    for b in range(samples):
-        pick = rng.integers(0, len(uniq), len(uniq))
-        values[b] = statistic(np.concatenate([members[i] for i in pick]))
+    values = np.asarray([statistic(np.concatenate([members[i] for i in rng.integers(0, len(uniq), len(uniq))]))
+                         for _ in range(samples)], np.float64)
+    width = values.shape[1]
     tail = 100 * (1 - level) / 2
     out = np.full((width, 2), np.nan)
     for j in range(width):
@@ -84,11 +90,6 @@ def split_metrics(results: Sequence[ViewResult], objects: np.ndarray, samples: i
     rot = np.concatenate([r.errors["rot_err_deg"][r.match >= 0] for r in results]) if results else np.zeros(0)
     trans = np.concatenate([r.errors["trans_err_cm"][r.match >= 0] for r in results]) if results else np.zeros(0)
 
-    def accuracy(deg: float, cm: float) -> float:
-        """the fraction of matched instances within both bounds (a failed fit counts as a miss)"""
-        if len(rot) == 0:
-            return float("nan")
-        return float(np.mean((np.nan_to_num(rot, nan=np.inf) <= deg) & (np.nan_to_num(trans, nan=np.inf) <= cm)))
 
     def stats(idx: np.ndarray) -> tuple[float, float, float]:
         ap = ap_of(idx)
@@ -101,4 +102,5 @@ def split_metrics(results: Sequence[ViewResult], objects: np.ndarray, samples: i
         mAP_ci=ci[0], AP50_ci=ci[1], mIoU_ci=ci[2],
         ap=np.asarray(full["ap"]), class_iou=iou, n_ap_classes=int(full["classes"]),  # type: ignore[call-overload]
         n_iou_classes=int(np.isfinite(iou).sum()), n_views=len(results), n_objects=len(np.unique(objects)),
-        n_matched=len(rot), acc_5_5=accuracy(5.0, 5.0), acc_10_10=accuracy(10.0, 10.0))
+        n_matched=len(rot), acc_5_5=pose_accuracy(rot, trans, 5.0, 5.0),
+        acc_10_10=pose_accuracy(rot, trans, 10.0, 10.0))

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.assets.taxonomy import PART_NAMES
-from pipeline.evaluation.split_metrics import SplitMetrics
+from pipeline.evaluation.split_metrics import SplitMetrics, pose_accuracy
 
 PUBLISHED_TABLE1 = (
     {"method": "DisCo (published)", "feature_dim": 32, "intra_test": (61.9, 74.0, 75.3),
@@ -94,14 +94,13 @@ def pose_table_markdown(rows: Mapping[str, Sequence[Any]], title: str) -> str:
             m = matched & (cls == c) & (split == s)
             if not m.any():
                 continue
-            rot = np.nan_to_num(err["rot_err_deg"][m], nan=np.inf)
-            tr = np.nan_to_num(err["trans_err_cm"][m], nan=np.inf)
+            rot, tr = err["rot_err_deg"][m], err["trans_err_cm"][m]
             iou = err["iou_3d"][m]
             cells = [s, PART_NAMES[c], str(int(m.sum())), med(err["rot_err_deg"][m]), med(err["trans_err_cm"][m]),
                      med(err["scale_err"][m], "{:.2f}"),
                      f"{np.nanmean(iou):.2f}" if np.isfinite(iou).any() else "–",
                      med(err["axis_err_deg"][m]), med(err["origin_err_cm"][m]),
-                     f"{100 * np.mean((rot <= 5) & (tr <= 5)):.0f} %", f"{100 * np.mean((rot <= 10) & (tr <= 10)):.0f} %"]
+                     f"{100 * pose_accuracy(rot, tr, 5, 5):.0f} %", f"{100 * pose_accuracy(rot, tr, 10, 10):.0f} %"]
             lines.append("| " + " | ".join(cells) + " |")
     if len(lines) == 3:
         lines.append("| – | no prediction matched a ground-truth part | | | | | | | | | |")

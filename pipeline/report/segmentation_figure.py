@@ -28,7 +28,7 @@ def _instance_colours(ins: np.ndarray) -> np.ndarray:
 
 def pick_views(results: Sequence[ViewResult], n_views: int) -> list[int]:
     """Indices of up to `n_views` results, evenly spaced among those with a ground-truth part."""
-    with_part = [i for i, r in enumerate(results) if len(r.gt_classes)] or list(range(len(results)))
+    with_part = [i for i, r in enumerate(results) if len(r.gt.classes)] or list(range(len(results)))
     idx = np.linspace(0, len(with_part) - 1, min(n_views, len(with_part))).round().astype(int)
     return [with_part[i] for i in idx]
 
@@ -48,9 +48,7 @@ def segmentation_figure(results: Sequence[ViewResult], inputs: Mapping[str, Arra
         rgb = np.asarray(points["rgb"][v]) / 255.0
         gt_sem = np.asarray(annotate["sem"][v]).astype(np.int64)
         gt_ins = np.asarray(annotate["ins"][v]).astype(np.int64)
-        pred_ins = np.full(len(pixel), -1)
-        for k in range(len(r.prediction.classes))[::-1]:
-            pred_ins[r.prediction.masks[k]] = k
+        pred_ins = r.prediction.point_instance()
         K = np.asarray(render["K"][int(rv[v])])
         colours = [rgb, np.stack([_class_colour(c) for c in r.prediction.sem]),
                    np.stack([_class_colour(c) for c in gt_sem]), _instance_colours(pred_ins),
