@@ -111,10 +111,59 @@ def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]
     return rows
 
 
+def _quick_step(xyz: np.ndarray, rgb: np.ndarray, threads: int, repeats: int = 3) -> float:
+    """Seconds a view of a training step (batch 4, point heads) at `quick`'s voxel 0.03 with `threads` threads."""
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    net = PerceptionNet(16, 7)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    batch = _batch(xyz, rgb, 4, "cpu")
+
+    def step() -> None:
+        loss = sum(batch_losses(net, batch, False, False, voxel=0.03).values())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    return _step_seconds(step, repeats) / 4
+
+
+def _side_by_side(args: tuple[np.ndarray, np.ndarray]) -> float:
+    return _quick_step(*args, threads=1, repeats=4)
+
+
+def _sharing_rows(xyz: np.ndarray, rgb: np.ndarray) -> list[dict[str, Any]]:
+    """Why two one-thread training runs share 2 cores (luigi.cfg [training], [resources]): one thread against two,
+    and two one-thread processes at once against one alone, all in this run."""
+    import multiprocessing as mp
+
+    threads = torch.get_num_threads()
+    one, two = _quick_step(xyz, rgb, 1), _quick_step(xyz, rgb, 2)
+    with mp.get_context("spawn").Pool(2) as pool:
+        pair = pool.map(_side_by_side, [(xyz, rgb)] * 2)
+    torch.set_num_threads(threads)
+    shared = max(pair)
+    return [report("quick train step, 1 thread (voxel 0.03, batch 4)", one, "s/view", f"2 threads {two:.3f} s/view",
+                   two / one),
+            report("quick train step, 2 one-thread runs at once", shared, "s/view",
+                   f"1 run alone {one:.3f} s/view; ratio = throughput gain", 2 * one / shared)]
+
+
+def _voxel_key_row(xyz: np.ndarray) -> dict[str, Any]:
+    from pipeline.perception.voxels import unique_rows
+
+    pts = torch.from_numpy(np.concatenate([xyz] * 4))
+    keys = torch.cat([torch.arange(4).repeat_interleave(len(xyz))[:, None],
+                      torch.floor((pts.double() + 1) / 0.03).long()], 1)
+    fast = _step_seconds(lambda: unique_rows(keys))
+    slow = _step_seconds(lambda: torch.unique(keys, dim=0, return_inverse=True))
+    return report("voxel keys, 4 views (unique_rows)", fast, "s", f"torch.unique(dim=0) {slow:.3f} s", slow / fast)
+
+
 def run() -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as tmp:
         xyz, rgb = _view(Path(tmp))
-    rows = _rows(xyz, rgb, "cpu")
+    rows = [_voxel_key_row(xyz), *_sharing_rows(xyz, rgb), *_rows(xyz, rgb, "cpu")]
     if torch.cuda.is_available():
         rows += _rows(xyz, rgb, "cuda")
     return rows
