@@ -51,6 +51,10 @@ class Profile(BaseModel):
                                          "fit, unit-ball units")
     ransac_iterations: int = Field(default=100, ge=1)
     bootstrap_samples: int = Field(default=1000, ge=0, description="resamplings of objects for the 95 % intervals")
+    # manipulation (ManipulationBenchmark; docs/conventions.md §11)
+    manipulation_candidates: int = Field(default=20, ge=1, description="candidate objects per task and split (the "
+                                         "seed: 20 and 20)")
+    manipulation_max_steps: int = Field(default=1000, ge=1, description="control steps an episode may take")
 
 
 PROFILES: dict[str, Profile] = {
@@ -77,6 +81,7 @@ PROFILES: dict[str, Profile] = {
         teacher_width=16,
         ransac_iterations=50,
         bootstrap_samples=50,
+        manipulation_candidates=1,
     ),
     "quick": Profile(
         name="quick",
@@ -100,6 +105,7 @@ PROFILES: dict[str, Profile] = {
         teacher_epochs=3,
         teacher_batch_size=8,
         teacher_width=32,
+        manipulation_candidates=4,
     ),
     "paper": Profile(
         name="paper",

@@ -105,6 +105,24 @@ class EvaluateMeta(StageMeta):
     """per split: the part classes with no ground-truth instance there (left out of its mAP / AP50)"""
 
 
+class ManipulationMeta(StageMeta):
+    STAGE = "manipulation"
+    method: str
+    feature_dim: int
+    distill_weight: float
+    splits: list[str]
+    perception: str
+    """fingerprint of the perception store the method used ('' for the oracle)"""
+    n_episodes: int
+    success_rate: dict[str, dict[str, float]]
+    """task -> split -> fraction of episodes that succeeded (NaN: no episode)"""
+    n_candidates: dict[str, dict[str, int]]
+    """task -> split -> episodes run"""
+    sim_hz: int
+    control_hz: int
+    max_steps: int
+
+
 class ReportMeta(StageMeta):
     STAGE = "report"
     stages: dict[str, str]
@@ -243,6 +261,25 @@ EVALUATE = register(StageContract(
             A("n_ap_classes", "int64", ROW), A("n_iou_classes", "int64", ROW), A("n_views", "int64", ROW),
             A("n_objects", "int64", ROW), A("n_matched", "int64", ROW),
             A("acc_5_5", "float64", ROW), A("acc_10_10", "float64", ROW))))
+
+EPISODE, FRAME = ("episode",), ("frame",)
+MANIPULATION = register(StageContract(
+    stage="manipulation", task="ManipulationBenchmark", meta=ManipulationMeta, item="episode",
+    doc="one row per episode of the manipulation benchmark (one method), and key frames of the recorded episodes",
+    arrays=(
+        A("task", "str", EPISODE, doc="open_drawer | open_door | manipulate_handle | press_button"),
+        A("object_id", "str", EPISODE), A("link", "str", EPISODE, doc="the target part's link"),
+        A("split", "str", EPISODE), A("method", "str", EPISODE),
+        A("success", "bool", EPISODE), A("steps", "int32", EPISODE, doc="control steps run"),
+        A("failure", "str", EPISODE, doc="'' on success, else one of pipeline.manipulation.success.FAILURES"),
+        A("final_progress", "float64", EPISODE),
+        A("progress", "float32", ("episode", "step"), fill_value=float("nan"),
+          doc="fraction of the part's motion range per control step; NaN after the episode ended"),
+        A("frame_rgb", "uint8", ("frame", "row", "col", "channel"), chunk_lead=1,
+          doc="report-camera key frames of the recorded episodes"),
+        A("frame_episode", "int32", FRAME, doc="row of the episode the frame belongs to"),
+        A("frame_step", "int32", FRAME, doc="control step of the frame"),
+    )))
 
 REPORT = register(StageContract(
     stage="report", task="RunBenchmark", meta=ReportMeta,

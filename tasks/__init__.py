@@ -11,6 +11,7 @@ from tasks.dataset import MakeDataset
 from tasks.evaluate import Evaluate
 from tasks.generate import GenerateImages
 from tasks.import_gapartnet import ImportGAPartNet
+from tasks.manipulation import ManipulationBenchmark
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.report import RunBenchmark
@@ -28,6 +29,7 @@ __all__ = [
     "ImportGAPartNet",
     "Item",
     "MakeDataset",
+    "ManipulationBenchmark",
     "PerItemStage",
     "Render",
     "RunBenchmark",

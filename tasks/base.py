@@ -237,6 +237,7 @@ class StageTask(luigi.Task):
         with StoreWriter(self.STAGE, fp, self.root, before_commit=before_commit) as writer:
             self._writer = writer
             stage_meta = self.build(writer, inputs)
+            writer.attrs["build_seconds"] = round(time.perf_counter() - t0, 3)  # the report's per-stage times
             n = self._n_objects
             writer.commit(
                 stage_version=self.STAGE_VERSION,

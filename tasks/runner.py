@@ -180,8 +180,9 @@ class PerItemStage(StageTask):
             movable = spec.chunk_lead == 1 and not any(tagged) and all(s is None or s[1:] == inner for s in shapes)
             z = create_array(writer.group, spec, (int(offsets[-1]), *inner))
             if movable:
-                for it, off in zip(done, offsets[:-1], strict=False):
-                    blocks.move_chunks(it.key, spec.name, writer.path / spec.name, int(off))
+                for it, off, shape in zip(done, offsets[:-1], shapes, strict=False):
+                    if shape is not None:  # an item without the array (e.g. an episode not recorded) adds no rows
+                        blocks.move_chunks(it.key, spec.name, writer.path / spec.name, int(off))
                 continue
             data = np.full((int(offsets[-1]), *inner), fill_of(spec), dtype=object if spec.dtype == "str" else spec.dtype)
             for i, (it, n) in enumerate(zip(done, rows, strict=True)):

@@ -14,6 +14,7 @@ import toy_stages
 from toy_stages import RUNS, ToyA, ToyB
 
 import stores
+from pipeline.manipulation.success import FAILURES
 from tasks.base import CodeChangedError
 from tasks.code_deps import forget_code_snapshots
 
@@ -139,7 +140,21 @@ def test_run_benchmark_cli(store_root: Path) -> None:
     r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2")
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"stage": "report"' in r.stderr
-    assert stores.open("report").meta.stage == "report"
+    report = stores.open("report")
+    assert report.meta.stage == "report"
+    md = report.path / "report.md"
+    assert f"report: {md}" in r.stdout  # the path it prints at the end is the committed report's
+    text = md.read_text()
+    for section in ("## Dataset", "## Generated images", "## Training", "## Table 1", "### Pose errors",
+                    "## Table 2: manipulation", "DisCo (published)", "### Failure reasons", "build seconds"):
+        assert section in text, section
+    assert "![generated](generated.png)" in text and (report.path / "generated.png").stat().st_size > 0
+    oracle = stores.open("manipulation", fingerprint=report.meta.upstream["manipulation_oracle"])
+    assert len(oracle.read("task")) == 8  # one candidate per task and split (smoke)
+    assert set(oracle.read("failure")[~oracle.read("success")]) <= set(FAILURES) - {""}
+    if len(oracle.read("frame_episode")):  # recorded episodes: key frames and one video per task
+        assert "![key frames](key_frames.png)" in text and (report.path / "key_frames.png").is_file()
+        assert list(report.path.glob("episode_*.mp4"))
     r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke")
     assert r2.returncode == 0 and '"stage": "report"' not in r2.stderr, "a cached DAG re-runs nothing"
 

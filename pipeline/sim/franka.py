@@ -28,9 +28,15 @@ STIFFNESS, DAMPING, FORCE_LIMIT = 1000.0, 100.0, 100.0
 GRIPPER_STIFFNESS, GRIPPER_DAMPING, GRIPPER_FORCE = 1000.0, 100.0, 30.0
 GRIPPER_OPEN, GRIPPER_CLOSED = 0.04, 0.0
 """finger joint positions (metres each side)"""
-REST_QPOS = np.array([0.0, 0.2, 0.0, -2.2, 0.0, 2.4, 0.785, GRIPPER_OPEN, GRIPPER_OPEN])
-"""a folded pose above the base, gripper open"""
+GRIPPER_SQUEEZE = -0.01
+"""the fingers' target when grasping (metres, below the closed stop, as mani-skill's): an object between them is
+squeezed with the drive's stiffness times the remaining distance (about 20 N on a 1.5 cm bar)"""
+REST_QPOS = np.array([0.0, -0.9, 0.0, -2.9, 0.0, 2.0, 0.785, GRIPPER_OPEN, GRIPPER_OPEN])
+"""a folded pose close to the base (TCP at about (0.28, 0, 0.30) m, pointing down), gripper open"""
 TCP_LINK = "panda_hand_tcp"
+FINGER_LINKS = ("panda_leftfinger", "panda_rightfinger")
+FINGER_FRICTION, FINGER_PATCH_RADIUS = 2.0, 0.1
+"""the finger pads' static and dynamic friction and contact patch radius (metres): mani-skill's Panda settings"""
 
 
 def panda_urdf(variant: str = "panda_v2.urdf") -> Path:
@@ -62,6 +68,10 @@ class Franka:
 
         loader = scene.create_urdf_loader()
         loader.fix_root_link = True
+        for name in FINGER_LINKS:
+            loader.set_link_material(name, FINGER_FRICTION, FINGER_FRICTION, 0.0)
+            loader.set_link_patch_radius(name, FINGER_PATCH_RADIUS)
+            loader.set_link_min_patch_radius(name, FINGER_PATCH_RADIUS)
         self.scene = scene
         self.robot = loader.load(str(panda_urdf()))
         if self.robot is None:
@@ -94,9 +104,9 @@ class Franka:
             j.set_drive_target(float(q))
 
     def set_gripper(self, width: float) -> None:
-        """Target each finger at `width` (metres, GRIPPER_CLOSED .. GRIPPER_OPEN)."""
+        """Target each finger at `width` (metres, GRIPPER_SQUEEZE .. GRIPPER_OPEN)."""
         for j in self.joints[ARM_DOF:]:
-            j.set_drive_target(float(np.clip(width, GRIPPER_CLOSED, GRIPPER_OPEN)))
+            j.set_drive_target(float(np.clip(width, GRIPPER_SQUEEZE, GRIPPER_OPEN)))
 
     def tcp_pose(self) -> Any:
         """The tool centre point's pose (between the fingertips) in the world."""

@@ -1,0 +1,280 @@
+"""One manipulation episode, end to end (docs/conventions.md §11): place the object, observe, estimate the target
+part, plan, act in physics, judge.
+
+`run_episode` never raises for anything that happens inside the episode: an object the arm cannot reach, a
+perception miss, an IK failure, a slip, or an exception from SAPIEN / PhysX all become the episode's failure reason,
+with the progress recorded up to that point. The judge (progress, slip and grasp checks) reads the simulation; the
+policy sees only its `PartEstimate`.
+"""
+
+from __future__ import annotations
+
+import logging
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.annotate.view_labels import posed_boxes
+from pipeline.assets.gapartnet_io import ObjectInfo, read_object
+from pipeline.assets.recipes import joint_from_box
+from pipeline.assets.taxonomy import PART_BY_NAME
+from pipeline.geometry.boxes import box_corners, box_pose
+from pipeline.geometry.kinematics import link_poses
+from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link, start_position
+from pipeline.manipulation.placement import REACH_POINT, keep_clear, object_scale, placement
+from pipeline.manipulation.policies import Plan, plan
+from pipeline.manipulation.success import Outcome, SuccessRule, judge
+from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate, outward_axis
+from pipeline.render.views import link_vertices, posed_vertices
+from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED
+from pipeline.sim.sapien_scene import pose_matrix
+
+log = logging.getLogger(__name__)
+BUTTON_CLASS = PART_BY_NAME["slider_button"].id
+DEFAULT_RULE = SuccessRule()
+
+IK_TOLERANCE = 0.01
+"""metres (and radians, combined norm) of remaining pose error above which an IK solution is a failure"""
+SLIP_DISTANCE = 0.06
+"""metres between the TCP and the held point (moving with the part) at which the part has slipped"""
+TRACKING_LIMIT = 0.08
+"""metres between the TCP and its target at which the arm is blocked (a collision)"""
+STALL_DISTANCE = 0.04
+"""metres the TCP may lag its target while moving the part; beyond it the part has reached the end of its travel
+(or is stuck), the motion stops and the arm holds where it is (replanning from the observed gripper state)"""
+EMPTY_GRIP = 0.002
+"""metres: fingers closer than this after closing hold nothing"""
+
+Estimator = Callable[[Observation, "Episode"], PartEstimate | None]
+"""observation, episode -> the target part's estimate (world), or None (a perception miss)"""
+
+
+@dataclass
+class Episode:
+    """One candidate: the object folder, its target part's link, the task."""
+
+    folder: str
+    link: str
+    task: str
+    seed: int
+    image_size: int = 128
+    fov_deg: float = 35.0
+
+
+@dataclass
+class EpisodeResult:
+    outcome: Outcome
+    progress: np.ndarray
+    """(T,) fraction of the motion range per control step"""
+    estimate: PartEstimate | None = None
+    frames: list[np.ndarray] = field(default_factory=list)
+    """key frames (H,W,3) uint8 of the report camera, when recorded"""
+    observation: Observation | None = None
+
+
+def object_boxes(info: ObjectInfo, qpos: dict[str, float]) -> dict[str, tuple[int, Box]]:
+    """part link -> (class id, Box) in the object frame (metres, unscaled) at joint positions `qpos`."""
+    corners = posed_boxes(info, qpos)
+    out = {}
+    for p in info.parts:
+        R, t, S = box_pose(corners[p.link])
+        out[p.link] = (PART_BY_NAME[p.cls].id, Box(R, t, S))
+    return out
+
+
+def oracle_estimate(boxes: dict[str, tuple[int, Box]], link: str, task: str, T: np.ndarray,
+                    scale: float) -> PartEstimate:
+    """The ground-truth estimate: the annotated box of `link` and the handles, carried into the world."""
+    cls, box = boxes[link]
+    handles = [b.transformed(T, scale) for c, b in boxes.values() if c in HANDLE_CLASSES]
+    return estimate(cls, box.transformed(T, scale), handles, task)
+
+
+def _motion_sign(info: ObjectInfo, link: str, cls: int, box: Box) -> bool:
+    """True when the joint's positive motion is the task's motion (the recipe axis of the annotated box)."""
+    _, axis, _ = joint_from_box(cls, box.R, box.t, box.size)
+    j_axis, _ = info.joint_world(link)
+    return bool(axis is not None and float(j_axis @ axis) > 0)
+
+
+def start_qpos(info: ObjectInfo) -> dict[str, float]:
+    """Every active joint at the closed end of its range (annotated parts by their recipe; others at the lower
+    limit, or 0 where 0 is within an infinite range)."""
+    rest = object_boxes(info, {})
+    q = {}
+    for child, j in info.joints.items():
+        if j.type == "fixed":
+            continue
+        lo, hi = (j.limit if j.limit is not None else (-np.inf, np.inf))
+        if child in rest and np.isfinite(lo) and np.isfinite(hi):
+            cls, box = rest[child]
+            q[j.name] = start_position(lo, hi, _motion_sign(info, child, cls, box))
+        else:
+            q[j.name] = float(lo) if np.isfinite(lo) else 0.0
+    return q
+
+
+def anchor_point(boxes: dict[str, tuple[int, Box]], link: str, task: str, scale: float) -> np.ndarray:
+    """(3,) object-frame point (scaled) that the placement puts on the task's reach point: the middle of the path
+    the grasp point travels under the oracle's plan, so the whole motion stays in reach."""
+    est = oracle_estimate(boxes, link, task, np.eye(4), scale)
+    p = plan(task, est, np.eye(4))
+    path = np.concatenate([p.grasp[None, :3, 3], *[s.poses[:, :3, 3] for s in p.segments if s.grasping or
+                                                   s.name == "press"]])
+    return (path.min(0) + path.max(0)) / 2
+
+
+def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], float]:
+    lo, hi = scene.joint_limits(joint)
+    start, span = (lo, hi - lo) if along else (hi, lo - hi)
+    return lambda: (scene.qpos(joint) - start) / span
+
+
+def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRule = DEFAULT_RULE,
+                record_every: int = 0, record_size: int = 256) -> EpisodeResult:
+    """Run one episode. `estimator` None is the oracle. `record_every` > 0 keeps a report-camera frame every so many
+    control steps. Never raises for a failure inside the episode."""
+    progress: list[float] = []
+    scene: EpisodeScene | None = None
+    est: PartEstimate | None = None
+    obs: Observation | None = None
+    frames: list[np.ndarray] = []
+    try:
+        info = read_object(Path(ep.folder))
+        q0 = start_qpos(info)
+        boxes = object_boxes(info, {k: v for k, v in q0.items()})
+        if ep.link not in boxes:
+            raise ValueError(f"link {ep.link!r} is not an annotated part")
+        cls = boxes[ep.link][0]
+        if cls != TASK_CLASS[ep.task]:
+            raise ValueError(f"link {ep.link!r} is class {cls}, not the {ep.task} class {TASK_CLASS[ep.task]}")
+        points = _object_points(info, q0, boxes)
+        scale = object_scale(np.ptp(points, axis=0))
+        anchor = anchor_point(boxes, ep.link, ep.task, scale)
+        T = placement(anchor, boxes[ep.link][1].R[:, outward_axis(ep.task)], 1.0, np.asarray(REACH_POINT[ep.task]))
+        T = keep_clear(T, points * scale)
+        springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
+        scene = EpisodeScene(info, T, scale, q0, springs)
+        joint = joint_of_link(scene, ep.link)
+        along = _motion_sign(info, ep.link, cls, boxes[ep.link][1])
+        read_progress = _progress_fn(scene, joint.name, along)
+        rng = np.random.default_rng(ep.seed)
+        obs = scene.observe(rng, ep.image_size, ep.fov_deg)
+        if estimator is None:
+            est = oracle_estimate(boxes, ep.link, ep.task, T, scale)
+        else:
+            est = estimator(obs, ep)
+        if est is None:
+            return _finish(progress, rule, "perception miss", est, frames, obs)
+        robot = scene.add_robot()
+        recorder = _Recorder(scene, record_size) if record_every > 0 else None
+        p = plan(ep.task, est, pose_matrix(robot.tcp_pose()))
+        failure = _check_reach(robot, p)
+        if failure:
+            return _finish(progress, rule, failure, est, frames, obs)
+        failure = _execute(scene, robot, p, read_progress, progress, info, ep, T, scale, recorder, record_every,
+                           rule.max_steps)
+        if recorder is not None:
+            frames = recorder.frames
+        return _finish(progress, rule, failure, est, frames, obs)
+    except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
+        log.warning("episode %s %s %s: %s\n%s", Path(ep.folder).name, ep.link, ep.task, exc, traceback.format_exc())
+        return _finish(progress, rule, "simulation error", est, frames, obs)
+    finally:
+        if scene is not None:
+            scene.close()
+
+
+def _object_points(info: ObjectInfo, qpos: dict[str, float], boxes: dict[str, tuple[int, Box]]) -> np.ndarray:
+    """(M,3) object-frame points (metres, unscaled) of the object at `qpos`: its visual mesh vertices, or its part
+    boxes' corners when it has no readable mesh."""
+    verts = link_vertices(info.visuals)
+    if not verts:
+        return np.concatenate([box_corners(b.R, b.t, b.size) for _, b in boxes.values()])
+    return posed_vertices(verts, link_poses(info, qpos))
+
+
+def _finish(progress: list[float], rule: SuccessRule, failure: str, est: PartEstimate | None,
+            frames: list[np.ndarray], obs: Observation | None) -> EpisodeResult:
+    trace = np.asarray(progress, np.float64)
+    return EpisodeResult(judge(trace, rule, failure), trace, est, frames, obs)
+
+
+def _check_reach(robot: object, p: Plan) -> str:
+    """'unreachable' when IK cannot put the TCP at the grasp pose (from the rest pose), else ''."""
+    res = robot.ik(_sapien_pose(p.grasp))  # type: ignore[attr-defined]
+    return "" if res.ok or res.error < IK_TOLERANCE else "unreachable"
+
+
+def _sapien_pose(T: np.ndarray) -> object:
+    import sapien
+
+    return sapien.Pose(np.asarray(T, np.float64))
+
+
+class _Recorder:
+    """A fixed report camera beside the arm, looking at the reach area."""
+
+    def __init__(self, scene: EpisodeScene, size: int) -> None:
+        from pipeline.geometry.camera import look_at
+
+        self.scene = scene
+        self.frames: list[np.ndarray] = []
+        self.cam = scene.scene.add_camera("report", size, size, float(np.radians(50.0)), 0.01, 100.0)
+        self.T = look_at(np.array([0.35, -1.7, 1.1]), np.array([0.4, 0.0, 0.3]))
+        self.grab()  # the first picture of a new camera in a worker process can come back empty: discard it
+        self.frames.clear()
+
+    def grab(self) -> None:
+        from pipeline.render.views import capture
+
+        cap = capture(self.cam, self.T, {})
+        self.frames.append(cap.rgb.copy())
+
+
+def _execute(scene: EpisodeScene, robot: object, p: Plan, read_progress: Callable[[], float], progress: list[float],
+             info: ObjectInfo, ep: Episode, T: np.ndarray, scale: float, recorder: _Recorder | None,
+             record_every: int, max_steps: int) -> str:
+    """Follow the plan step by step; returns the failure reason ('' when the plan ran to its end)."""
+    arm = robot  # the Franka
+    q = arm.qpos  # type: ignore[attr-defined]
+    held_local: np.ndarray | None = None
+    link_entity = next(lk for lk in scene.object.links if lk.name == ep.link)
+    step = 0
+    stalled: np.ndarray | None = None
+    for seg in p.segments:
+        poses = seg.poses if stalled is None or seg.name != "hold" else np.repeat(stalled[None], len(seg.poses), 0)
+        for k, target in enumerate(poses):
+            if step >= max_steps:
+                return ""
+            res = arm.ik(_sapien_pose(target), initial=q)  # type: ignore[attr-defined]
+            if not res.ok and res.error > IK_TOLERANCE:
+                return "ik failure"
+            q = res.qpos
+            arm.set_targets(np.concatenate([q[:ARM_DOF], [seg.gripper, seg.gripper]]))  # type: ignore[attr-defined]
+            arm.set_gripper(seg.gripper)  # type: ignore[attr-defined]
+            arm.control_step()  # type: ignore[attr-defined]
+            step += 1
+            progress.append(float(read_progress()))
+            if recorder is not None and step % record_every == 0:
+                recorder.grab()
+            tcp = pose_matrix(arm.tcp_pose())  # type: ignore[attr-defined]
+            if seg.name == "close" and k == len(seg.poses) - 1:
+                fingers = arm.qpos[ARM_DOF:]  # type: ignore[attr-defined]
+                if float(fingers.max()) < GRIPPER_CLOSED + EMPTY_GRIP:
+                    return "no grasp"
+                held_local = np.linalg.inv(pose_matrix(link_entity.entity_pose)) @ tcp
+            if seg.grasping and held_local is not None:
+                held = pose_matrix(link_entity.entity_pose) @ held_local
+                if float(np.linalg.norm(held[:3, 3] - tcp[:3, 3])) > SLIP_DISTANCE:
+                    return "slipped"
+            lag = float(np.linalg.norm(tcp[:3, 3] - target[:3, 3]))
+            if seg.grasping and seg.name != "hold" and lag > STALL_DISTANCE:
+                stalled = tcp
+                break
+            if lag > TRACKING_LIMIT:
+                return "collision"
+    return ""

@@ -1,0 +1,68 @@
+"""ManipulationBenchmark's per-item function: one episode (a candidate object, its target part, the task) with one
+method -> the episode's row and, when recorded, its key frames. Runs in a Dask worker like Render's objects; the
+trained network is read once per process and store (`_network`)."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from models.perception_net import PerceptionNet
+from pipeline.evaluation.inference import InferenceConfig
+from pipeline.manipulation.episode import Episode, Estimator, run_episode
+from pipeline.manipulation.perception_loop import network_estimator
+from pipeline.manipulation.success import SuccessRule
+
+log = logging.getLogger(__name__)
+RECORD_EVERY = 10
+"""control steps between two key frames of a recorded episode"""
+RECORD_SIZE = 192
+"""pixels (square) of the report camera"""
+_NETS: dict[tuple[str, str, int], PerceptionNet] = {}
+
+
+def _network(perception_root: str, perception_fp: str, feature_dim: int) -> PerceptionNet:
+    """The trained network of the perception store `perception_fp` under `perception_root`, read once per process."""
+    key = (perception_root, perception_fp, int(feature_dim))
+    net = _NETS.get(key)
+    if net is None:
+        from stores.store import open_store
+        from tasks.training_stage import read_weights
+
+        store = open_store("perception", perception_fp, perception_root, verify="quick")
+        net = PerceptionNet(int(feature_dim))
+        net.load_state_dict(read_weights(store, "net"))
+        net.eval()
+        _NETS[key] = net
+    return net
+
+
+def run_candidate(folder: str, link: str, task: str, method: str, seed: int, image_size: int, fov_deg: float,
+                  n_points: int, max_steps: int, record: bool, perception_root: str = "", perception_fp: str = "", feature_dim: int = 16,
+                  voxel_size: float = 0.02, inlier_threshold: float = 0.02, ransac_iterations: int = 100
+                  ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
+    progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`."""
+    estimator: Estimator | None = None
+    if method != "oracle":
+        net = _network(perception_root, perception_fp, feature_dim)
+        cfg = InferenceConfig(voxel_size=voxel_size, inlier_threshold=inlier_threshold,
+                              ransac_iterations=ransac_iterations)
+        estimator = network_estimator(net, cfg, n_points)
+    ep = Episode(folder, link, task, seed, image_size, fov_deg)
+    result = run_episode(ep, estimator, SuccessRule(max_steps=max_steps), record_every=RECORD_EVERY if record else 0,
+                         record_size=RECORD_SIZE)
+    o = result.outcome
+    trace = result.progress.astype(np.float32)
+    arrays: dict[str, np.ndarray] = {
+        "success": np.array([o.success]), "steps": np.array([o.steps], np.int32), "failure": np.array([o.failure]),
+        "final_progress": np.array([o.final_progress]),
+        "progress": trace[None] if len(trace) else np.full((1, 1), np.nan, np.float32)}
+    if record and result.frames:
+        arrays["frame_rgb"] = np.stack(result.frames).astype(np.uint8)
+        arrays["frame_step"] = (np.arange(1, len(result.frames) + 1) * RECORD_EVERY).astype(np.int32)
+    log.info("episode %s %s %s (%s): %s in %d steps, progress %.2f%s", task, folder.rsplit("/", 1)[-1], link, method,
+             "success" if o.success else "failure", o.steps, o.final_progress, f" ({o.failure})" if o.failure else "")
+    return arrays, {"failure": o.failure}

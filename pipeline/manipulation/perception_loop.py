@@ -1,0 +1,71 @@
+"""Perception in the loop (docs/conventions.md §11): the episode's observation -> the target part's estimate, through
+the same functions as the dataset and evaluation stages and nothing that reads a label.
+
+observation -> `pipeline.geometry.sampling.sample_view` (SamplePoints' back-projection and farthest-point
+sampling; foreground = pixels that see the object) -> `pipeline.perception.inputs.network_input` (unit ball) ->
+`pipeline.evaluation.inference.predict_view` (the trained network) -> `fit_pose` per kept instance -> boxes in the
+world (the camera pose is known to the robot) -> the instance of the task's part class nearest the task's reach
+point (where the set-up put the target; `MAX_TARGET_DISTANCE`), with the handle boxes for drawers and doors
+(`pipeline.manipulation.targets.estimate`). No such instance is a perception miss (None).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from models.perception_net import PerceptionNet
+from pipeline.evaluation.inference import InferenceConfig, fit_pose, predict_view
+from pipeline.geometry.sampling import sample_view
+from pipeline.manipulation.episode import Episode
+from pipeline.manipulation.episode_scene import Observation
+from pipeline.manipulation.placement import REACH_POINT
+from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate
+from pipeline.perception.inputs import network_input
+from pipeline.seeding import derive_seed
+from pipeline.skip import SkipObject
+
+MAX_TARGET_DISTANCE = 0.45
+"""metres: a predicted part of the task's class farther than this from the reach point is not the target"""
+
+
+def world_boxes(obs: Observation, net: PerceptionNet, cfg: InferenceConfig, n_points: int, seed: int,
+                device: str = "cpu") -> list[tuple[int, float, Box]]:
+    """(class id, score, world Box) of every predicted instance with a successful pose fit."""
+    try:
+        s = sample_view(obs.depth, obs.K, obs.rgb, obs.link_seg, n_points)
+    except SkipObject:
+        return []
+    xyz, rgb = network_input(s["xyz"], s["rgb"], s["center"], float(s["radius"]))
+    pred = predict_view(net, xyz, rgb, cfg, device)
+    R_c, t_c = obs.cam2world[:3, :3], obs.cam2world[:3, 3]
+    out = []
+    for k, (mask, cls) in enumerate(zip(pred.masks, pred.classes, strict=True)):
+        pose = fit_pose(pred.npcs[mask], xyz[mask], int(cls), s["center"], float(s["radius"]), cfg,
+                        derive_seed(seed, "manipulation", f"pose/{k}"))
+        if pose.ok:
+            out.append((int(cls), float(pred.scores[k]), Box(R_c @ pose.R, R_c @ pose.t + t_c, pose.size)))
+    return out
+
+
+def choose_target(boxes: list[tuple[int, float, Box]], task: str) -> PartEstimate | None:
+    """The estimate of the task's part among predicted world boxes: the nearest of its class to the reach point,
+    within `MAX_TARGET_DISTANCE`; None when there is none."""
+    reach = np.asarray(REACH_POINT[task])
+    cands = [b for c, _, b in boxes if c == TASK_CLASS[task]]
+    if not cands:
+        return None
+    d = [float(np.linalg.norm(b.t - reach)) for b in cands]
+    i = int(np.argmin(d))
+    if d[i] > MAX_TARGET_DISTANCE:
+        return None
+    handles = [b for c, _, b in boxes if c in HANDLE_CLASSES]
+    return estimate(TASK_CLASS[task], cands[i], handles, task)
+
+
+def network_estimator(net: PerceptionNet, cfg: InferenceConfig, n_points: int, device: str = "cpu"):  # noqa: ANN201
+    """An `Estimator` for `run_episode` from a trained network."""
+
+    def estimator(obs: Observation, ep: Episode) -> PartEstimate | None:
+        return choose_target(world_boxes(obs, net, cfg, n_points, ep.seed, device), ep.task)
+
+    return estimator

@@ -1,0 +1,69 @@
+"""Where an episode puts the object (docs/conventions.md §11): the target part in front of the arm, within reach.
+
+The arm's base is at the world origin facing +x. The object keeps its size (GAPartNet-format objects are in metres)
+unless its bounding-box diagonal exceeds `MAX_DIAGONAL`, in which case it is scaled down to it. It is turned about
+the world z axis so that the target part's outward direction (`outward`: the drawer's pull direction, the door's,
+button's and handle's +ẑ) points at the arm (world −x), as far as that direction is horizontal (a direction within
+`VERTICAL_COS` of vertical keeps the object's own front, −x, towards the arm), then moved so that the part's grasp
+point lands on the task's `REACH_POINT`; where the object would then come closer to the arm's base than
+`CLEARANCE_X` (along x, e.g. a large object with a button on its top), it is moved away along +x until it does not
+(the target may then be out of reach: the episode reports it). The root link is fixed there; no floor is needed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MAX_DIAGONAL = 2.0
+"""metres: larger objects are scaled down to this diagonal"""
+VERTICAL_COS = 0.9
+"""an outward direction with |z| above this is treated as vertical (no turn)"""
+REACH_POINT = {"open_drawer": (0.58, 0.0, 0.35), "open_door": (0.62, 0.0, 0.4), "manipulate_handle": (0.5, 0.0, 0.3),
+               "press_button": (0.55, 0.0, 0.3)}
+"""world position (metres) of the target's grasp point, per task: inside the Panda's reach (0.855 m) with room
+for the part's motion towards the arm"""
+
+
+CLEARANCE_X = 0.32
+"""metres: no part of the object nearer the arm's base (x) than this (the folded arm reaches x = 0.28)"""
+
+
+def object_scale(extent: np.ndarray) -> float:
+    """Scale factor of an object whose axis-aligned extent is `extent` (3,) metres: 1, or MAX_DIAGONAL / diagonal."""
+    diag = float(np.linalg.norm(extent))
+    return 1.0 if diag <= MAX_DIAGONAL else MAX_DIAGONAL / diag
+
+
+def yaw_towards_arm(outward: np.ndarray) -> float:
+    """Rotation (radians) about world z that turns the horizontal part of `outward` (3,) to world −x; 0 when
+    `outward` is (near) vertical."""
+    d = np.asarray(outward, np.float64)
+    d = d / np.linalg.norm(d)
+    if abs(d[2]) > VERTICAL_COS:
+        return 0.0
+    return float(np.arctan2(0.0, -1.0) - np.arctan2(d[1], d[0]))
+
+
+def rot_z(angle: float) -> np.ndarray:
+    """(3,3) rotation by `angle` radians about z."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def placement(grasp_point: np.ndarray, outward: np.ndarray, scale: float, reach_point: np.ndarray) -> np.ndarray:
+    """(4,4) world pose of the object's root frame. grasp_point (3,) and outward (3,) are in the object frame
+    (metres, before scaling); the scaled, turned object has its grasp point at reach_point (3,) world metres."""
+    R = rot_z(yaw_towards_arm(outward))
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = np.asarray(reach_point, np.float64) - R @ (scale * np.asarray(grasp_point, np.float64))
+    return T
+
+
+def keep_clear(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """T (4,4) moved along +x so that the object's points (M,3) (object frame, scaled, metres) all lie at world
+    x >= CLEARANCE_X."""
+    x = (np.asarray(points, np.float64) @ T[:3, :3].T + T[:3, 3])[:, 0]
+    out = np.array(T, np.float64)
+    out[0, 3] += max(0.0, CLEARANCE_X - float(x.min()))
+    return out

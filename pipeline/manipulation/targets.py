@@ -1,0 +1,84 @@
+"""Tasks, their target parts, and a part's pose as a policy sees it (docs/conventions.md §11).
+
+A `PartEstimate` is everything a policy may use: the target part's box (world metres), its joint by the class recipe
+(`pipeline.assets.recipes.joint_from_box`) and, for drawers and doors, the fixed handle mounted on it, if one was
+found (`attach_handle`). The oracle builds it from the annotation, a perception method from the network's
+predictions (`pipeline.manipulation.perception_loop`); the policies cannot tell which.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.assets.recipes import joint_from_box
+from pipeline.assets.taxonomy import PART_BY_NAME
+
+TASKS = ("open_drawer", "open_door", "manipulate_handle", "press_button")
+TASK_CLASS = {"open_drawer": PART_BY_NAME["slider_drawer"].id, "open_door": PART_BY_NAME["hinge_door"].id,
+              "manipulate_handle": PART_BY_NAME["hinge_handle"].id, "press_button": PART_BY_NAME["slider_button"].id}
+"""task -> the part class id it acts on"""
+HANDLE_CLASSES = (PART_BY_NAME["line_fixed_handle"].id, PART_BY_NAME["round_fixed_handle"].id)
+HANDLE_REACH = 0.08
+"""metres: a handle belongs to a drawer or door when its centre lies within the part's box grown by this along the
+box's outward axis (and 1 cm along the others)"""
+
+
+@dataclass
+class Box:
+    """An oriented box: R (3,3) part axes as columns, t (3,) centre, size (3,) edge lengths, metres."""
+
+    R: np.ndarray
+    t: np.ndarray
+    size: np.ndarray
+
+    def transformed(self, T: np.ndarray, scale: float = 1.0) -> Box:
+        """The box scaled by `scale` about the origin, then moved by the rigid T (4,4)."""
+        return Box(T[:3, :3] @ self.R, T[:3, :3] @ (scale * self.t) + T[:3, 3], scale * self.size)
+
+
+@dataclass
+class PartEstimate:
+    """The target part as a policy sees it: its class id, box, joint (type, unit axis, a point on the axis; positive
+    motion opens / pulls out / presses / lifts), and its handle's box (or None)."""
+
+    part_class: int
+    box: Box
+    handle: Box | None
+    joint_type: str
+    joint_axis: np.ndarray
+    joint_origin: np.ndarray
+
+
+def outward_axis(task: str) -> int:
+    """The column of the part box that points out of the object, towards the arm: drawers pull along x, the other
+    parts face along z."""
+    return 0 if task == "open_drawer" else 2
+
+
+def attach_handle(part: Box, handles: Sequence[Box], task: str) -> Box | None:
+    """The handle among `handles` (boxes) whose centre lies in `part`'s box grown by `HANDLE_REACH` on the outward
+    side (1 cm elsewhere); the nearest to the part's outward face when several do. None when none does."""
+    k = outward_axis(task)
+    grow = np.full(3, 0.01)
+    grow[k] = HANDLE_REACH
+    best, best_d = None, np.inf
+    for h in handles:
+        local = part.R.T @ (h.t - part.t)
+        if np.all(np.abs(local) <= part.size / 2 + grow) and local[k] > 0:
+            d = abs(local[k] - part.size[k] / 2)
+            if d < best_d:
+                best, best_d = h, d
+    return best
+
+
+def estimate(part_class: int, box: Box, handles: Sequence[Box], task: str) -> PartEstimate:
+    """A PartEstimate from a box of the task's class and the candidate handle boxes (same frame)."""
+    jtype, axis, origin = joint_from_box(int(part_class), box.R, box.t, box.size)
+    if axis is None or origin is None:
+        raise ValueError(f"part class {part_class} has no joint to act on")
+    handle = attach_handle(box, handles, task) if task in ("open_drawer", "open_door") else None
+    return PartEstimate(int(part_class), box, handle, jtype, np.asarray(axis, np.float64),
+                        np.asarray(origin, np.float64))
