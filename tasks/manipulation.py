@@ -95,7 +95,7 @@ class ManipulationBenchmark(PerItemStage):
             done = self._oracle_successes(inputs["oracle"])
             cands = [c for c in cands if (c[0], c[2], c[4]) in done]
             perception = inputs["perception"]
-            extra = {"perception_root": str(self.root), "perception_fp": perception.fingerprint,
+            extra = {"perception_path": str(perception.path),
                      "feature_dim": int((perception.stage_meta or {}).get("feature_dim", self.feature_dim)),
                      "voxel_size": p.voxel_size, "inlier_threshold": p.pose_inlier_threshold,
                      "ransac_iterations": p.ransac_iterations}

@@ -23,31 +23,37 @@ RECORD_SIZE = 192
 _NETS: dict[tuple[str, str, int], PerceptionNet] = {}
 
 
-def _network(perception_root: str, perception_fp: str, feature_dim: int) -> PerceptionNet:
-    """The trained network of the perception store `perception_fp` under `perception_root`, read once per process."""
-    key = (perception_root, perception_fp, int(feature_dim))
+def _network(perception_path: str, feature_dim: int) -> PerceptionNet:
+    """The trained network under `weights/net/` of the committed perception store at `perception_path` (the stage
+    verified it before the episodes started), read once per process."""
+    key = (perception_path, "", int(feature_dim))
     net = _NETS.get(key)
     if net is None:
-        from stores.store import open_store
-        from tasks.training_stage import read_weights
+        import torch
+        import zarr
 
-        store = open_store("perception", perception_fp, perception_root, verify="quick")
+        group = zarr.open_group(perception_path, mode="r")
+        sub = group["weights/net"]
+        state = {name: torch.from_numpy(np.asarray(arr[...]).copy()) for name, arr in sub.members(max_depth=None)
+                 if isinstance(arr, zarr.Array)}
+        if not state:
+            raise KeyError(f"{perception_path} holds no weights of module 'net'")
         net = PerceptionNet(int(feature_dim))
-        net.load_state_dict(read_weights(store, "net"))
+        net.load_state_dict(state)
         net.eval()
         _NETS[key] = net
     return net
 
 
 def run_candidate(folder: str, link: str, task: str, method: str, seed: int, image_size: int, fov_deg: float,
-                  n_points: int, max_steps: int, record: bool, perception_root: str = "", perception_fp: str = "", feature_dim: int = 16,
+                  n_points: int, max_steps: int, record: bool, perception_path: str = "", feature_dim: int = 16,
                   voxel_size: float = 0.02, inlier_threshold: float = 0.02, ransac_iterations: int = 100
                   ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
     progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`."""
     estimator: Estimator | None = None
     if method != "oracle":
-        net = _network(perception_root, perception_fp, feature_dim)
+        net = _network(perception_path, feature_dim)
         cfg = InferenceConfig(voxel_size=voxel_size, inlier_threshold=inlier_threshold,
                               ransac_iterations=ransac_iterations)
         estimator = network_estimator(net, cfg, n_points)
