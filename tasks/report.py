@@ -41,7 +41,9 @@ METHOD_RUNS: dict[str, dict[str, Any]] = {"baseline": {"method": "baseline"}, "d
 log = logging.getLogger(__name__)
 METHOD_LABELS = {"baseline": "baseline (GAPartNet)", "disco_no_distill": "disco, no distillation (w = 0)",
                  "disco": "disco", "oracle": "oracle (annotated poses)"}
-EPISODE_COLUMNS = ("task", "object_id", "split", "success", "failure", "frame_rgb", "frame_episode")
+EPISODE_COLUMNS = ("task", "object_id", "split", "success", "failure")
+FRAME_COLUMNS = ("frame_rgb", "frame_episode")
+"""read from the oracle's store only: its recorded episodes are the report's key frames and videos"""
 
 
 def evaluation_row(name: str, store: Store) -> dict[str, Any]:
@@ -96,6 +98,8 @@ class RunBenchmark(StageTask):
         log.info("report: Table 1\n%s", table1)
         manip = {METHOD_LABELS[n]: {k: np.asarray(inputs[f"manipulation_{n}"].read(k)) for k in EPISODE_COLUMNS}
                  for n in ("oracle", *METHOD_RUNS)}
+        manip[METHOD_LABELS["oracle"]].update({k: np.asarray(inputs["manipulation_oracle"].read(k))
+                                               for k in FRAME_COLUMNS})
         table2 = table2_markdown(manip)
         writer.attrs["table2"] = table2
         log.info("report: Table 2\n%s", table2)

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from pipeline.perception.fit import FitResult
+from pipeline.perception.stored_weights import read_state
 from pipeline.perception.view_data import ViewReader, ViewSelection, select_views
 from pipeline.report.training_figure import training_figure
 from schemas import StageContract
@@ -57,12 +58,7 @@ def use_training_threads() -> None:
 
 def read_weights(store: Store, module: str) -> dict[str, torch.Tensor]:
     """The state dict of `module` stored under `weights/<module>/` of a training store."""
-    prefix = f"weights/{module}/"
-    out = {name[len(prefix):]: torch.from_numpy(np.asarray(arr[...]).copy()) for name, arr in store.arrays()
-           if name.startswith(prefix)}
-    if not out:
-        raise KeyError(f"{store.path} holds no weights of module {module!r}")
-    return out
+    return read_state(store.group, module, store.path)
 
 
 class TrainingStage(StageTask):

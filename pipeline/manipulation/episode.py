@@ -29,7 +29,7 @@ from pipeline.manipulation.policies import Plan, plan
 from pipeline.manipulation.success import Outcome, SuccessRule, judge
 from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate, outward_axis
 from pipeline.render.views import link_vertices, posed_vertices
-from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED
+from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED, Franka
 from pipeline.sim.sapien_scene import pose_matrix
 
 log = logging.getLogger(__name__)
@@ -145,7 +145,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
     try:
         info = read_object(Path(ep.folder))
         q0 = start_qpos(info)
-        boxes = object_boxes(info, {k: v for k, v in q0.items()})
+        boxes = object_boxes(info, q0)
         if ep.link not in boxes:
             raise ValueError(f"link {ep.link!r} is not an annotated part")
         cls = boxes[ep.link][0]
@@ -175,8 +175,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         failure = _check_reach(robot, p)
         if failure:
             return _finish(progress, rule, failure, est, frames, obs)
-        failure = _execute(scene, robot, p, read_progress, progress, info, ep, T, scale, recorder, record_every,
-                           rule.max_steps)
+        failure = _execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, rule.max_steps)
         if recorder is not None:
             frames = recorder.frames
         return _finish(progress, rule, failure, est, frames, obs)
@@ -203,9 +202,9 @@ def _finish(progress: list[float], rule: SuccessRule, failure: str, est: PartEst
     return EpisodeResult(judge(trace, rule, failure), trace, est, frames, obs)
 
 
-def _check_reach(robot: object, p: Plan) -> str:
+def _check_reach(robot: Franka, p: Plan) -> str:
     """'unreachable' when IK cannot put the TCP at the grasp pose (from the rest pose), else ''."""
-    res = robot.ik(_sapien_pose(p.grasp))  # type: ignore[attr-defined]
+    res = robot.ik(_sapien_pose(p.grasp))
     return "" if res.ok or res.error < IK_TOLERANCE else "unreachable"
 
 
@@ -235,14 +234,13 @@ class _Recorder:
         self.frames.append(cap.rgb.copy())
 
 
-def _execute(scene: EpisodeScene, robot: object, p: Plan, read_progress: Callable[[], float], progress: list[float],
-             info: ObjectInfo, ep: Episode, T: np.ndarray, scale: float, recorder: _Recorder | None,
-             record_every: int, max_steps: int) -> str:
-    """Follow the plan step by step; returns the failure reason ('' when the plan ran to its end)."""
-    arm = robot  # the Franka
-    q = arm.qpos  # type: ignore[attr-defined]
+def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[], float], progress: list[float],
+             link: str, recorder: _Recorder | None, record_every: int, max_steps: int) -> str:
+    """Follow the plan step by step, appending the target's progress per control step; returns the failure reason
+    ('' when the plan ran to its end). `link`: the target part's link (slip checks)."""
+    q = arm.qpos
     held_local: np.ndarray | None = None
-    link_entity = next(lk for lk in scene.object.links if lk.name == ep.link)
+    link_entity = next(lk for lk in scene.object.links if lk.name == link)
     step = 0
     stalled: np.ndarray | None = None
     for seg in p.segments:
@@ -250,20 +248,20 @@ def _execute(scene: EpisodeScene, robot: object, p: Plan, read_progress: Callabl
         for k, target in enumerate(poses):
             if step >= max_steps:
                 return ""
-            res = arm.ik(_sapien_pose(target), initial=q)  # type: ignore[attr-defined]
+            res = arm.ik(_sapien_pose(target), initial=q)
             if not res.ok and res.error > IK_TOLERANCE:
                 return "ik failure"
             q = res.qpos
-            arm.set_targets(np.concatenate([q[:ARM_DOF], [seg.gripper, seg.gripper]]))  # type: ignore[attr-defined]
-            arm.set_gripper(seg.gripper)  # type: ignore[attr-defined]
-            arm.control_step()  # type: ignore[attr-defined]
+            arm.set_targets(np.concatenate([q[:ARM_DOF], [seg.gripper, seg.gripper]]))
+            arm.set_gripper(seg.gripper)
+            arm.control_step()
             step += 1
             progress.append(float(read_progress()))
             if recorder is not None and step % record_every == 0:
                 recorder.grab()
-            tcp = pose_matrix(arm.tcp_pose())  # type: ignore[attr-defined]
+            tcp = pose_matrix(arm.tcp_pose())
             if seg.name == "close" and k == len(seg.poses) - 1:
-                fingers = arm.qpos[ARM_DOF:]  # type: ignore[attr-defined]
+                fingers = arm.qpos[ARM_DOF:]
                 if float(fingers.max()) < GRIPPER_CLOSED + EMPTY_GRIP:
                     return "no grasp"
                 held_local = np.linalg.inv(pose_matrix(link_entity.entity_pose)) @ tcp

@@ -14,30 +14,25 @@ from pipeline.evaluation.inference import InferenceConfig
 from pipeline.manipulation.episode import Episode, Estimator, run_episode
 from pipeline.manipulation.perception_loop import network_estimator
 from pipeline.manipulation.success import SuccessRule
+from pipeline.perception.stored_weights import read_state
 
 log = logging.getLogger(__name__)
 RECORD_EVERY = 10
 """control steps between two key frames of a recorded episode"""
 RECORD_SIZE = 192
 """pixels (square) of the report camera"""
-_NETS: dict[tuple[str, str, int], PerceptionNet] = {}
+_NETS: dict[tuple[str, int], PerceptionNet] = {}
 
 
 def _network(perception_path: str, feature_dim: int) -> PerceptionNet:
     """The trained network under `weights/net/` of the committed perception store at `perception_path` (the stage
     verified it before the episodes started), read once per process."""
-    key = (perception_path, "", int(feature_dim))
+    key = (perception_path, int(feature_dim))
     net = _NETS.get(key)
     if net is None:
-        import torch
         import zarr
 
-        group = zarr.open_group(perception_path, mode="r")
-        sub = group["weights/net"]
-        state = {name: torch.from_numpy(np.asarray(arr[...]).copy()) for name, arr in sub.members(max_depth=None)
-                 if isinstance(arr, zarr.Array)}
-        if not state:
-            raise KeyError(f"{perception_path} holds no weights of module 'net'")
+        state = read_state(zarr.open_group(perception_path, mode="r"), "net", perception_path)
         net = PerceptionNet(int(feature_dim))
         net.load_state_dict(state)
         net.eval()

@@ -25,7 +25,7 @@ from pipeline.assets.gapartnet_io import ObjectInfo
 from pipeline.assets.urdf import URDF_NAME
 from pipeline.geometry.camera import intrinsics
 from pipeline.render.views import Capture, capture, link_vertices, posed_vertices, sample_camera
-from pipeline.sim.franka import CONTROL_HZ, SIM_HZ, Franka
+from pipeline.sim.franka import SIM_HZ, Franka
 from pipeline.sim.sapien_scene import get_scene, new_scene, pose_matrix
 
 log = logging.getLogger(__name__)
@@ -87,14 +87,10 @@ class EpisodeScene:
         self.object.set_qpos(q.astype(np.float32))
         self.object.set_qvel(np.zeros(len(q), np.float32))
         self.robot: Franka | None = None
-        self.control_hz = CONTROL_HZ
 
     # -- object state ----------------------------------------------------------------------------------------------
     def qpos(self, joint: str) -> float:
         return float(np.asarray(self.object.get_qpos())[self.joint_index[joint]])
-
-    def qvel(self, joint: str) -> float:
-        return float(np.asarray(self.object.get_qvel())[self.joint_index[joint]])
 
     def joint_limits(self, joint: str) -> tuple[float, float]:
         lo, hi = np.asarray(self.joints[self.joint_index[joint]].limit, np.float64).reshape(-1, 2)[0]
@@ -130,14 +126,6 @@ class EpisodeScene:
         """The Panda at the world origin, facing +x, at its rest pose."""
         self.robot = Franka(self.scene)
         return self.robot
-
-    def contacts(self) -> list[tuple[str, str, float]]:
-        """(body a, body b, total impulse N·s) of every contact pair now."""
-        out = []
-        for c in self.scene.get_contacts():
-            imp = float(sum(np.linalg.norm(p.impulse) for p in c.points))
-            out.append((c.bodies[0].entity.name, c.bodies[1].entity.name, imp))
-        return out
 
     def close(self) -> None:
         """Free the scene's objects (the scene itself goes with its last reference)."""

@@ -16,7 +16,7 @@ import numpy as np
 from models.perception_net import PerceptionNet
 from pipeline.evaluation.inference import InferenceConfig, fit_pose, predict_view
 from pipeline.geometry.sampling import sample_view
-from pipeline.manipulation.episode import Episode
+from pipeline.manipulation.episode import Episode, Estimator
 from pipeline.manipulation.episode_scene import Observation
 from pipeline.manipulation.placement import REACH_POINT
 from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate
@@ -62,7 +62,7 @@ def choose_target(boxes: list[tuple[int, float, Box]], task: str) -> PartEstimat
     return estimate(TASK_CLASS[task], cands[i], handles, task)
 
 
-def network_estimator(net: PerceptionNet, cfg: InferenceConfig, n_points: int, device: str = "cpu"):  # noqa: ANN201
+def network_estimator(net: PerceptionNet, cfg: InferenceConfig, n_points: int, device: str = "cpu") -> Estimator:
     """An `Estimator` for `run_episode` from a trained network."""
 
     def estimator(obs: Observation, ep: Episode) -> PartEstimate | None:
