@@ -57,3 +57,42 @@ def test_the_gripper_closes_and_opens(arm: Franka) -> None:
 def test_a_far_target_is_reported_not_reached(arm: Franka) -> None:
     far = sapien.Pose([3.0, 0.0, 0.5], arm.tcp_pose().q)
     assert not arm.ik(far).ok
+
+
+def test_rotation_error_is_the_axis_angle_between_rotations() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from pipeline.sim.franka import rotation_error
+
+    rng = np.random.default_rng(1)
+    mats = list(Rotation.random(200, random_state=rng).as_matrix())
+    mats.append(Rotation.from_rotvec([0.0, np.pi - 1e-9, 0.0]).as_matrix())  # the near-pi branch
+    for A, B in zip(mats, mats[::-1], strict=True):
+        w = rotation_error(A, B)
+        np.testing.assert_allclose(Rotation.from_rotvec(w).as_matrix(), A @ B.T, atol=1e-6)
+        assert np.linalg.norm(w) <= np.pi + 1e-9
+
+
+def test_ik_keeps_the_joint_limits_where_pinocchio_does_not(arm: Franka) -> None:
+    """A level hand pointing away from the base, 0.65 m up: SAPIEN's Pinocchio IK (no limits) answers with a
+    wrist beyond joint 5's limit, which the drives cannot reach; `ik_goal` finds joints within the limits, and
+    the drives take the TCP there from the folded rest pose."""
+    from pipeline.manipulation.policies import pose, tcp_frame
+
+    target = pose(tcp_frame(np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])), np.array([0.55, 0.0, 0.35]))
+    base = arm.robot.get_root_pose()
+    q, _, _ = arm.model.compute_inverse_kinematics(arm.tcp, base.inv() * sapien.Pose(target),
+                                                   initial_qpos=arm.qpos, active_qmask=[1] * 7 + [0, 0])
+    assert not arm.within_limits(np.asarray(q))  # the trap this IK avoids
+    target[2, 3] = 0.65
+    goal = arm.ik_goal(target, 1e-3)
+    assert goal is not None and arm.within_limits(goal.qpos) and goal.error < 1e-3
+    np.testing.assert_allclose(arm.tcp_at(goal.qpos)[:3, 3], target[:3, 3], atol=1e-3)
+    q0 = arm.qpos
+    for k in range(1, 2 * CONTROL_HZ + 1):  # joint-space interpolation, then a second at the goal
+        arm.set_targets(q0 + min(1.0, k / CONTROL_HZ) * (goal.qpos - q0))
+        arm.control_step()
+    assert np.linalg.norm(arm.tcp_pose().p - target[:3, 3]) < 0.01
+    low = target.copy()
+    low[2, 3] = 0.35
+    assert arm.within_limits(arm.ik(low, initial=np.asarray(q)).qpos)  # from Pinocchio's answer: back inside

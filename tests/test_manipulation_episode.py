@@ -10,13 +10,16 @@ import numpy as np
 import pytest
 
 import pipeline.manipulation.episode as episode_mod
+import pipeline.manipulation.placement as placement_mod
+from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.generate import write_generated
-from pipeline.manipulation.episode import Episode, run_episode
+from pipeline.assets.taxonomy import PART_BY_NAME
+from pipeline.manipulation.episode import Episode, run_episode, start_qpos
 from pipeline.manipulation.placement import CLEARANCE_X, keep_clear, object_scale, placement, yaw_towards_arm
 from pipeline.manipulation.success import judge
 
 DRAWER_TABLE_SEED = 1
-"""a generated Table whose drawer the oracle opens (seeds 0, 2, 3: the hand meets the table top)"""
+"""a generated Table whose drawer the oracle opens (seeds 0, 2, 3 fail: the hand meets the table top)"""
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +51,33 @@ def test_the_oracle_opens_a_generated_drawer(table: Path) -> None:
     assert r.estimate is not None and r.estimate.handle is not None  # it pulled by the handle
 
 
+def test_the_oracle_presses_a_generated_button(tmp_path: Path) -> None:
+    remote = write_generated("Remote", "Remote-m", 0, tmp_path / "Remote-m")
+    info = read_object(remote)
+    button = next(p.link for p in info.parts if p.cls == "slider_button")
+    r = run_episode(Episode(str(remote), button, "press_button", seed=0))
+    assert r.outcome.success, r.outcome
+    p = r.progress
+    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p) == r.outcome
+    assert np.nanargmax(p >= 0.9) > 60  # pressed after the transit, by the press motion, not at once
+
+
+def test_lids_start_open_and_other_parts_closed(tmp_path: Path) -> None:
+    info = read_object(write_generated("Laptop", "Laptop-m", 0, tmp_path / "Laptop-m"))
+    q = start_qpos(info)
+    for part in info.parts:
+        j = info.joints.get(part.link)
+        if j is None or j.type == "fixed" or j.limit is None:
+            continue
+        at_end = min(abs(q[j.name] - j.limit[0]), abs(q[j.name] - j.limit[1])) < 1e-9
+        assert at_end, (part.cls, q[j.name], j.limit)
+        if part.cls == "hinge_lid":  # the screen starts open (its range's far end from closed), keys uncovered
+            assert abs(q[j.name]) > 1.0, q[j.name]
+    assert any(p.cls == "hinge_lid" for p in info.parts) and PART_BY_NAME["hinge_lid"].id in episode_mod.OPEN_AT_START
+
+
 def test_an_object_out_of_reach_is_a_failure_reason(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(episode_mod.REACH_POINT, "open_drawer", (2.5, 0.0, 0.35))
+    monkeypatch.setitem(placement_mod.REACH_POINT, "open_drawer", (2.5, 0.0, 0.35))
     r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
     assert not r.outcome.success and r.outcome.failure == "unreachable" and r.outcome.steps == 0
 

@@ -12,7 +12,7 @@ from pipeline.assets.parts import Kit
 from pipeline.assets.taxonomy import CATEGORIES
 from pipeline.assets.urdf import write_folder
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 
 def generate_object(category: str, object_id: str, seed: int) -> ArticulatedObject:

@@ -196,7 +196,9 @@ class Kit:
     def button(self, parent: Link, surface: np.ndarray, normal: np.ndarray, tangent: np.ndarray,
                size: tuple[float, float, float], material: str, ring_mat: str, round_: bool = False) -> Link:
         """A push button in a socket: the button floats `travel + 1 mm` above the surface inside a ring of
-        primitives added to `parent`, so pressing it along -z never meets the parent."""
+        primitives added to `parent`, so pressing it along -z never meets the parent. The ring rises to the
+        button's unpressed bottom, so a fully pressed button still stands `h - travel` (>= 0.4 h) proud of it and
+        a fingertip wider than the button presses it through its whole travel."""
         body_prims = parent.prims
         n = np.asarray(normal, float) / np.linalg.norm(normal)
         tx = np.asarray(tangent, float) / np.linalg.norm(tangent)
@@ -207,7 +209,7 @@ class Kit:
         base = s + n * (travel + 0.001)
         c = base + n * h / 2
         prim = (Prim("cyl", c, R, np.array([sx, sx, h]), material) if round_ else self.box(c, [sx, sy, h], material, R))
-        ring_h = travel + 0.001 + 0.5 * h
+        ring_h = travel + 0.001
         wall = 0.003
         gy = (sx if round_ else sy)
         for sgn in (-1, 1):

@@ -24,7 +24,7 @@ from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.geometry.boxes import box_corners, box_pose
 from pipeline.geometry.kinematics import link_poses
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link, start_position
-from pipeline.manipulation.placement import REACH_POINT, keep_clear, object_scale, placement
+from pipeline.manipulation.placement import keep_clear, object_scale, placement, reach_point
 from pipeline.manipulation.policies import Plan, plan
 from pipeline.manipulation.success import Outcome, SuccessRule, judge
 from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate, outward_axis
@@ -45,6 +45,9 @@ TRACKING_LIMIT = 0.08
 STALL_DISTANCE = 0.04
 """metres the TCP may lag its target while moving the part; beyond it the part has reached the end of its travel
 (or is stuck), the motion stops and the arm holds where it is (replanning from the observed gripper state)"""
+FOLLOW_DISTANCE = 0.01
+"""metres the held point may fall behind the TCP while moving the part; beyond it the part no longer follows (the
+end of its travel: the fingers slide along it), the motion stops and the arm holds where it is"""
 EMPTY_GRIP = 0.002
 """metres: fingers closer than this after closing hold nothing"""
 
@@ -100,9 +103,14 @@ def _motion_sign(info: ObjectInfo, link: str, cls: int, box: Box) -> bool:
     return bool(axis is not None and float(j_axis @ axis) > 0)
 
 
+OPEN_AT_START = frozenset({PART_BY_NAME["hinge_lid"].id})
+"""classes that start at the open end of their range: lids (a laptop's screen, a printer's scanner) would cover
+the buttons beneath them; no task targets them"""
+
+
 def start_qpos(info: ObjectInfo) -> dict[str, float]:
     """Every active joint at the closed end of its range (annotated parts by their recipe; others at the lower
-    limit, or 0 where 0 is within an infinite range)."""
+    limit, or 0 where 0 is within an infinite range), except the classes in `OPEN_AT_START`, at the open end."""
     rest = object_boxes(info, {})
     q = {}
     for child, j in info.joints.items():
@@ -111,7 +119,8 @@ def start_qpos(info: ObjectInfo) -> dict[str, float]:
         lo, hi = (j.limit if j.limit is not None else (-np.inf, np.inf))
         if child in rest and np.isfinite(lo) and np.isfinite(hi):
             cls, box = rest[child]
-            q[j.name] = start_position(lo, hi, _motion_sign(info, child, cls, box))
+            closed = start_position(lo, hi, _motion_sign(info, child, cls, box))
+            q[j.name] = closed if cls not in OPEN_AT_START else float(lo + hi - closed)
         else:
             q[j.name] = float(lo) if np.isfinite(lo) else 0.0
     return q
@@ -154,7 +163,8 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         points = _object_points(info, q0, boxes)
         scale = object_scale(np.ptp(points, axis=0))
         anchor = anchor_point(boxes, ep.link, ep.task, scale)
-        T = placement(anchor, boxes[ep.link][1].R[:, outward_axis(ep.task)], 1.0, np.asarray(REACH_POINT[ep.task]))
+        outward = boxes[ep.link][1].R[:, outward_axis(ep.task)]
+        T = placement(anchor, outward, 1.0, reach_point(ep.task, outward))
         T = keep_clear(T, points * scale)
         springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
         scene = EpisodeScene(info, T, scale, q0, springs)
@@ -203,15 +213,9 @@ def _finish(progress: list[float], rule: SuccessRule, failure: str, est: PartEst
 
 
 def _check_reach(robot: Franka, p: Plan) -> str:
-    """'unreachable' when IK cannot put the TCP at the grasp pose (from the rest pose), else ''."""
-    res = robot.ik(_sapien_pose(p.grasp))
-    return "" if res.ok or res.error < IK_TOLERANCE else "unreachable"
-
-
-def _sapien_pose(T: np.ndarray) -> object:
-    import sapien
-
-    return sapien.Pose(np.asarray(T, np.float64))
+    """'unreachable' when no joint positions within the limits put the TCP at the grasp pose
+    (`Franka.ik_goal`), else ''."""
+    return "" if robot.ik_goal(p.grasp, IK_TOLERANCE) is not None else "unreachable"
 
 
 class _Recorder:
@@ -245,13 +249,24 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
     stalled: np.ndarray | None = None
     for seg in p.segments:
         poses = seg.poses if stalled is None or seg.name != "hold" else np.repeat(stalled[None], len(seg.poses), 0)
+        path: np.ndarray | None = None
+        if seg.joint_space:
+            goal = arm.ik_goal(poses[-1], IK_TOLERANCE)
+            if goal is None:
+                return "unreachable"
+            s = np.linspace(0.0, 1.0, len(poses) + 1)[1:, None]
+            path = q[None] + s * (goal.qpos - q)[None]
         for k, target in enumerate(poses):
             if step >= max_steps:
                 return ""
-            res = arm.ik(_sapien_pose(target), initial=q)
-            if not res.ok and res.error > IK_TOLERANCE:
-                return "ik failure"
-            q = res.qpos
+            if path is not None:
+                q = path[k]
+                target = arm.tcp_at(q)
+            else:
+                res = arm.ik(target, initial=q, free_axis=seg.free_axis)
+                if (not res.ok and res.error > IK_TOLERANCE) or not arm.within_limits(res.qpos):
+                    return "ik failure"
+                q = res.qpos
             arm.set_targets(np.concatenate([q[:ARM_DOF], [seg.gripper, seg.gripper]]))
             arm.set_gripper(seg.gripper)
             arm.control_step()
@@ -265,12 +280,14 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
                 if float(fingers.max()) < GRIPPER_CLOSED + EMPTY_GRIP:
                     return "no grasp"
                 held_local = np.linalg.inv(pose_matrix(link_entity.entity_pose)) @ tcp
+            drift = 0.0
             if seg.grasping and held_local is not None:
                 held = pose_matrix(link_entity.entity_pose) @ held_local
-                if float(np.linalg.norm(held[:3, 3] - tcp[:3, 3])) > SLIP_DISTANCE:
+                drift = float(np.linalg.norm(held[:3, 3] - tcp[:3, 3]))
+                if drift > SLIP_DISTANCE:
                     return "slipped"
             lag = float(np.linalg.norm(tcp[:3, 3] - target[:3, 3]))
-            if seg.grasping and seg.name != "hold" and lag > STALL_DISTANCE:
+            if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or drift > FOLLOW_DISTANCE):
                 stalled = tcp
                 break
             if lag > TRACKING_LIMIT:

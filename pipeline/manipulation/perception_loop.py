@@ -18,8 +18,8 @@ from pipeline.evaluation.inference import InferenceConfig, fit_pose, predict_vie
 from pipeline.geometry.sampling import sample_view
 from pipeline.manipulation.episode import Episode, Estimator
 from pipeline.manipulation.episode_scene import Observation
-from pipeline.manipulation.placement import REACH_POINT
-from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate
+from pipeline.manipulation.placement import reach_point
+from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate, outward_axis
 from pipeline.perception.inputs import network_input
 from pipeline.seeding import derive_seed
 from pipeline.skip import SkipObject
@@ -48,13 +48,12 @@ def world_boxes(obs: Observation, net: PerceptionNet, cfg: InferenceConfig, n_po
 
 
 def choose_target(boxes: list[tuple[int, float, Box]], task: str) -> PartEstimate | None:
-    """The estimate of the task's part among predicted world boxes: the nearest of its class to the reach point,
+    """The estimate of the task's part among predicted world boxes: the nearest of its class to its reach point (`reach_point`),
     within `MAX_TARGET_DISTANCE`; None when there is none."""
-    reach = np.asarray(REACH_POINT[task])
     cands = [b for c, _, b in boxes if c == TASK_CLASS[task]]
     if not cands:
         return None
-    d = [float(np.linalg.norm(b.t - reach)) for b in cands]
+    d = [float(np.linalg.norm(b.t - reach_point(task, b.R[:, outward_axis(task)]))) for b in cands]
     i = int(np.argmin(d))
     if d[i] > MAX_TARGET_DISTANCE:
         return None

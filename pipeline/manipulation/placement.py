@@ -5,7 +5,7 @@ unless its bounding-box diagonal exceeds `MAX_DIAGONAL`, in which case it is sca
 the world z axis so that the target part's outward direction (`outward`: the drawer's pull direction, the door's,
 button's and handle's +ẑ) points at the arm (world −x), as far as that direction is horizontal (a direction within
 `VERTICAL_COS` of vertical keeps the object's own front, −x, towards the arm), then moved so that the part's grasp
-point lands on the task's `REACH_POINT`; where the object would then come closer to the arm's base than
+point lands on the task's `reach_point` (higher for a part that faces the arm); where the object would then come closer to the arm's base than
 `CLEARANCE_X` (along x, e.g. a large object with a button on its top), it is moved away along +x until it does not
 (the target may then be out of reach: the episode reports it). The root link is fixed there; no floor is needed.
 """
@@ -20,8 +20,23 @@ VERTICAL_COS = 0.9
 """an outward direction with |z| above this is treated as vertical (no turn)"""
 REACH_POINT = {"open_drawer": (0.58, 0.0, 0.35), "open_door": (0.62, 0.0, 0.4), "manipulate_handle": (0.5, 0.0, 0.3),
                "press_button": (0.55, 0.0, 0.3)}
-"""world position (metres) of the target's grasp point, per task: inside the Panda's reach (0.855 m) with room
-for the part's motion towards the arm"""
+"""world position (metres) of the middle of the grasp point's planned path, per task: inside the Panda's reach
+(0.855 m) with room for the part's motion towards the arm; the height is `FRONT_HEIGHT` instead when the part's
+outward direction is horizontal (`reach_point`)"""
+FRONT_HEIGHT = 0.65
+"""metres: the height of a reach point for a part facing the arm. The Panda holds its hand level, pointing away
+from its base, over x = 0.3-0.8 m only at about 0.55-0.75 m above its base (lower, joint 6 reaches its limit
+before the hand is level; `bench`-free check: `Franka.ik_goal`)"""
+
+
+def reach_point(task: str, outward: np.ndarray) -> np.ndarray:
+    """(3,) world reach point of `task` for a part whose outward direction is `outward` (3,) (any frame turned
+    about z only: only its verticality matters)."""
+    d = np.asarray(outward, np.float64) / np.linalg.norm(outward)
+    p = np.array(REACH_POINT[task], np.float64)
+    if abs(d[2]) <= VERTICAL_COS:
+        p[2] = FRONT_HEIGHT
+    return p
 
 
 CLEARANCE_X = 0.32

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from pipeline.manipulation.targets import Box, PartEstimate
-from pipeline.sim.franka import CONTROL_HZ, GRIPPER_OPEN, GRIPPER_SQUEEZE
+from pipeline.sim.franka import CONTROL_HZ, GRIPPER_CLOSED, GRIPPER_OPEN, GRIPPER_SQUEEZE
 
 PRE_GRASP = 0.10
 """metres back along the approach direction before the final straight approach"""
@@ -35,20 +35,23 @@ DOOR_ANGLE = 1.6
 """radians a door is opened by (the generated doors' range: 1.45-1.6)"""
 HANDLE_ANGLE = 2.6
 """radians a hinge handle is turned by (lying on one side to the other)"""
-FINGERTIP = np.array([0.0, 0.053, 0.0095])
-"""the open left finger's tip centre in the TCP frame (metres; the Panda's finger geometry)"""
+FINGERTIPS = np.array([0.0, 0.0, 0.0095])
+"""the closed fingers' tip centre in the TCP frame (metres; the Panda's finger geometry)"""
 TRANSIT_STEPS, SETTLE_STEPS, CLOSE_STEPS, HOLD_STEPS = 60, 15, 20, 30
 
 
 @dataclass
 class Segment:
     """`poses` (n,4,4) TCP targets, one per control step; `gripper` the fingers' target (metres each side);
-    `grasping`: the part should be held during it (slip is checked)."""
+    `grasping`: the part should be held during it (slip is checked); `joint_space`: only the last pose is a
+    goal, reached by interpolating the joint positions (a transit, where the path in between does not matter)."""
 
     name: str
     poses: np.ndarray
     gripper: float
     grasping: bool = False
+    joint_space: bool = False
+    free_axis: np.ndarray | None = None
 
 
 @dataclass
@@ -108,17 +111,19 @@ def hold(T: np.ndarray, n: int) -> np.ndarray:
     return np.repeat(T[None], n, axis=0)
 
 
-def _grasp_and_move(start: np.ndarray, grasp: np.ndarray, motion: np.ndarray, name: str) -> Plan:
-    """Transit to the pre-grasp pose, approach, close, follow `motion` (n,4,4) holding, hold still."""
+def _grasp_and_move(start: np.ndarray, grasp: np.ndarray, motion: np.ndarray, name: str,
+                    free_axis: np.ndarray | None = None) -> Plan:
+    """Transit to the pre-grasp pose, approach, close, follow `motion` (n,4,4) holding, hold still; `free_axis`:
+    while holding, the hand's rotation about it is left to the arm (the held bar turns between the fingers)."""
     approach = grasp[:3, 2]
     pre = grasp.copy()
     pre[:3, 3] -= PRE_GRASP * approach
-    segs = [Segment("transit", line(start, pre, TRANSIT_STEPS), GRIPPER_OPEN),
+    segs = [Segment("transit", line(start, pre, TRANSIT_STEPS), GRIPPER_OPEN, joint_space=True),
             Segment("approach", line(pre, grasp, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_OPEN),
             Segment("settle", hold(grasp, SETTLE_STEPS), GRIPPER_OPEN),
             Segment("close", hold(grasp, CLOSE_STEPS), GRIPPER_SQUEEZE),
-            Segment(name, motion, GRIPPER_SQUEEZE, grasping=True),
-            Segment("hold", hold(motion[-1], HOLD_STEPS), GRIPPER_SQUEEZE, grasping=True)]
+            Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis),
+            Segment("hold", hold(motion[-1], HOLD_STEPS), GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis)]
     return Plan(segs, grasp)
 
 
@@ -150,7 +155,9 @@ def open_door(est: PartEstimate, start: np.ndarray) -> Plan:
     else:  # pinch the free edge across the door's thickness, approaching from beyond the edge
         grasp = pose(tcp_frame(-y, z), b.t + y * (b.size[1] / 2 - 0.015))
     motion = arc(grasp, est.joint_axis, est.joint_origin, DOOR_ANGLE, steps_for(DOOR_ANGLE, ANGULAR_SPEED))
-    return _grasp_and_move(start, grasp, motion, "open")
+    bar = est.handle.R[:, int(np.argmax(est.handle.size))] if est.handle is not None else est.joint_axis
+    free = est.joint_axis if abs(float(bar @ _unit(est.joint_axis))) > 0.7 else None
+    return _grasp_and_move(start, grasp, motion, "open", free)
 
 
 def manipulate_handle(est: PartEstimate, start: np.ndarray) -> Plan:
@@ -161,25 +168,24 @@ def manipulate_handle(est: PartEstimate, start: np.ndarray) -> Plan:
 
 
 def press_button(est: PartEstimate, start: np.ndarray) -> Plan:
-    """Press with one fingertip: the gripper open, the left finger's tip (`FINGERTIP`) centred on the button's
-    face, its 2.2 cm side along the button's longer side (the closed pair of fingers is 5.2 cm wide, wider than
-    most buttons, and would land on the surface around it)."""
+    """Press with the closed pair of fingertips (`FINGERTIPS`, 2.2 x 5.2 cm) centred on the button's face, the
+    long side along the button's longer side (the generated buttons stand proud of their socket through their
+    whole travel, so a tip wider than the button still presses it home)."""
     b = est.box
     z = b.R[:, 2]
     along = b.R[:, 0] if b.size[0] >= b.size[1] else b.R[:, 1]
-    R = tcp_frame(-z, np.cross(z, along))  # TCP x (the finger's width) along the button's longer side
+    R = tcp_frame(-z, along)  # TCP y (the closed pair's long side) along the button's longer side
     face = b.t + z * b.size[2] / 2
-    tip = R @ FINGERTIP
-    touch = pose(R, face + 0.005 * z - tip)
+    touch = pose(R, face + 0.005 * z - R @ FINGERTIPS)
     pre = touch.copy()
     pre[:3, 3] += PRE_GRASP * z
     depth = b.size[2] + 0.01
     pressed = touch.copy()
     pressed[:3, 3] -= (depth + 0.005) * z
-    segs = [Segment("transit", line(start, pre, TRANSIT_STEPS), GRIPPER_OPEN),
-            Segment("approach", line(pre, touch, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_OPEN),
-            Segment("press", line(touch, pressed, steps_for(depth, PRESS_SPEED)), GRIPPER_OPEN),
-            Segment("hold", hold(pressed, HOLD_STEPS), GRIPPER_OPEN)]
+    segs = [Segment("transit", line(start, pre, TRANSIT_STEPS), GRIPPER_CLOSED, joint_space=True),
+            Segment("approach", line(pre, touch, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_CLOSED),
+            Segment("press", line(touch, pressed, steps_for(depth, PRESS_SPEED)), GRIPPER_CLOSED),
+            Segment("hold", hold(pressed, HOLD_STEPS), GRIPPER_CLOSED)]
     return Plan(segs, touch)
 
 

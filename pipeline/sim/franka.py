@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.sim.sapien_scene import pose_matrix
+
 SIM_HZ = 500
 CONTROL_HZ = 50
 ARM_DOF = 7
@@ -33,10 +35,42 @@ GRIPPER_SQUEEZE = -0.01
 squeezed with the drive's stiffness times the remaining distance (about 20 N on a 1.5 cm bar)"""
 REST_QPOS = np.array([0.0, -0.9, 0.0, -2.9, 0.0, 2.0, 0.785, GRIPPER_OPEN, GRIPPER_OPEN])
 """a folded pose close to the base (TCP at about (0.28, 0, 0.30) m, pointing down), gripper open"""
+IK_ITERATIONS, IK_DAMPING, IK_MAX_STEP, IK_EPS = 200, 0.02, 0.2, 1e-6
+"""inverse kinematics: iterations, damping of the least squares, largest joint step (radians), finite-difference
+step (radians)"""
+IK_CONVERGED = 1e-4
+"""norm of the 6-d pose error (metres + radians) at which IK stops"""
+PLANAR_SEEDS = 6
+"""planar arm poses tried as IK starting points for a joint-space goal"""
+_PLANAR: np.ndarray | None = None
 TCP_LINK = "panda_hand_tcp"
 FINGER_LINKS = ("panda_leftfinger", "panda_rightfinger")
 FINGER_FRICTION, FINGER_PATCH_RADIUS = 2.0, 0.1
 """the finger pads' static and dynamic friction and contact patch radius (metres): mani-skill's Panda settings"""
+
+
+def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """(3,) rotation vector (radians, world frame) taking the (3,3) rotation `current` to `target`: the axis-angle
+    of target·currentᵀ (angle in [0, π])."""
+    M = target @ current.T
+    cos = float(np.clip((np.trace(M) - 1.0) / 2.0, -1.0, 1.0))
+    angle = float(np.arccos(cos))
+    w = np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
+    sin = np.sin(angle)
+    if sin > 1e-6:
+        return w * (angle / (2.0 * sin))
+    if angle < 1e-3:
+        return w / 2.0
+    # near π: the axis from the symmetric part
+    A = (M + np.eye(3)) / 2.0
+    k = int(np.argmax(np.diag(A)))
+    axis = A[:, k] / np.sqrt(max(A[k, k], 1e-12))
+    return axis / np.linalg.norm(axis) * angle
+
+
+def _pose_error(T: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """(6,) target (4,4) minus current (4,4): position (metres) then rotation vector (radians), world frame."""
+    return np.concatenate([T[:3, 3] - C[:3, 3], rotation_error(T[:3, :3], C[:3, :3])])
 
 
 def panda_urdf(variant: str = "panda_v2.urdf") -> Path:
@@ -112,18 +146,118 @@ class Franka:
         """The tool centre point's pose (between the fingertips) in the world."""
         return self.links[self.tcp].entity_pose
 
-    def ik(self, target: Any, initial: np.ndarray | None = None, iterations: int = 200) -> IKResult:
-        """Joint positions that put the TCP at `target` (a world sapien.Pose), from `initial` (default: now);
-        the fingers keep their positions."""
-        base = self.robot.get_root_pose()
-        local = base.inv() * target
-        q0 = self.qpos if initial is None else np.asarray(initial, np.float64)
-        q, ok, err = self.model.compute_inverse_kinematics(self.tcp, local, initial_qpos=q0,
-                                                           active_qmask=[1] * ARM_DOF + [0, 0],
-                                                           max_iterations=iterations)
-        q = np.asarray(q, np.float64)
-        q[ARM_DOF:] = q0[ARM_DOF:]
-        return IKResult(q, bool(ok), float(np.linalg.norm(err)))
+    @property
+    def arm_limits(self) -> np.ndarray:
+        """(7,2) lower and upper limits of the arm joints (radians)."""
+        return np.asarray(self.robot.get_qlimits(), np.float64)[:ARM_DOF]
+
+    def tcp_at(self, qpos: np.ndarray) -> np.ndarray:
+        """(4,4) world pose of the TCP at joint positions `qpos` (9,) (forward kinematics; the arm does not move)."""
+        self.model.compute_forward_kinematics(np.asarray(qpos, np.float64))
+        return pose_matrix(self.robot.get_root_pose() * self.model.get_link_pose(self.tcp))
+
+    def within_limits(self, qpos: np.ndarray) -> bool:
+        """True when the seven arm joints of `qpos` (9,) are inside their limits."""
+        lim, q = self.arm_limits, np.asarray(qpos, np.float64)[:ARM_DOF]
+        return bool(np.all(q >= lim[:, 0] - 1e-9) and np.all(q <= lim[:, 1] + 1e-9))
+
+    def ik(self, target: Any, initial: np.ndarray | None = None, iterations: int = IK_ITERATIONS,
+           free_axis: np.ndarray | None = None) -> IKResult:
+        """Joint positions within the joint limits that put the TCP at `target` (a world sapien.Pose or (4,4)
+        matrix), from `initial` (default: now); the fingers keep their positions.
+
+        Damped least squares on the 6-d pose error (position metres, rotation vector radians, world frame) with
+        a finite-difference Jacobian of the forward kinematics, each step clamped to the joint limits and to
+        `IK_MAX_STEP` radians. `free_axis` (3,) world: the rotation about it is left free (5-d IK; the error
+        reported leaves it out). (SAPIEN's Pinocchio `compute_inverse_kinematics` ignores the limits: for a
+        horizontal approach it converges to a wrist beyond them, which the drives cannot reach.)"""
+        T = pose_matrix(target) if not isinstance(target, np.ndarray) else np.asarray(target, np.float64)
+        lim = self.arm_limits
+        q = (self.qpos if initial is None else np.asarray(initial, np.float64)).copy()
+        q[:ARM_DOF] = np.clip(q[:ARM_DOF], lim[:, 0], lim[:, 1])
+        W = np.eye(6)
+        if free_axis is not None:
+            a = np.asarray(free_axis, np.float64) / np.linalg.norm(free_axis)
+            W[3:, 3:] -= np.outer(a, a)
+        C = self.tcp_at(q)
+        err = W @ _pose_error(T, C)
+        for _ in range(iterations):
+            if np.linalg.norm(err) < IK_CONVERGED:
+                break
+            J = np.empty((6, ARM_DOF))
+            for k in range(ARM_DOF):
+                d = q.copy()
+                d[k] += IK_EPS
+                Ck = self.tcp_at(d)
+                M = Ck[:3, :3] @ C[:3, :3].T
+                J[:3, k] = (Ck[:3, 3] - C[:3, 3]) / IK_EPS
+                J[3:, k] = np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]]) / (2 * IK_EPS)
+            J = W @ J
+            dq = J.T @ np.linalg.solve(J @ J.T + IK_DAMPING**2 * np.eye(6), err)
+            dq *= min(1.0, IK_MAX_STEP / max(float(np.abs(dq).max()), 1e-12))
+            q[:ARM_DOF] = np.clip(q[:ARM_DOF] + dq, lim[:, 0], lim[:, 1])
+            C = self.tcp_at(q)
+            err = W @ _pose_error(T, C)
+        e = float(np.linalg.norm(err))
+        return IKResult(q, e < IK_CONVERGED * 10, e)
+
+    def ik_goal(self, target: Any, tolerance: float) -> IKResult | None:
+        """A goal in joint space for `target` (a world sapien.Pose or (4,4)), far from the current positions if
+        need be: IK from the current positions, the rest pose and the `PLANAR_SEEDS` nearest planar arm poses
+        (`planar_seeds`), keeping the solution nearest the current positions; None when none reaches `tolerance`
+        (metres + radians, norm)."""
+        T = pose_matrix(target) if not isinstance(target, np.ndarray) else np.asarray(target, np.float64)
+        now = self.qpos
+        best: IKResult | None = None
+        for q0 in [now, REST_QPOS.copy(), *self.planar_seeds(T)]:
+            q0 = q0.copy()
+            q0[ARM_DOF:] = now[ARM_DOF:]
+            res = self.ik(T, initial=q0)
+            if res.error < tolerance and (best is None or np.linalg.norm(res.qpos[:ARM_DOF] - now[:ARM_DOF])
+                                          < np.linalg.norm(best.qpos[:ARM_DOF] - now[:ARM_DOF])):
+                best = res
+        return best
+
+    def planar_seeds(self, T: np.ndarray) -> list[np.ndarray]:
+        """IK starting points (9,) for the world TCP pose T (4,4): joint 1 turned towards the target, joints 2, 4
+        and 6 from a table of the arm in its vertical plane (joints 3 and 5 at 0) nearest the target's reach,
+        height and approach pitch, and joint 7 turned to the target's closing direction."""
+        local = np.linalg.inv(pose_matrix(self.robot.get_root_pose())) @ T
+        p, z_axis, y_axis = local[:3, 3], local[:3, 2], local[:3, 1]
+        q1 = float(np.arctan2(p[1], p[0])) if np.hypot(p[0], p[1]) > 1e-3 else 0.0
+        c, s = np.cos(-q1), np.sin(-q1)
+        a = np.array([c * z_axis[0] - s * z_axis[1], s * z_axis[0] + c * z_axis[1], z_axis[2]])  # in the plane
+        table = self._planar_table()
+        cost = (np.abs(table[:, 0] - np.hypot(p[0], p[1])) + np.abs(table[:, 1] - p[2])
+                + 0.2 * np.abs(np.angle(np.exp(1j * (table[:, 2] - np.arctan2(a[2], a[0]))))) + 0.5 * abs(a[1]))
+        seeds = []
+        for k in np.argsort(cost)[:PLANAR_SEEDS]:
+            q = np.array([q1, table[k, 3], 0.0, table[k, 4], 0.0, table[k, 5], REST_QPOS[6], *REST_QPOS[ARM_DOF:]])
+            C = np.linalg.inv(pose_matrix(self.robot.get_root_pose())) @ self.tcp_at(q)
+            turn = float(np.arctan2(np.cross(C[:3, 1], y_axis) @ C[:3, 2], C[:3, 1] @ y_axis))
+            lo, hi = self.arm_limits[6]
+            for q7 in (q[6] + turn, q[6] + turn - 2 * np.pi, q[6] + turn + 2 * np.pi, q[6] + turn - np.pi):
+                if lo <= q7 <= hi:
+                    q[6] = q7
+                    break
+            seeds.append(q)
+        return seeds
+
+    def _planar_table(self) -> np.ndarray:
+        """(M,6) rows (reach, height, approach pitch, q2, q4, q6) of the arm in its vertical plane (base frame,
+        metres, radians), on a grid over the three joints' ranges; computed once per process."""
+        global _PLANAR
+        if _PLANAR is None:
+            lim = self.arm_limits
+            rows = []
+            for q2 in np.linspace(lim[1, 0], lim[1, 1], 24):
+                for q4 in np.linspace(lim[3, 0], lim[3, 1], 24):
+                    for q6 in np.linspace(lim[5, 0], lim[5, 1], 30):
+                        q = np.array([0.0, q2, 0.0, q4, 0.0, q6, REST_QPOS[6], *REST_QPOS[ARM_DOF:]])
+                        C = np.linalg.inv(pose_matrix(self.robot.get_root_pose())) @ self.tcp_at(q)
+                        rows.append((C[0, 3], C[2, 3], np.arctan2(C[2, 2], C[0, 2]), q2, q4, q6))
+            _PLANAR = np.array(rows)
+        return _PLANAR
 
     def control_step(self, substeps: int = SIM_HZ // CONTROL_HZ) -> None:
         """One control step: `substeps` physics steps, each with the passive forces fed forward."""
