@@ -15,7 +15,16 @@ from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.generate import write_generated
 from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.manipulation.episode import Episode, run_episode, start_qpos
-from pipeline.manipulation.placement import CLEARANCE_X, keep_clear, object_scale, placement, yaw_towards_arm
+from pipeline.manipulation.placement import (
+    CLEARANCE_X,
+    FRONT_HEIGHT,
+    keep_clear,
+    object_scale,
+    placement,
+    reach_point,
+    rot_z,
+    yaw_towards_arm,
+)
 from pipeline.manipulation.success import judge
 
 DRAWER_TABLE_SEED = 1
@@ -33,7 +42,11 @@ def test_placement_turns_the_part_to_the_arm_and_keeps_the_object_clear() -> Non
         d = T[:3, :3] @ np.array(outward)
         assert d[0] < 0 and abs(d[1]) < 1e-9, (outward, d)  # towards the arm at the origin, no sideways part
         np.testing.assert_allclose(T[:3, :3] @ [0.1, 0.2, 0.3] + T[:3, 3], [0.6, 0.0, 0.4], atol=1e-12)
-    assert yaw_towards_arm(np.array([0.0, 0.1, 1.0])) == 0.0  # an upward part keeps the object's front
+    assert yaw_towards_arm(np.array([0.0, 0.1, 1.0])) == 0.0  # an upward part keeps the object's front...
+    turn = yaw_towards_arm(np.array([0.0, 0.1, 1.0]), np.array([0.3, 0.2, 0.0]))  # ...unless its side is known
+    np.testing.assert_allclose(rot_z(turn) @ [0.3, 0.2, 0.0], [-np.hypot(0.3, 0.2), 0.0, 0.0], atol=1e-12)
+    level, down = reach_point("open_drawer", np.array([1.0, 0.0, 0.1])), reach_point("open_drawer", [0, 0, -1.0])
+    assert level[2] == FRONT_HEIGHT and down[2] == placement_mod.REACH_POINT["open_drawer"][2]
     assert object_scale(np.array([0.5, 0.5, 0.5])) == 1.0 and object_scale(np.array([3.0, 0.0, 4.0])) == 0.4
     pts = np.array([[-0.5, 0.0, 0.0], [0.2, 0.0, 0.0]])
     moved = keep_clear(np.eye(4), pts)
@@ -60,6 +73,76 @@ def test_the_oracle_presses_a_generated_button(tmp_path: Path) -> None:
     p = r.progress
     assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p) == r.outcome
     assert np.nanargmax(p >= 0.9) > 60  # pressed after the transit, by the press motion, not at once
+
+
+def test_the_oracle_opens_a_generated_door(tmp_path: Path) -> None:
+    safe = write_generated("Safe", "Safe-m", 0, tmp_path / "Safe-m")
+    info = read_object(safe)
+    door = next(p.link for p in info.parts if p.cls == "hinge_door")
+    r = run_episode(Episode(str(safe), door, "open_door", seed=0))
+    assert r.outcome.success, r.outcome
+    p = r.progress
+    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p) == r.outcome
+    opening = p[np.nanargmax(p > 0.05):np.nanargmax(p >= 0.9)]
+    assert len(opening) > 50 and np.all(np.diff(opening) > -0.01)  # swung open along the arc, not knocked open
+
+
+def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the reach point 0.5 m further out than the task's, the arm cannot follow the unmoved placement's plan;
+    the search tries the offsets in turn and keeps the first whose kinematic roll-out is complete."""
+    remote = write_generated("Remote", "Remote-m", 0, tmp_path / "Remote-m")
+    info = read_object(remote)
+    button = next(p.link for p in info.parts if p.cls == "slider_button")
+    q0 = start_qpos(info)
+    boxes = episode_mod.object_boxes(info, q0)
+    points = episode_mod._object_points(info, q0, boxes)
+    anchor, approach, mean = episode_mod.anchor_point(boxes, button, "press_button", 1.0)
+    outward = episode_mod.facing_arm("press_button", boxes[button][1], mean)
+    far = reach_point("press_button", approach) + [0.5, 0.0, 0.0]
+    arm = episode_mod.kinematic_arm()
+    monkeypatch.setattr(episode_mod, "PLACEMENT_OFFSETS", ((0.0, 0.0, 0.0), (-0.25, 0.0, 0.0), (-0.5, 0.0, 0.0)))
+    tried = []
+
+    def plans_at(T: np.ndarray) -> list:  # noqa: ANN401 - list of Plan
+        tried.append(T[0, 3])
+        return episode_mod.plans("press_button", episode_mod.oracle_estimate(boxes, button, "press_button", T, 1.0))
+
+    centre = (points.min(0) + points.max(0)) / 2
+    unmoved = keep_clear(placement(anchor, outward, 1.0, far, centre), points)
+    assert not any(episode_mod.roll_out(arm, p).complete for p in plans_at(unmoved))
+    tried.clear()
+    chosen = episode_mod.choose_placement(anchor, outward, points, far, plans_at)
+    assert len(tried) >= 2 and chosen[0, 3] < unmoved[0, 3] - 0.2  # it searched, and moved the object nearer
+    _, roll = episode_mod.best_plan(arm, plans_at(chosen))
+    assert roll.complete and roll.ready is not None and arm.within_limits(roll.ready)
+
+
+def test_the_final_hold_lasts_while_the_part_moves() -> None:
+    poses = np.repeat(np.eye(4)[None], 3, axis=0)
+    progress = [0.5] * 10
+    n = 0
+    for _ in episode_mod._hold_until_still(poses, progress):
+        n += 1
+        progress.append(progress[-1] + (0.01 if n < 20 else 0.0))  # moving for 20 steps, then still
+    assert 20 < n < 20 + episode_mod.STILL_STEPS + 3
+    progress = [0.5] * 10
+    assert len(list(episode_mod._hold_until_still(poses, progress))) == 3  # still from the start: just the plan
+
+
+def test_a_line_handle_is_gripped_at_its_bar() -> None:
+    """A line handle's box spans its posts and bar (5 cm out from the door along -x, 20 cm long along y, 1.6 cm
+    thick along z): the grip is across its thickness at the bar, half the thickness inside the outer face, not at
+    the box's centre (the empty space between the bar and the door)."""
+    from pipeline.manipulation.policies import GRIP_DEPTH, handle_grasp
+    from pipeline.manipulation.targets import Box
+
+    handle = Box(np.eye(3), np.array([0.5, 0.0, 0.6]), np.array([0.05, 0.2, 0.016]))
+    T = handle_grasp(handle, np.array([1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(T[:3, 2], [1, 0, 0], atol=1e-12)  # approaching along +x, into the door
+    assert abs(T[2, 1]) > 0.99  # closing across the 1.6 cm thickness (z), not along the bar
+    outer = 0.5 - 0.05 / 2
+    np.testing.assert_allclose(T[:3, 3], [outer + min(0.016 / 2, GRIP_DEPTH), 0.0, 0.6], atol=1e-12)
 
 
 def test_lids_start_open_and_other_parts_closed(tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,8 +24,8 @@ from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.geometry.boxes import box_corners, box_pose
 from pipeline.geometry.kinematics import link_poses
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link, start_position
-from pipeline.manipulation.placement import keep_clear, object_scale, placement, reach_point
-from pipeline.manipulation.policies import Plan, plan
+from pipeline.manipulation.placement import VERTICAL_COS, keep_clear, object_scale, placement, reach_point
+from pipeline.manipulation.policies import Plan, plan, plans
 from pipeline.manipulation.success import Outcome, SuccessRule, judge
 from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate, outward_axis
 from pipeline.render.views import link_vertices, posed_vertices
@@ -46,8 +46,21 @@ STALL_DISTANCE = 0.04
 """metres the TCP may lag its target while moving the part; beyond it the part has reached the end of its travel
 (or is stuck), the motion stops and the arm holds where it is (replanning from the observed gripper state)"""
 FOLLOW_DISTANCE = 0.01
-"""metres the held point may fall behind the TCP while moving the part; beyond it the part no longer follows (the
-end of its travel: the fingers slide along it), the motion stops and the arm holds where it is"""
+"""metres the held point may fall behind the TCP while moving the part; beyond it, with the part still (its
+progress changed less than `STILL_PROGRESS` over the last `STILL_STEPS` control steps), the part no longer follows
+(the end of its travel: the fingers slide along it), the motion stops and the arm holds where it is"""
+STILL_STEPS, STILL_PROGRESS = 5, 0.005
+EXTRA_HOLD_STEPS = 100
+"""control steps the final hold may be extended by while the part still moves (`_hold_until_still`)"""
+PLACEMENT_OFFSETS = ((0.0, 0.0, 0.0), (-0.1, 0.0, 0.0), (0.0, 0.15, 0.0), (0.0, -0.15, 0.0), (0.1, 0.0, 0.0),
+                     (-0.1, 0.15, 0.0), (-0.1, -0.15, 0.0), (0.0, 0.0, -0.1), (0.0, 0.0, 0.1), (-0.2, 0.0, 0.0),
+                     (0.0, 0.0, -0.2), (-0.1, 0.0, -0.2), (0.0, 0.0, -0.3), (0.0, 0.3, 0.0), (0.0, -0.3, 0.0))
+"""metres added to the task's reach point, in order, until the oracle's plan is kinematically feasible
+(`choose_placement`)"""
+GOOD_MARGIN = 0.15
+"""radians from the joint limits that a roll-out keeps all along for the search to stop at it (`roll_out`)"""
+ROLL_OUT_STRIDE = 5
+"""control steps between the poses a transit's goal is checked against (`_trackable_goal`)"""
 EMPTY_GRIP = 0.002
 """metres: fingers closer than this after closing hold nothing"""
 
@@ -126,14 +139,28 @@ def start_qpos(info: ObjectInfo) -> dict[str, float]:
     return q
 
 
-def anchor_point(boxes: dict[str, tuple[int, Box]], link: str, task: str, scale: float) -> np.ndarray:
-    """(3,) object-frame point (scaled) that the placement puts on the task's reach point: the middle of the path
-    the grasp point travels under the oracle's plan, so the whole motion stays in reach."""
+def anchor_point(boxes: dict[str, tuple[int, Box]], link: str, task: str, scale: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the placement puts the object, from the oracle's preferred plan at the identity pose (object frame,
+    scaled): (3,) the point put on the task's reach point, the middle of the path the grasp point travels, so
+    the whole motion stays in reach; (3,) the approach direction at the grasp; (3,) the mean approach direction
+    over the motion (a door's turns with it)."""
     est = oracle_estimate(boxes, link, task, np.eye(4), scale)
-    p = plan(task, est, np.eye(4))
-    path = np.concatenate([p.grasp[None, :3, 3], *[s.poses[:, :3, 3] for s in p.segments if s.grasping or
-                                                   s.name == "press"]])
-    return (path.min(0) + path.max(0)) / 2
+    p = plan(task, est)
+    moving = [s.poses for s in p.segments if s.grasping or s.name == "press"]
+    path = np.concatenate([p.grasp[None, :3, 3], *[m[:, :3, 3] for m in moving]])
+    mean = np.concatenate([m[:, :3, 2] for m in moving]).mean(0)
+    return (path.min(0) + path.max(0)) / 2, p.grasp[:3, 2], mean
+
+
+def facing_arm(task: str, box: Box, mean_approach: np.ndarray) -> np.ndarray:
+    """(3,) the object-frame direction that the placement turns towards the arm (world −x): the reverse of the
+    hand's mean approach direction over the motion, so the hand points away from the base on average (a door's
+    arc is centred on it); the part's outward axis (`outward_axis`) when that approach is near vertical."""
+    m = np.asarray(mean_approach, np.float64)
+    if np.linalg.norm(m) > 1e-6 and abs(m[2]) / np.linalg.norm(m) <= VERTICAL_COS:
+        return -m
+    return box.R[:, outward_axis(task)]
 
 
 def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], float]:
@@ -162,10 +189,10 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             raise ValueError(f"link {ep.link!r} is class {cls}, not the {ep.task} class {TASK_CLASS[ep.task]}")
         points = _object_points(info, q0, boxes)
         scale = object_scale(np.ptp(points, axis=0))
-        anchor = anchor_point(boxes, ep.link, ep.task, scale)
-        outward = boxes[ep.link][1].R[:, outward_axis(ep.task)]
-        T = placement(anchor, outward, 1.0, reach_point(ep.task, outward))
-        T = keep_clear(T, points * scale)
+        anchor, approach, mean_approach = anchor_point(boxes, ep.link, ep.task, scale)
+        outward = facing_arm(ep.task, boxes[ep.link][1], mean_approach)
+        T = choose_placement(anchor, outward, points * scale, reach_point(ep.task, approach),
+                             lambda T: plans(ep.task, oracle_estimate(boxes, ep.link, ep.task, T, scale)))
         springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
         scene = EpisodeScene(info, T, scale, q0, springs)
         joint = joint_of_link(scene, ep.link)
@@ -181,10 +208,12 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             return _finish(progress, rule, "perception miss", est, frames, obs)
         robot = scene.add_robot()
         recorder = _Recorder(scene, record_size) if record_every > 0 else None
-        p = plan(ep.task, est, pose_matrix(robot.tcp_pose()))
-        failure = _check_reach(robot, p)
-        if failure:
-            return _finish(progress, rule, failure, est, frames, obs)
+        p, r = best_plan(robot, plans(ep.task, est))
+        if r.ready is None:
+            return _finish(progress, rule, "unreachable", est, frames, obs)
+        ready = r.ready.copy()
+        ready[ARM_DOF:] = p.segments[0].gripper
+        robot.reset(ready)
         failure = _execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, rule.max_steps)
         if recorder is not None:
             frames = recorder.frames
@@ -212,12 +241,6 @@ def _finish(progress: list[float], rule: SuccessRule, failure: str, est: PartEst
     return EpisodeResult(judge(trace, rule, failure), trace, est, frames, obs)
 
 
-def _check_reach(robot: Franka, p: Plan) -> str:
-    """'unreachable' when no joint positions within the limits put the TCP at the grasp pose
-    (`Franka.ik_goal`), else ''."""
-    return "" if robot.ik_goal(p.grasp, IK_TOLERANCE) is not None else "unreachable"
-
-
 class _Recorder:
     """A fixed report camera beside the arm, looking at the reach area."""
 
@@ -227,7 +250,7 @@ class _Recorder:
         self.scene = scene
         self.frames: list[np.ndarray] = []
         self.cam = scene.scene.add_camera("report", size, size, float(np.radians(50.0)), 0.01, 100.0)
-        self.T = look_at(np.array([0.35, -1.7, 1.1]), np.array([0.4, 0.0, 0.3]))
+        self.T = look_at(np.array([0.35, -1.7, 1.2]), np.array([0.5, 0.0, 0.45]))
         self.grab()  # the first picture of a new camera in a worker process can come back empty: discard it
         self.frames.clear()
 
@@ -236,6 +259,105 @@ class _Recorder:
 
         cap = capture(self.cam, self.T, {})
         self.frames.append(cap.rgb.copy())
+
+
+@dataclass
+class RollOut:
+    """A kinematic roll-out of a plan: `ready` (9,) the joint positions the arm is reset to (None: the ready pose
+    is out of reach); `complete`: IK followed every segment; `margin`: radians, the smallest distance of an arm
+    joint from its limits along the way (how far from the edge of the arm's reach the plan runs)."""
+
+    ready: np.ndarray | None
+    complete: bool
+    margin: float
+
+    def better_than(self, other: RollOut | None) -> bool:
+        return other is None or (self.complete, self.margin) > (other.complete, other.margin)
+
+
+def roll_out(arm: Franka, p: Plan) -> RollOut:
+    """Follow the plan by IK alone (every `ROLL_OUT_STRIDE` poses, no physics) from each of `Franka.ik_goals` for
+    its ready pose, nearest the arm's current positions first: the first complete one with `GOOD_MARGIN`, else the
+    complete one with the largest margin, else the one that follows the most poses (joints 5 and 6 at their limits
+    midway end a door's arc)."""
+    todo = [(T, seg.free_axis) for seg in p.segments for T in seg.poses[::ROLL_OUT_STRIDE]]
+    lim = arm.arm_limits
+    best: RollOut | None = None
+    best_n = -1
+    for g in arm.ik_goals(p.ready, IK_TOLERANCE):
+        q, n = g.qpos, 0
+        margin = float(np.min(np.minimum(q[:ARM_DOF] - lim[:, 0], lim[:, 1] - q[:ARM_DOF])))
+        for T, free in todo:
+            res = arm.ik(T, initial=q, free_axis=free)
+            if res.error > IK_TOLERANCE:
+                break
+            q, n = res.qpos, n + 1
+            margin = min(margin, float(np.min(np.minimum(q[:ARM_DOF] - lim[:, 0], lim[:, 1] - q[:ARM_DOF]))))
+        r = RollOut(g.qpos, n == len(todo), margin if n == len(todo) else -float(len(todo) - n))
+        if r.complete and r.margin >= GOOD_MARGIN:
+            return r
+        if r.better_than(best) or (not r.complete and best is not None and not best.complete and n > best_n):
+            best, best_n = r, max(best_n, n)
+    return best if best is not None else RollOut(None, False, -np.inf)
+
+
+_KINEMATIC: list[Franka] = []
+
+
+def kinematic_arm() -> Franka:
+    """A Panda at the origin of a scene of its own, for kinematics only (placement checks; never stepped), one
+    per process."""
+    if not _KINEMATIC:
+        from pipeline.sim.franka import SIM_HZ
+        from pipeline.sim.sapien_scene import new_scene
+
+        _KINEMATIC.append(Franka(new_scene(1.0 / SIM_HZ, lights=False)))
+    return _KINEMATIC[0]
+
+
+def best_plan(arm: Franka, candidates: list[Plan]) -> tuple[Plan, RollOut]:
+    """Of the plans, the first whose roll-out is complete with `GOOD_MARGIN`, else the one with the best
+    roll-out (`RollOut.better_than`; the earlier on ties)."""
+    best: tuple[Plan, RollOut] | None = None
+    for p in candidates:
+        r = roll_out(arm, p)
+        if r.complete and r.margin >= GOOD_MARGIN:
+            return p, r
+        if best is None or r.better_than(best[1]):
+            best = (p, r)
+    assert best is not None
+    return best
+
+
+def choose_placement(anchor: np.ndarray, outward: np.ndarray, points: np.ndarray, reach: np.ndarray,
+                     plans_at: Callable[[np.ndarray], list[Plan]]) -> np.ndarray:
+    """(4,4) the object's world pose: `placement` of the object-frame `anchor` (3,) at the reach point `reach`
+    (3,) moved by each of `PLACEMENT_OFFSETS` in turn and kept clear of the base (`keep_clear`, `points` (M,3)
+    object frame, scaled): the first whose plans (`plans_at(T)`, `best_plan`) the arm follows kinematically with
+    `GOOD_MARGIN`, else the one with the best roll-out (the unmoved one when none is complete)."""
+    arm = kinematic_arm()
+    centre = (points.min(0) + points.max(0)) / 2
+    best: tuple[np.ndarray, RollOut] | None = None
+    for off in PLACEMENT_OFFSETS:
+        T = keep_clear(placement(anchor, outward, 1.0, reach + np.asarray(off), centre), points)
+        _, r = best_plan(arm, plans_at(T))
+        if r.complete and r.margin >= GOOD_MARGIN:
+            return T
+        if best is None or (r.complete and r.better_than(best[1])):
+            best = (T, r)
+    assert best is not None
+    return best[0]
+
+
+def _hold_until_still(poses: np.ndarray, progress: list[float]) -> Iterator[np.ndarray]:
+    """The final hold's poses, then its last pose again while the part still moves (its progress changed by
+    `STILL_PROGRESS` or more over the last `STILL_STEPS` steps), for at most `EXTRA_HOLD_STEPS` more steps:
+    replanning from the observed part state, so a door that swings on after the hand stopped settles."""
+    yield from poses
+    for _ in range(EXTRA_HOLD_STEPS):
+        if len(progress) > STILL_STEPS and abs(progress[-1] - progress[-1 - STILL_STEPS]) < STILL_PROGRESS / 2:
+            return
+        yield poses[-1]
 
 
 def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[], float], progress: list[float],
@@ -247,21 +369,17 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
     link_entity = next(lk for lk in scene.object.links if lk.name == link)
     step = 0
     stalled: np.ndarray | None = None
+    stalled_q: np.ndarray | None = None
     for seg in p.segments:
         poses = seg.poses if stalled is None or seg.name != "hold" else np.repeat(stalled[None], len(seg.poses), 0)
-        path: np.ndarray | None = None
-        if seg.joint_space:
-            goal = arm.ik_goal(poses[-1], IK_TOLERANCE)
-            if goal is None:
-                return "unreachable"
-            s = np.linspace(0.0, 1.0, len(poses) + 1)[1:, None]
-            path = q[None] + s * (goal.qpos - q)[None]
-        for k, target in enumerate(poses):
+        steps: Iterable[np.ndarray] = poses
+        if seg is p.segments[-1] and seg.name == "hold":
+            steps = _hold_until_still(poses, progress)
+        for k, target in enumerate(steps):
             if step >= max_steps:
                 return ""
-            if path is not None:
-                q = path[k]
-                target = arm.tcp_at(q)
+            if stalled_q is not None and seg.name == "hold":
+                q = stalled_q  # hold the joints where they stopped (no IK: the pose is where the arm is)
             else:
                 res = arm.ik(target, initial=q, free_axis=seg.free_axis)
                 if (not res.ok and res.error > IK_TOLERANCE) or not arm.within_limits(res.qpos):
@@ -287,8 +405,9 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
                 if drift > SLIP_DISTANCE:
                     return "slipped"
             lag = float(np.linalg.norm(tcp[:3, 3] - target[:3, 3]))
-            if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or drift > FOLLOW_DISTANCE):
-                stalled = tcp
+            still = len(progress) > STILL_STEPS and abs(progress[-1] - progress[-1 - STILL_STEPS]) < STILL_PROGRESS
+            if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or (drift > FOLLOW_DISTANCE and still)):
+                stalled, stalled_q = tcp, arm.qpos
                 break
             if lag > TRACKING_LIMIT:
                 return "collision"

@@ -19,7 +19,8 @@ from pipeline.geometry.sampling import sample_view
 from pipeline.manipulation.episode import Episode, Estimator
 from pipeline.manipulation.episode_scene import Observation
 from pipeline.manipulation.placement import reach_point
-from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate, outward_axis
+from pipeline.manipulation.policies import plan
+from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate
 from pipeline.perception.inputs import network_input
 from pipeline.seeding import derive_seed
 from pipeline.skip import SkipObject
@@ -53,12 +54,11 @@ def choose_target(boxes: list[tuple[int, float, Box]], task: str) -> PartEstimat
     cands = [b for c, _, b in boxes if c == TASK_CLASS[task]]
     if not cands:
         return None
-    d = [float(np.linalg.norm(b.t - reach_point(task, b.R[:, outward_axis(task)]))) for b in cands]
-    i = int(np.argmin(d))
-    if d[i] > MAX_TARGET_DISTANCE:
-        return None
     handles = [b for c, _, b in boxes if c in HANDLE_CLASSES]
-    return estimate(TASK_CLASS[task], cands[i], handles, task)
+    ests = [estimate(TASK_CLASS[task], b, handles, task) for b in cands]
+    d = [float(np.linalg.norm(e.box.t - reach_point(task, plan(task, e).grasp[:3, 2]))) for e in ests]
+    i = int(np.argmin(d))
+    return ests[i] if d[i] <= MAX_TARGET_DISTANCE else None
 
 
 def network_estimator(net: PerceptionNet, cfg: InferenceConfig, n_points: int, device: str = "cpu") -> Estimator:

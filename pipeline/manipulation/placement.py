@@ -3,9 +3,9 @@
 The arm's base is at the world origin facing +x. The object keeps its size (GAPartNet-format objects are in metres)
 unless its bounding-box diagonal exceeds `MAX_DIAGONAL`, in which case it is scaled down to it. It is turned about
 the world z axis so that the target part's outward direction (`outward`: the drawer's pull direction, the door's,
-button's and handle's +ẑ) points at the arm (world −x), as far as that direction is horizontal (a direction within
-`VERTICAL_COS` of vertical keeps the object's own front, −x, towards the arm), then moved so that the part's grasp
-point lands on the task's `reach_point` (higher for a part that faces the arm); where the object would then come closer to the arm's base than
+button's and handle's +ẑ) points at the arm (world −x), as far as that direction is horizontal (for a direction within
+`VERTICAL_COS` of vertical, e.g. a button on top, the part's side of the object is turned towards the arm), then moved so that the part's grasp
+point lands on the task's `reach_point` (higher for a grasp approached with the hand level); where the object would then come closer to the arm's base than
 `CLEARANCE_X` (along x, e.g. a large object with a button on its top), it is moved away along +x until it does not
 (the target may then be out of reach: the episode reports it). The root link is fixed there; no floor is needed.
 """
@@ -21,20 +21,22 @@ VERTICAL_COS = 0.9
 REACH_POINT = {"open_drawer": (0.58, 0.0, 0.35), "open_door": (0.62, 0.0, 0.4), "manipulate_handle": (0.5, 0.0, 0.3),
                "press_button": (0.55, 0.0, 0.3)}
 """world position (metres) of the middle of the grasp point's planned path, per task: inside the Panda's reach
-(0.855 m) with room for the part's motion towards the arm; the height is `FRONT_HEIGHT` instead when the part's
-outward direction is horizontal (`reach_point`)"""
+(0.855 m) with room for the part's motion towards the arm; the height is `FRONT_HEIGHT` instead when the grasp is
+approached with the hand near level (`reach_point`)"""
+LEVEL_COS = 0.5
+"""an approach direction with |z| at most this (within 60 degrees of level) gets `FRONT_HEIGHT`"""
 FRONT_HEIGHT = 0.65
-"""metres: the height of a reach point for a part facing the arm. The Panda holds its hand level, pointing away
+"""metres: the height of a reach point for a grasp approached with the hand near level. The Panda holds its hand level, pointing away
 from its base, over x = 0.3-0.8 m only at about 0.55-0.75 m above its base (lower, joint 6 reaches its limit
 before the hand is level; `bench`-free check: `Franka.ik_goal`)"""
 
 
-def reach_point(task: str, outward: np.ndarray) -> np.ndarray:
-    """(3,) world reach point of `task` for a part whose outward direction is `outward` (3,) (any frame turned
-    about z only: only its verticality matters)."""
-    d = np.asarray(outward, np.float64) / np.linalg.norm(outward)
+def reach_point(task: str, approach: np.ndarray) -> np.ndarray:
+    """(3,) world reach point of `task` for a grasp approached along `approach` (3,) (any frame turned about z
+    only: only its verticality matters): at `FRONT_HEIGHT` when the hand is within `LEVEL_COS` of level."""
+    d = np.asarray(approach, np.float64) / np.linalg.norm(approach)
     p = np.array(REACH_POINT[task], np.float64)
-    if abs(d[2]) <= VERTICAL_COS:
+    if abs(d[2]) <= LEVEL_COS:
         p[2] = FRONT_HEIGHT
     return p
 
@@ -49,13 +51,17 @@ def object_scale(extent: np.ndarray) -> float:
     return 1.0 if diag <= MAX_DIAGONAL else MAX_DIAGONAL / diag
 
 
-def yaw_towards_arm(outward: np.ndarray) -> float:
-    """Rotation (radians) about world z that turns the horizontal part of `outward` (3,) to world −x; 0 when
-    `outward` is (near) vertical."""
+def yaw_towards_arm(outward: np.ndarray, offset: np.ndarray | None = None) -> float:
+    """Rotation (radians) about world z that turns the horizontal part of `outward` (3,) to world −x. When
+    `outward` is (near) vertical: the rotation that turns the horizontal part of `offset` (3,) (the part's offset
+    from the object's centre) to −x, so the part is on the arm's side; 0 without an offset (or one within 1 cm
+    of the centre)."""
     d = np.asarray(outward, np.float64)
     d = d / np.linalg.norm(d)
     if abs(d[2]) > VERTICAL_COS:
-        return 0.0
+        if offset is None or float(np.hypot(offset[0], offset[1])) < 0.01:
+            return 0.0
+        d = np.asarray(offset, np.float64)
     return float(np.arctan2(0.0, -1.0) - np.arctan2(d[1], d[0]))
 
 
@@ -65,10 +71,13 @@ def rot_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def placement(grasp_point: np.ndarray, outward: np.ndarray, scale: float, reach_point: np.ndarray) -> np.ndarray:
-    """(4,4) world pose of the object's root frame. grasp_point (3,) and outward (3,) are in the object frame
-    (metres, before scaling); the scaled, turned object has its grasp point at reach_point (3,) world metres."""
-    R = rot_z(yaw_towards_arm(outward))
+def placement(grasp_point: np.ndarray, outward: np.ndarray, scale: float, reach_point: np.ndarray,
+              centre: np.ndarray | None = None) -> np.ndarray:
+    """(4,4) world pose of the object's root frame. grasp_point (3,), outward (3,) and the object's centre (3,)
+    are in the object frame (metres, before scaling); the scaled, turned object (`yaw_towards_arm`) has its grasp
+    point at reach_point (3,) world metres."""
+    offset = None if centre is None else np.asarray(grasp_point, np.float64) - np.asarray(centre, np.float64)
+    R = rot_z(yaw_towards_arm(outward, offset))
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = np.asarray(reach_point, np.float64) - R @ (scale * np.asarray(grasp_point, np.float64))

@@ -8,14 +8,16 @@ the fingers close along, x = y × z. World metres, radians.
   or, without a handle, pinch the front panel's top edge from above; pull along +x̂ by the drawer's depth (box x).
 - open_door: grasp the handle (approaching against the door's front normal +ẑ), or pinch the free edge across the
   door's thickness; follow the arc about the estimated hinge by `DOOR_ANGLE`.
-- manipulate_handle: grasp the bar (the box's +ẑ face, closing across its thin y) and turn it about its axis
-  (box x through the box's bottom) by `HANDLE_ANGLE`.
+- manipulate_handle: grasp the bar (along box x at the box's +ẑ face) from the side that faces up most (along
+  −ẑ, or across the handle's plane along ±ŷ) and turn it about its axis by `HANDLE_ANGLE`, the bar free to turn
+  in the grip.
 - press_button: fingers closed, approach along the button's +ẑ, press along −ẑ by the button's height (box z),
   and hold.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,35 +33,41 @@ LINEAR_SPEED = 0.15
 PRESS_SPEED = 0.02
 ANGULAR_SPEED = 0.4
 """rad/s along an arc"""
-DOOR_ANGLE = 1.6
-"""radians a door is opened by (the generated doors' range: 1.45-1.6)"""
+DOOR_ANGLE = 1.55
+"""radians a door is opened by (the generated doors' range: 1.45-1.6; 90 % of 1.6 is 1.44)"""
 HANDLE_ANGLE = 2.6
 """radians a hinge handle is turned by (lying on one side to the other)"""
 FINGERTIPS = np.array([0.0, 0.0, 0.0095])
 """the closed fingers' tip centre in the TCP frame (metres; the Panda's finger geometry)"""
-TRANSIT_STEPS, SETTLE_STEPS, CLOSE_STEPS, HOLD_STEPS = 60, 15, 20, 30
+GRIP_DEPTH = 0.01
+"""metres: the deepest a handle's grip point lies inside its outer face"""
+READY_BACK = 0.15
+"""metres from the pre-grasp pose back to the ready pose, the transit's length"""
+SETTLE_STEPS, CLOSE_STEPS, HOLD_STEPS = 15, 20, 30
 
 
 @dataclass
 class Segment:
     """`poses` (n,4,4) TCP targets, one per control step; `gripper` the fingers' target (metres each side);
-    `grasping`: the part should be held during it (slip is checked); `joint_space`: only the last pose is a
-    goal, reached by interpolating the joint positions (a transit, where the path in between does not matter)."""
+    `grasping`: the part should be held during it (slip is checked); `free_axis` (3,): while in it, the
+    hand's rotation about this world axis may give way where the arm's joint limits require (a bar held between
+    the fingers turns between them)."""
 
     name: str
     poses: np.ndarray
     gripper: float
     grasping: bool = False
-    joint_space: bool = False
     free_axis: np.ndarray | None = None
 
 
 @dataclass
 class Plan:
-    """The segments in order, and the grasp pose (4,4) (where the part is held; for slip checks)."""
+    """The segments in order, the grasp pose (4,4) (where the part is held or pressed) and the ready pose (4,4):
+    the TCP pose the arm is reset to before the first segment (`READY_BACK` behind the pre-grasp pose)."""
 
     segments: list[Segment]
     grasp: np.ndarray
+    ready: np.ndarray
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -111,31 +119,41 @@ def hold(T: np.ndarray, n: int) -> np.ndarray:
     return np.repeat(T[None], n, axis=0)
 
 
-def _grasp_and_move(start: np.ndarray, grasp: np.ndarray, motion: np.ndarray, name: str,
-                    free_axis: np.ndarray | None = None) -> Plan:
-    """Transit to the pre-grasp pose, approach, close, follow `motion` (n,4,4) holding, hold still; `free_axis`:
-    while holding, the hand's rotation about it is left to the arm (the held bar turns between the fingers)."""
-    approach = grasp[:3, 2]
-    pre = grasp.copy()
-    pre[:3, 3] -= PRE_GRASP * approach
-    segs = [Segment("transit", line(start, pre, TRANSIT_STEPS), GRIPPER_OPEN, joint_space=True),
+def _back(T: np.ndarray, distance: float, direction: np.ndarray | None = None) -> np.ndarray:
+    """T (4,4) moved `distance` metres back along `direction` (default: its own approach axis, TCP z)."""
+    out = T.copy()
+    out[:3, 3] -= distance * (T[:3, 2] if direction is None else direction)
+    return out
+
+
+def _grasp_and_move(grasp: np.ndarray, motion: np.ndarray, name: str, free_axis: np.ndarray | None = None) -> Plan:
+    """From the ready pose: transit to the pre-grasp pose, approach, close, follow `motion` (n,4,4) holding, hold
+    still; `free_axis`: see `Segment`."""
+    pre = _back(grasp, PRE_GRASP)
+    ready = _back(pre, READY_BACK)
+    segs = [Segment("transit", line(ready, pre, steps_for(READY_BACK, LINEAR_SPEED)), GRIPPER_OPEN),
             Segment("approach", line(pre, grasp, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_OPEN),
             Segment("settle", hold(grasp, SETTLE_STEPS), GRIPPER_OPEN),
             Segment("close", hold(grasp, CLOSE_STEPS), GRIPPER_SQUEEZE),
             Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis),
             Segment("hold", hold(motion[-1], HOLD_STEPS), GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis)]
-    return Plan(segs, grasp)
+    return Plan(segs, grasp, ready)
 
 
 def handle_grasp(handle: Box, approach: np.ndarray) -> np.ndarray:
-    """(4,4) TCP pose at a fixed handle's centre, approaching along `approach`, closing across its thinnest axis
-    that is not the approach."""
+    """(4,4) TCP pose on a fixed handle's grip, approaching along `approach`, closing across its thinnest axis
+    that is not the approach: at the box's centre across, and along the approach half the grip's thickness (at
+    most `GRIP_DEPTH`) inside the box's outer face (the bar of a line handle stands off its posts; the box's
+    centre is the empty space behind it)."""
+    a = _unit(approach)
     order = np.argsort(handle.size)
-    close = next(handle.R[:, k] for k in order if abs(handle.R[:, k] @ _unit(approach)) < 0.7)
-    return pose(tcp_frame(approach, close), handle.t)
+    k_close = next(k for k in order if abs(handle.R[:, k] @ a) < 0.7)
+    k_along = int(np.argmax(np.abs(handle.R.T @ a)))
+    depth = handle.size[k_along] / 2 - min(handle.size[k_close] / 2, GRIP_DEPTH)
+    return pose(tcp_frame(a, handle.R[:, k_close]), handle.t - a * max(depth, 0.0))
 
 
-def open_drawer(est: PartEstimate, start: np.ndarray) -> Plan:
+def open_drawer(est: PartEstimate) -> Plan:
     b = est.box
     x, z = b.R[:, 0], b.R[:, 2]
     if est.handle is not None:
@@ -144,30 +162,48 @@ def open_drawer(est: PartEstimate, start: np.ndarray) -> Plan:
         grasp = pose(tcp_frame(-z, x), b.t + x * (b.size[0] / 2 - 0.01) + z * (b.size[2] / 2 - 0.02))
     pulled = grasp.copy()
     pulled[:3, 3] += x * b.size[0]
-    return _grasp_and_move(start, grasp, line(grasp, pulled, steps_for(b.size[0], LINEAR_SPEED)), "pull")
+    return _grasp_and_move(grasp, line(grasp, pulled, steps_for(b.size[0], LINEAR_SPEED)), "pull")
 
 
-def open_door(est: PartEstimate, start: np.ndarray) -> Plan:
+def open_door(est: PartEstimate) -> list[Plan]:
+    """Grasp the handle; without one, pinch the free edge across the door's thickness, from beyond the edge
+    (at the middle, a quarter up or down the edge), or from above at the edge's upper end when the door's edge
+    runs up and down. Each then follows the arc about the estimated hinge."""
     b = est.box
-    y, z = b.R[:, 1], b.R[:, 2]
+    x, y, z = b.R.T
     if est.handle is not None:
-        grasp = handle_grasp(est.handle, -z)
-    else:  # pinch the free edge across the door's thickness, approaching from beyond the edge
-        grasp = pose(tcp_frame(-y, z), b.t + y * (b.size[1] / 2 - 0.015))
-    motion = arc(grasp, est.joint_axis, est.joint_origin, DOOR_ANGLE, steps_for(DOOR_ANGLE, ANGULAR_SPEED))
+        grasps = [handle_grasp(est.handle, -z)]
+    else:
+        edge = b.t + y * (b.size[1] / 2 - 0.015)
+        grasps = [pose(tcp_frame(-y, z), edge + x * f * b.size[0]) for f in (0.0, 0.25, -0.25)]
+        up = x if x[2] >= 0 else -x
+        if up[2] > 0.9:  # the edge's top end, from above
+            grasps.append(pose(tcp_frame(-up, z), edge - y * 0.015 + up * (b.size[0] / 2 - 0.015)))
     bar = est.handle.R[:, int(np.argmax(est.handle.size))] if est.handle is not None else est.joint_axis
     free = est.joint_axis if abs(float(bar @ _unit(est.joint_axis))) > 0.7 else None
-    return _grasp_and_move(start, grasp, motion, "open", free)
+    n = steps_for(DOOR_ANGLE, ANGULAR_SPEED)
+    return [_grasp_and_move(g, arc(g, est.joint_axis, est.joint_origin, DOOR_ANGLE, n), "open", free)
+            for g in grasps]
 
 
-def manipulate_handle(est: PartEstimate, start: np.ndarray) -> Plan:
+def manipulate_handle(est: PartEstimate) -> list[Plan]:
+    """Grasp the bar (along box x at the box's +ẑ face) along the legs (−ẑ, closing across ŷ) or across the
+    handle's plane (±ŷ, closing across ẑ), the one approaching most downwards first, and turn it about its axis
+    by `HANDLE_ANGLE`, the bar free to turn in the grip."""
     b = est.box
-    grasp = pose(tcp_frame(-b.R[:, 2], b.R[:, 1]), b.t + b.R[:, 2] * (b.size[2] / 2 - 0.005))
-    motion = arc(grasp, est.joint_axis, est.joint_origin, HANDLE_ANGLE, steps_for(HANDLE_ANGLE, ANGULAR_SPEED))
-    return _grasp_and_move(start, grasp, motion, "turn")
+    x, y, z = b.R.T
+    grip = b.t + z * (b.size[2] / 2 - 0.005)
+    n = steps_for(HANDLE_ANGLE, ANGULAR_SPEED)
+    ways = sorted(((-z, y), (y, z), (-y, z)), key=lambda ac: float(ac[0][2]))
+    out = []
+    for approach, close in ways:
+        g = pose(tcp_frame(approach, close), grip)
+        out.append(_grasp_and_move(g, arc(g, est.joint_axis, est.joint_origin, HANDLE_ANGLE, n), "turn",
+                                   est.joint_axis))  # the bar runs along the axis: it turns in the grip
+    return out
 
 
-def press_button(est: PartEstimate, start: np.ndarray) -> Plan:
+def press_button(est: PartEstimate) -> Plan:
     """Press with the closed pair of fingertips (`FINGERTIPS`, 2.2 x 5.2 cm) centred on the button's face, the
     long side along the button's longer side (the generated buttons stand proud of their socket through their
     whole travel, so a tip wider than the button still presses it home)."""
@@ -177,22 +213,28 @@ def press_button(est: PartEstimate, start: np.ndarray) -> Plan:
     R = tcp_frame(-z, along)  # TCP y (the closed pair's long side) along the button's longer side
     face = b.t + z * b.size[2] / 2
     touch = pose(R, face + 0.005 * z - R @ FINGERTIPS)
-    pre = touch.copy()
-    pre[:3, 3] += PRE_GRASP * z
+    pre = _back(touch, PRE_GRASP, -z)
+    ready = _back(pre, READY_BACK, -z)
     depth = b.size[2] + 0.01
-    pressed = touch.copy()
-    pressed[:3, 3] -= (depth + 0.005) * z
-    segs = [Segment("transit", line(start, pre, TRANSIT_STEPS), GRIPPER_CLOSED, joint_space=True),
+    pressed = _back(touch, depth + 0.005, z)
+    segs = [Segment("transit", line(ready, pre, steps_for(READY_BACK, LINEAR_SPEED)), GRIPPER_CLOSED),
             Segment("approach", line(pre, touch, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_CLOSED),
             Segment("press", line(touch, pressed, steps_for(depth, PRESS_SPEED)), GRIPPER_CLOSED),
             Segment("hold", hold(pressed, HOLD_STEPS), GRIPPER_CLOSED)]
-    return Plan(segs, touch)
+    return Plan(segs, touch, ready)
 
 
-POLICIES = {"open_drawer": open_drawer, "open_door": open_door, "manipulate_handle": manipulate_handle,
+POLICIES: dict[str, Callable[[PartEstimate], Plan | list[Plan]]] = {"open_drawer": open_drawer, "open_door": open_door, "manipulate_handle": manipulate_handle,
             "press_button": press_button}
 
 
-def plan(task: str, est: PartEstimate, start: np.ndarray) -> Plan:
-    """The plan of `task` for the estimate, starting from the TCP pose `start` (4,4)."""
-    return POLICIES[task](est, start)
+def plans(task: str, est: PartEstimate) -> list[Plan]:
+    """The plans of `task` for the estimate, the preferred first (the episode runs the first the arm can follow:
+    `pipeline.manipulation.episode.feasible`)."""
+    out = POLICIES[task](est)
+    return out if isinstance(out, list) else [out]
+
+
+def plan(task: str, est: PartEstimate) -> Plan:
+    """The preferred plan of `task` for the estimate."""
+    return plans(task, est)[0]

@@ -38,10 +38,16 @@ REST_QPOS = np.array([0.0, -0.9, 0.0, -2.9, 0.0, 2.0, 0.785, GRIPPER_OPEN, GRIPP
 IK_ITERATIONS, IK_DAMPING, IK_MAX_STEP, IK_EPS = 200, 0.02, 0.2, 1e-6
 """inverse kinematics: iterations, damping of the least squares, largest joint step (radians), finite-difference
 step (radians)"""
+FREE_AXIS_WEIGHT = 0.03
+"""weight of the rotation about a free axis in the IK's least squares"""
+IK_STALL, IK_PROGRESS = 10, 0.01
+"""IK stops after `IK_STALL` iterations without its error shrinking by `IK_PROGRESS` (relative)"""
 IK_CONVERGED = 1e-4
 """norm of the 6-d pose error (metres + radians) at which IK stops"""
 PLANAR_SEEDS = 6
 """planar arm poses tried as IK starting points for a joint-space goal"""
+RANDOM_SEEDS = 6
+"""random joint positions tried as IK starting points for a joint-space goal"""
 _PLANAR: np.ndarray | None = None
 TCP_LINK = "panda_hand_tcp"
 FINGER_LINKS = ("panda_leftfinger", "panda_rightfinger")
@@ -66,6 +72,14 @@ def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     k = int(np.argmax(np.diag(A)))
     axis = A[:, k] / np.sqrt(max(A[k, k], 1e-12))
     return axis / np.linalg.norm(axis) * angle
+
+
+def _drop_axis(axis: np.ndarray) -> np.ndarray:
+    """(6,6) projection of a pose error that removes the rotation about `axis` (3,)."""
+    a = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    P = np.eye(6)
+    P[3:, 3:] -= np.outer(a, a)
+    return P
 
 
 def _pose_error(T: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -168,8 +182,9 @@ class Franka:
 
         Damped least squares on the 6-d pose error (position metres, rotation vector radians, world frame) with
         a finite-difference Jacobian of the forward kinematics, each step clamped to the joint limits and to
-        `IK_MAX_STEP` radians. `free_axis` (3,) world: the rotation about it is left free (5-d IK; the error
-        reported leaves it out). (SAPIEN's Pinocchio `compute_inverse_kinematics` ignores the limits: for a
+        `IK_MAX_STEP` radians; a joint at a limit that the step would push beyond it is left out of that step. `free_axis` (3,) world: the rotation about it is weighted by
+        `FREE_AXIS_WEIGHT` (followed where the limits allow, given up where they do not) and left out of the
+        error reported. (SAPIEN's Pinocchio `compute_inverse_kinematics` ignores the limits: for a
         horizontal approach it converges to a wrist beyond them, which the drives cannot reach.)"""
         T = pose_matrix(target) if not isinstance(target, np.ndarray) else np.asarray(target, np.float64)
         lim = self.arm_limits
@@ -178,12 +193,24 @@ class Franka:
         W = np.eye(6)
         if free_axis is not None:
             a = np.asarray(free_axis, np.float64) / np.linalg.norm(free_axis)
-            W[3:, 3:] -= np.outer(a, a)
+            W[3:, 3:] -= (1.0 - FREE_AXIS_WEIGHT) * np.outer(a, a)
         C = self.tcp_at(q)
         err = W @ _pose_error(T, C)
+        best, since = float(np.linalg.norm(err)), 0
+        best_q, best_C = q.copy(), C
         for _ in range(iterations):
-            if np.linalg.norm(err) < IK_CONVERGED:
+            norm = float(np.linalg.norm(err))
+            if norm < best:
+                best_q, best_C = q.copy(), C
+            if norm < IK_CONVERGED:
                 break
+            if norm < best * (1.0 - IK_PROGRESS):
+                best, since = norm, 0
+            else:
+                best = min(best, norm)
+                since += 1
+                if since >= IK_STALL:  # stuck (at the joint limits, or out of reach)
+                    break
             J = np.empty((6, ARM_DOF))
             for k in range(ARM_DOF):
                 d = q.copy()
@@ -193,30 +220,51 @@ class Franka:
                 J[:3, k] = (Ck[:3, 3] - C[:3, 3]) / IK_EPS
                 J[3:, k] = np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]]) / (2 * IK_EPS)
             J = W @ J
-            dq = J.T @ np.linalg.solve(J @ J.T + IK_DAMPING**2 * np.eye(6), err)
+            active = np.ones(ARM_DOF, bool)
+            for _ in range(ARM_DOF):  # joints at a limit that the step would push beyond it are left out
+                Ja = J * active
+                dq = Ja.T @ np.linalg.solve(Ja @ Ja.T + IK_DAMPING**2 * np.eye(6), err)
+                blocked = active & (((q[:ARM_DOF] <= lim[:, 0] + 1e-9) & (dq < 0))
+                                    | ((q[:ARM_DOF] >= lim[:, 1] - 1e-9) & (dq > 0)))
+                if not blocked.any():
+                    break
+                active &= ~blocked
             dq *= min(1.0, IK_MAX_STEP / max(float(np.abs(dq).max()), 1e-12))
             q[:ARM_DOF] = np.clip(q[:ARM_DOF] + dq, lim[:, 0], lim[:, 1])
             C = self.tcp_at(q)
             err = W @ _pose_error(T, C)
-        e = float(np.linalg.norm(err))
+        if float(np.linalg.norm(err)) >= best:  # the last step made it worse: the best positions met
+            q, C = best_q, best_C
+        full = _pose_error(T, C)
+        e = float(np.linalg.norm(full if free_axis is None else _drop_axis(free_axis) @ full))
         return IKResult(q, e < IK_CONVERGED * 10, e)
 
     def ik_goal(self, target: Any, tolerance: float) -> IKResult | None:
-        """A goal in joint space for `target` (a world sapien.Pose or (4,4)), far from the current positions if
-        need be: IK from the current positions, the rest pose and the `PLANAR_SEEDS` nearest planar arm poses
-        (`planar_seeds`), keeping the solution nearest the current positions; None when none reaches `tolerance`
-        (metres + radians, norm)."""
+        """The nearest of `ik_goals` to the current joint positions, or None when there is none."""
+        goals = self.ik_goals(target, tolerance)
+        return goals[0] if goals else None
+
+    def ik_goals(self, target: Any, tolerance: float, random_seeds: int = RANDOM_SEEDS) -> list[IKResult]:
+        """Goals in joint space for `target` (a world sapien.Pose or (4,4)), far from the current positions if need
+        be: IK from the current positions, the rest pose, the `PLANAR_SEEDS` nearest planar arm poses
+        (`planar_seeds`) and `random_seeds` joint positions drawn within the limits (a fixed seed), the solutions
+        within `tolerance` (metres + radians, norm), distinct (0.1 rad apart), nearest the current positions
+        first."""
         T = pose_matrix(target) if not isinstance(target, np.ndarray) else np.asarray(target, np.float64)
         now = self.qpos
-        best: IKResult | None = None
-        for q0 in [now, REST_QPOS.copy(), *self.planar_seeds(T)]:
+        lim = self.arm_limits
+        rng = np.random.default_rng(0)
+        starts = [now, REST_QPOS.copy(), *self.planar_seeds(T),
+                  *[np.concatenate([rng.uniform(lim[:, 0], lim[:, 1]), now[ARM_DOF:]]) for _ in range(random_seeds)]]
+        found: list[IKResult] = []
+        for q0 in starts:
             q0 = q0.copy()
             q0[ARM_DOF:] = now[ARM_DOF:]
             res = self.ik(T, initial=q0)
-            if res.error < tolerance and (best is None or np.linalg.norm(res.qpos[:ARM_DOF] - now[:ARM_DOF])
-                                          < np.linalg.norm(best.qpos[:ARM_DOF] - now[:ARM_DOF])):
-                best = res
-        return best
+            if res.error < tolerance and all(np.abs(res.qpos[:ARM_DOF] - f.qpos[:ARM_DOF]).max() > 0.1
+                                             for f in found):
+                found.append(res)
+        return sorted(found, key=lambda r: float(np.linalg.norm(r.qpos[:ARM_DOF] - now[:ARM_DOF])))
 
     def planar_seeds(self, T: np.ndarray) -> list[np.ndarray]:
         """IK starting points (9,) for the world TCP pose T (4,4): joint 1 turned towards the target, joints 2, 4
