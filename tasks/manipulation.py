@@ -51,6 +51,11 @@ def candidates(assets: Store, splits: Sequence[str], per_split: int) -> list[tup
     return out
 
 
+ORACLE: dict[str, Any] = {"method": "oracle", "feature_dim": 16, "distill_weight": 1.0}
+"""the oracle's task parameters: the network settings at their defaults, so that every method (the ablation's
+`distill_weight` 0 too) needs the same oracle task, not one per setting (its store is the same either way)"""
+
+
 class ManipulationBenchmark(PerItemStage):
     """Episodes of the four tasks with one method's part poses (`oracle`: the annotation's)."""
 
@@ -84,7 +89,7 @@ class ManipulationBenchmark(PerItemStage):
         up: dict[str, StageTask] = {"assets": self.assets()}
         if self.method != "oracle":
             up["perception"] = self.clone(TrainPerception, method=self.method)
-            up["oracle"] = self.clone(ManipulationBenchmark, method="oracle")
+            up["oracle"] = self.clone(ManipulationBenchmark, **ORACLE)
         return up
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:

@@ -28,7 +28,7 @@ from tasks.annotate import Annotate
 from tasks.base import StageTask
 from tasks.evaluate import Evaluate
 from tasks.generate import GenerateImages
-from tasks.manipulation import ManipulationBenchmark
+from tasks.manipulation import ORACLE, ManipulationBenchmark
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.train_perception import TrainPerception
@@ -78,7 +78,7 @@ class RunBenchmark(StageTask):
                 "teacher": self.clone(TrainTeacher2D),
                 **{f"perception_{name}": self.clone(TrainPerception, **params) for name, params in METHOD_RUNS.items()},
                 **{f"evaluate_{name}": self.clone(Evaluate, **params) for name, params in METHOD_RUNS.items()},
-                "manipulation_oracle": self.clone(ManipulationBenchmark, method="oracle"),
+                "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
                 **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params)
                    for name, params in METHOD_RUNS.items()}}
 

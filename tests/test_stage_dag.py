@@ -152,11 +152,27 @@ def test_run_benchmark_cli(store_root: Path) -> None:
     oracle = stores.open("manipulation", fingerprint=report.meta.upstream["manipulation_oracle"])
     assert len(oracle.read("task")) == 8  # one candidate per task and split (smoke)
     assert set(oracle.read("failure")[~oracle.read("success")]) <= set(FAILURES) - {""}
+    done = int(oracle.read("success").sum())
+    for name in ("baseline", "disco"):  # the other methods run the oracle's completed candidates only
+        other = stores.open("manipulation", fingerprint=report.meta.upstream[f"manipulation_{name}"])
+        assert len(other.read("task")) == done and set(other.read("method")) <= {name}
     if len(oracle.read("frame_episode")):  # recorded episodes: key frames and one video per task
         assert "![key frames](key_frames.png)" in text and (report.path / "key_frames.png").is_file()
         assert list(report.path.glob("episode_*.mp4"))
     r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke")
     assert r2.returncode == 0 and '"stage": "report"' not in r2.stderr, "a cached DAG re-runs nothing"
+
+
+def test_one_oracle_task_serves_every_method() -> None:
+    """The ablation (distill_weight 0) and the other methods need the same oracle task as the report, so the oracle
+    runs once per DAG."""
+    from tasks.manipulation import ManipulationBenchmark
+    from tasks.report import RunBenchmark
+
+    ups = [t for n, t in RunBenchmark(profile="smoke").upstream().items() if n.startswith("manipulation_")]
+    oracles = {u.task_id for t in ups for u in [t, *t.upstream().values()]
+               if isinstance(u, ManipulationBenchmark) and u.method == "oracle"}
+    assert len(ups) == 4 and len(oracles) == 1, oracles
 
 
 def test_status_table(store_root: Path) -> None:
