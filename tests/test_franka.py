@@ -75,7 +75,7 @@ def test_rotation_error_is_the_axis_angle_between_rotations() -> None:
 
 def test_ik_keeps_the_joint_limits_where_pinocchio_does_not(arm: Franka) -> None:
     """A level hand pointing away from the base, 0.65 m up: SAPIEN's Pinocchio IK (no limits) answers with a
-    wrist beyond joint 5's limit, which the drives cannot reach; `ik_goal` finds joints within the limits, and
+    wrist beyond joint 5's limit, which the drives cannot reach; `ik_goals` finds joints within the limits, and
     the drives take the TCP there from the folded rest pose."""
     from pipeline.manipulation.policies import pose, tcp_frame
 
@@ -85,7 +85,7 @@ def test_ik_keeps_the_joint_limits_where_pinocchio_does_not(arm: Franka) -> None
                                                    initial_qpos=arm.qpos, active_qmask=[1] * 7 + [0, 0])
     assert not arm.within_limits(np.asarray(q))  # the trap this IK avoids
     target[2, 3] = 0.65
-    goal = arm.ik_goal(target, 1e-3)
+    goal = next(iter(arm.ik_goals(target, 1e-3)), None)
     assert goal is not None and arm.within_limits(goal.qpos) and goal.error < 1e-3
     np.testing.assert_allclose(arm.tcp_at(goal.qpos)[:3, 3], target[:3, 3], atol=1e-3)
     q0 = arm.qpos

@@ -11,7 +11,7 @@ import pytest
 
 import pipeline.manipulation.episode as episode_mod
 import pipeline.manipulation.placement as placement_mod
-from pipeline.assets.gapartnet_io import read_object
+from pipeline.assets.gapartnet_io import ObjectInfo, read_object
 from pipeline.assets.generate import write_generated
 from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.manipulation.episode import Episode, run_episode, start_qpos
@@ -34,6 +34,13 @@ DRAWER_TABLE_SEED = 1
 @pytest.fixture(scope="module")
 def table(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_generated("Table", "Table-m", DRAWER_TABLE_SEED, tmp_path_factory.mktemp("objects") / "Table-m")
+
+
+def _generated(tmp_path: Path, category: str, part_class: str) -> tuple[Path, ObjectInfo, str]:
+    """A generated object (seed 0) written under tmp_path, its parsed info and its first part of `part_class`."""
+    folder = write_generated(category, f"{category}-m", 0, tmp_path / f"{category}-m")
+    info = read_object(folder)
+    return folder, info, next(p.link for p in info.parts if p.cls == part_class)
 
 
 def test_placement_turns_the_part_to_the_arm_and_keeps_the_object_clear() -> None:
@@ -65,9 +72,7 @@ def test_the_oracle_opens_a_generated_drawer(table: Path) -> None:
 
 
 def test_the_oracle_presses_a_generated_button(tmp_path: Path) -> None:
-    remote = write_generated("Remote", "Remote-m", 0, tmp_path / "Remote-m")
-    info = read_object(remote)
-    button = next(p.link for p in info.parts if p.cls == "slider_button")
+    remote, _, button = _generated(tmp_path, "Remote", "slider_button")
     r = run_episode(Episode(str(remote), button, "press_button", seed=0))
     assert r.outcome.success, r.outcome
     p = r.progress
@@ -76,9 +81,7 @@ def test_the_oracle_presses_a_generated_button(tmp_path: Path) -> None:
 
 
 def test_the_oracle_opens_a_generated_door(tmp_path: Path) -> None:
-    safe = write_generated("Safe", "Safe-m", 0, tmp_path / "Safe-m")
-    info = read_object(safe)
-    door = next(p.link for p in info.parts if p.cls == "hinge_door")
+    safe, _, door = _generated(tmp_path, "Safe", "hinge_door")
     r = run_episode(Episode(str(safe), door, "open_door", seed=0))
     assert r.outcome.success, r.outcome
     p = r.progress
@@ -91,9 +94,7 @@ def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Pat
                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """With the reach point 0.5 m further out than the task's, the arm cannot follow the unmoved placement's plan;
     the search tries the offsets in turn and keeps the first whose kinematic roll-out is complete."""
-    remote = write_generated("Remote", "Remote-m", 0, tmp_path / "Remote-m")
-    info = read_object(remote)
-    button = next(p.link for p in info.parts if p.cls == "slider_button")
+    _, info, button = _generated(tmp_path, "Remote", "slider_button")
     q0 = start_qpos(info)
     boxes = episode_mod.object_boxes(info, q0)
     points = episode_mod._object_points(info, q0, boxes)

@@ -29,8 +29,8 @@ from pipeline.manipulation.policies import Plan, plan, plans
 from pipeline.manipulation.success import Outcome, SuccessRule, judge
 from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate, outward_axis
 from pipeline.render.views import link_vertices, posed_vertices
-from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED, Franka
-from pipeline.sim.sapien_scene import pose_matrix
+from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED, SIM_HZ, Franka
+from pipeline.sim.sapien_scene import new_scene, pose_matrix
 
 log = logging.getLogger(__name__)
 BUTTON_CLASS = PART_BY_NAME["slider_button"].id
@@ -55,12 +55,12 @@ EXTRA_HOLD_STEPS = 100
 PLACEMENT_OFFSETS = ((0.0, 0.0, 0.0), (-0.1, 0.0, 0.0), (0.0, 0.15, 0.0), (0.0, -0.15, 0.0), (0.1, 0.0, 0.0),
                      (-0.1, 0.15, 0.0), (-0.1, -0.15, 0.0), (0.0, 0.0, -0.1), (0.0, 0.0, 0.1), (-0.2, 0.0, 0.0),
                      (0.0, 0.0, -0.2), (-0.1, 0.0, -0.2), (0.0, 0.0, -0.3), (0.0, 0.3, 0.0), (0.0, -0.3, 0.0))
-"""metres added to the task's reach point, in order, until the oracle's plan is kinematically feasible
+"""metres added to the task's reach point, in order, until a roll-out of the oracle's plans is good
 (`choose_placement`)"""
 GOOD_MARGIN = 0.15
 """radians from the joint limits that a roll-out keeps all along for the search to stop at it (`roll_out`)"""
 ROLL_OUT_STRIDE = 5
-"""control steps between the poses a transit's goal is checked against (`_trackable_goal`)"""
+"""control steps between the plan's poses that a roll-out follows (`roll_out`)"""
 EMPTY_GRIP = 0.002
 """metres: fingers closer than this after closing hold nothing"""
 
@@ -270,6 +270,12 @@ class RollOut:
     ready: np.ndarray | None
     complete: bool
     margin: float
+    """for an incomplete roll-out: minus the number of poses it did not reach"""
+
+    @property
+    def good(self) -> bool:
+        """complete, and `GOOD_MARGIN` from the limits all along: the searches stop at it"""
+        return self.complete and self.margin >= GOOD_MARGIN
 
     def better_than(self, other: RollOut | None) -> bool:
         return other is None or (self.complete, self.margin) > (other.complete, other.margin)
@@ -281,23 +287,21 @@ def roll_out(arm: Franka, p: Plan) -> RollOut:
     complete one with the largest margin, else the one that follows the most poses (joints 5 and 6 at their limits
     midway end a door's arc)."""
     todo = [(T, seg.free_axis) for seg in p.segments for T in seg.poses[::ROLL_OUT_STRIDE]]
-    lim = arm.arm_limits
     best: RollOut | None = None
-    best_n = -1
     for g in arm.ik_goals(p.ready, IK_TOLERANCE):
         q, n = g.qpos, 0
-        margin = float(np.min(np.minimum(q[:ARM_DOF] - lim[:, 0], lim[:, 1] - q[:ARM_DOF])))
+        margin = arm.limit_margin(q)
         for T, free in todo:
             res = arm.ik(T, initial=q, free_axis=free)
             if res.error > IK_TOLERANCE:
                 break
             q, n = res.qpos, n + 1
-            margin = min(margin, float(np.min(np.minimum(q[:ARM_DOF] - lim[:, 0], lim[:, 1] - q[:ARM_DOF]))))
+            margin = min(margin, arm.limit_margin(q))
         r = RollOut(g.qpos, n == len(todo), margin if n == len(todo) else -float(len(todo) - n))
-        if r.complete and r.margin >= GOOD_MARGIN:
+        if r.good:
             return r
-        if r.better_than(best) or (not r.complete and best is not None and not best.complete and n > best_n):
-            best, best_n = r, max(best_n, n)
+        if r.better_than(best):
+            best = r
     return best if best is not None else RollOut(None, False, -np.inf)
 
 
@@ -308,9 +312,6 @@ def kinematic_arm() -> Franka:
     """A Panda at the origin of a scene of its own, for kinematics only (placement checks; never stepped), one
     per process."""
     if not _KINEMATIC:
-        from pipeline.sim.franka import SIM_HZ
-        from pipeline.sim.sapien_scene import new_scene
-
         _KINEMATIC.append(Franka(new_scene(1.0 / SIM_HZ, lights=False)))
     return _KINEMATIC[0]
 
@@ -321,7 +322,7 @@ def best_plan(arm: Franka, candidates: list[Plan]) -> tuple[Plan, RollOut]:
     best: tuple[Plan, RollOut] | None = None
     for p in candidates:
         r = roll_out(arm, p)
-        if r.complete and r.margin >= GOOD_MARGIN:
+        if r.good:
             return p, r
         if best is None or r.better_than(best[1]):
             best = (p, r)
@@ -341,12 +342,17 @@ def choose_placement(anchor: np.ndarray, outward: np.ndarray, points: np.ndarray
     for off in PLACEMENT_OFFSETS:
         T = keep_clear(placement(anchor, outward, 1.0, reach + np.asarray(off), centre), points)
         _, r = best_plan(arm, plans_at(T))
-        if r.complete and r.margin >= GOOD_MARGIN:
+        if r.good:
             return T
         if best is None or (r.complete and r.better_than(best[1])):
             best = (T, r)
     assert best is not None
     return best[0]
+
+
+def _still(progress: list[float], tolerance: float = STILL_PROGRESS) -> bool:
+    """True when the progress changed by less than `tolerance` over the last `STILL_STEPS` control steps."""
+    return len(progress) > STILL_STEPS and abs(progress[-1] - progress[-1 - STILL_STEPS]) < tolerance
 
 
 def _hold_until_still(poses: np.ndarray, progress: list[float]) -> Iterator[np.ndarray]:
@@ -355,7 +361,7 @@ def _hold_until_still(poses: np.ndarray, progress: list[float]) -> Iterator[np.n
     replanning from the observed part state, so a door that swings on after the hand stopped settles."""
     yield from poses
     for _ in range(EXTRA_HOLD_STEPS):
-        if len(progress) > STILL_STEPS and abs(progress[-1] - progress[-1 - STILL_STEPS]) < STILL_PROGRESS / 2:
+        if _still(progress, STILL_PROGRESS / 2):
             return
         yield poses[-1]
 
@@ -405,8 +411,8 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
                 if drift > SLIP_DISTANCE:
                     return "slipped"
             lag = float(np.linalg.norm(tcp[:3, 3] - target[:3, 3]))
-            still = len(progress) > STILL_STEPS and abs(progress[-1] - progress[-1 - STILL_STEPS]) < STILL_PROGRESS
-            if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or (drift > FOLLOW_DISTANCE and still)):
+            if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or
+                                                          (drift > FOLLOW_DISTANCE and _still(progress))):
                 stalled, stalled_q = tcp, arm.qpos
                 break
             if lag > TRACKING_LIMIT:

@@ -28,7 +28,7 @@ LEVEL_COS = 0.5
 FRONT_HEIGHT = 0.65
 """metres: the height of a reach point for a grasp approached with the hand near level. The Panda holds its hand level, pointing away
 from its base, over x = 0.3-0.8 m only at about 0.55-0.75 m above its base (lower, joint 6 reaches its limit
-before the hand is level; `bench`-free check: `Franka.ik_goal`)"""
+before the hand is level; checked with `Franka.ik_goals`)"""
 
 
 def reach_point(task: str, approach: np.ndarray) -> np.ndarray:

@@ -82,6 +82,11 @@ def _drop_axis(axis: np.ndarray) -> np.ndarray:
     return P
 
 
+def _as_matrix(target: Any) -> np.ndarray:
+    """(4,4) float64 of a sapien.Pose or a (4,4) array."""
+    return np.asarray(target, np.float64) if isinstance(target, np.ndarray) else pose_matrix(target)
+
+
 def _pose_error(T: np.ndarray, C: np.ndarray) -> np.ndarray:
     """(6,) target (4,4) minus current (4,4): position (metres) then rotation vector (radians), world frame."""
     return np.concatenate([T[:3, 3] - C[:3, 3], rotation_error(T[:3, :3], C[:3, :3])])
@@ -170,10 +175,14 @@ class Franka:
         self.model.compute_forward_kinematics(np.asarray(qpos, np.float64))
         return pose_matrix(self.robot.get_root_pose() * self.model.get_link_pose(self.tcp))
 
+    def limit_margin(self, qpos: np.ndarray) -> float:
+        """Radians from the nearest limit of the seven arm joints of `qpos` (9,); negative when one is beyond."""
+        lim, q = self.arm_limits, np.asarray(qpos, np.float64)[:ARM_DOF]
+        return float(np.min(np.minimum(q - lim[:, 0], lim[:, 1] - q)))
+
     def within_limits(self, qpos: np.ndarray) -> bool:
         """True when the seven arm joints of `qpos` (9,) are inside their limits."""
-        lim, q = self.arm_limits, np.asarray(qpos, np.float64)[:ARM_DOF]
-        return bool(np.all(q >= lim[:, 0] - 1e-9) and np.all(q <= lim[:, 1] + 1e-9))
+        return self.limit_margin(qpos) >= -1e-9
 
     def ik(self, target: Any, initial: np.ndarray | None = None, iterations: int = IK_ITERATIONS,
            free_axis: np.ndarray | None = None) -> IKResult:
@@ -182,11 +191,12 @@ class Franka:
 
         Damped least squares on the 6-d pose error (position metres, rotation vector radians, world frame) with
         a finite-difference Jacobian of the forward kinematics, each step clamped to the joint limits and to
-        `IK_MAX_STEP` radians; a joint at a limit that the step would push beyond it is left out of that step. `free_axis` (3,) world: the rotation about it is weighted by
-        `FREE_AXIS_WEIGHT` (followed where the limits allow, given up where they do not) and left out of the
-        error reported. (SAPIEN's Pinocchio `compute_inverse_kinematics` ignores the limits: for a
-        horizontal approach it converges to a wrist beyond them, which the drives cannot reach.)"""
-        T = pose_matrix(target) if not isinstance(target, np.ndarray) else np.asarray(target, np.float64)
+        `IK_MAX_STEP` radians; a joint at a limit that the step would push beyond it is left out of that step.
+        `free_axis` (3,) world: the rotation about it is weighted by `FREE_AXIS_WEIGHT` (followed where the limits
+        allow, given up where they do not) and left out of the error reported. (SAPIEN's Pinocchio
+        `compute_inverse_kinematics` ignores the limits: for a horizontal approach it converges to a wrist beyond
+        them, which the drives cannot reach.)"""
+        T = _as_matrix(target)
         lim = self.arm_limits
         q = (self.qpos if initial is None else np.asarray(initial, np.float64)).copy()
         q[:ARM_DOF] = np.clip(q[:ARM_DOF], lim[:, 0], lim[:, 1])
@@ -239,18 +249,13 @@ class Franka:
         e = float(np.linalg.norm(full if free_axis is None else _drop_axis(free_axis) @ full))
         return IKResult(q, e < IK_CONVERGED * 10, e)
 
-    def ik_goal(self, target: Any, tolerance: float) -> IKResult | None:
-        """The nearest of `ik_goals` to the current joint positions, or None when there is none."""
-        goals = self.ik_goals(target, tolerance)
-        return goals[0] if goals else None
-
     def ik_goals(self, target: Any, tolerance: float, random_seeds: int = RANDOM_SEEDS) -> list[IKResult]:
         """Goals in joint space for `target` (a world sapien.Pose or (4,4)), far from the current positions if need
         be: IK from the current positions, the rest pose, the `PLANAR_SEEDS` nearest planar arm poses
         (`planar_seeds`) and `random_seeds` joint positions drawn within the limits (a fixed seed), the solutions
         within `tolerance` (metres + radians, norm), distinct (0.1 rad apart), nearest the current positions
         first."""
-        T = pose_matrix(target) if not isinstance(target, np.ndarray) else np.asarray(target, np.float64)
+        T = _as_matrix(target)
         now = self.qpos
         lim = self.arm_limits
         rng = np.random.default_rng(0)
@@ -270,7 +275,8 @@ class Franka:
         """IK starting points (9,) for the world TCP pose T (4,4): joint 1 turned towards the target, joints 2, 4
         and 6 from a table of the arm in its vertical plane (joints 3 and 5 at 0) nearest the target's reach,
         height and approach pitch, and joint 7 turned to the target's closing direction."""
-        local = np.linalg.inv(pose_matrix(self.robot.get_root_pose())) @ T
+        to_base = np.linalg.inv(pose_matrix(self.robot.get_root_pose()))
+        local = to_base @ T
         p, z_axis, y_axis = local[:3, 3], local[:3, 2], local[:3, 1]
         q1 = float(np.arctan2(p[1], p[0])) if np.hypot(p[0], p[1]) > 1e-3 else 0.0
         c, s = np.cos(-q1), np.sin(-q1)
@@ -281,7 +287,7 @@ class Franka:
         seeds = []
         for k in np.argsort(cost)[:PLANAR_SEEDS]:
             q = np.array([q1, table[k, 3], 0.0, table[k, 4], 0.0, table[k, 5], REST_QPOS[6], *REST_QPOS[ARM_DOF:]])
-            C = np.linalg.inv(pose_matrix(self.robot.get_root_pose())) @ self.tcp_at(q)
+            C = to_base @ self.tcp_at(q)
             turn = float(np.arctan2(np.cross(C[:3, 1], y_axis) @ C[:3, 2], C[:3, 1] @ y_axis))
             lo, hi = self.arm_limits[6]
             for q7 in (q[6] + turn, q[6] + turn - 2 * np.pi, q[6] + turn + 2 * np.pi, q[6] + turn - np.pi):
@@ -297,12 +303,13 @@ class Franka:
         global _PLANAR
         if _PLANAR is None:
             lim = self.arm_limits
+            to_base = np.linalg.inv(pose_matrix(self.robot.get_root_pose()))
             rows = []
             for q2 in np.linspace(lim[1, 0], lim[1, 1], 24):
                 for q4 in np.linspace(lim[3, 0], lim[3, 1], 24):
                     for q6 in np.linspace(lim[5, 0], lim[5, 1], 30):
                         q = np.array([0.0, q2, 0.0, q4, 0.0, q6, REST_QPOS[6], *REST_QPOS[ARM_DOF:]])
-                        C = np.linalg.inv(pose_matrix(self.robot.get_root_pose())) @ self.tcp_at(q)
+                        C = to_base @ self.tcp_at(q)
                         rows.append((C[0, 3], C[2, 3], np.arctan2(C[2, 2], C[0, 2]), q2, q4, q6))
             _PLANAR = np.array(rows)
         return _PLANAR
