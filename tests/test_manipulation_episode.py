@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 import pipeline.manipulation.episode as episode_mod
 import pipeline.manipulation.placement as placement_mod
@@ -23,6 +24,7 @@ from pipeline.manipulation.placement import (
     placement,
     reach_point,
     rot_z,
+    swing_scale,
     yaw_towards_arm,
 )
 from pipeline.manipulation.success import judge
@@ -55,6 +57,11 @@ def test_placement_turns_the_part_to_the_arm_and_keeps_the_object_clear() -> Non
     level, down = reach_point("open_drawer", np.array([1.0, 0.0, 0.1])), reach_point("open_drawer", [0, 0, -1.0])
     assert level[2] == FRONT_HEIGHT and down[2] == placement_mod.REACH_POINT["open_drawer"][2]
     assert object_scale(np.array([0.5, 0.5, 0.5])) == 1.0 and object_scale(np.array([3.0, 0.0, 4.0])) == 0.4
+    corners = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 2.0], [0.6, 0.8, -1.0]])  # 1 m from the z axis at most
+    limit = placement_mod.MAX_SWING_RADIUS["open_door"]
+    assert np.isclose(swing_scale("open_door", corners, np.array([0.0, 0.0, 2.0]), np.zeros(3)), limit)
+    assert swing_scale("open_door", corners * limit / 2, np.array([0, 0, 1.0]), np.zeros(3)) == 1.0  # within
+    assert swing_scale("open_drawer", corners, np.array([0, 0, 1.0]), np.zeros(3)) == 1.0  # no limit: slides
     pts = np.array([[-0.5, 0.0, 0.0], [0.2, 0.0, 0.0]])
     moved = keep_clear(np.eye(4), pts)
     assert np.isclose((pts + moved[:3, 3])[:, 0].min(), CLEARANCE_X)
@@ -88,6 +95,23 @@ def test_the_oracle_opens_a_generated_door(tmp_path: Path) -> None:
     assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p) == r.outcome
     opening = p[np.nanargmax(p > 0.05):np.nanargmax(p >= 0.9)]
     assert len(opening) > 50 and np.all(np.diff(opening) > -0.01)  # swung open along the arc, not knocked open
+
+
+def test_a_room_door_is_scaled_to_the_swing_radius(tmp_path: Path) -> None:
+    """A generated room door (about 0.9 m from hinge to free edge) is scaled so that its box's farthest corner
+    from the hinge is `MAX_SWING_RADIUS` away; a safe's door (within it) keeps the object's size."""
+    from pipeline.geometry.boxes import box_corners
+
+    for category, expect_scaled in (("Door", True), ("Safe", False)):
+        _, info, door = _generated(tmp_path, category, "hinge_door")
+        boxes = episode_mod.object_boxes(info, start_qpos(info))
+        s = episode_mod.part_swing_scale(boxes, door, "open_door")
+        est = episode_mod.oracle_estimate(boxes, door, "open_door", np.eye(4), s)
+        box = est.box
+        d = box_corners(box.R, box.t, box.size) - est.joint_origin
+        radius = np.linalg.norm(d - np.outer(d @ est.joint_axis, est.joint_axis), axis=1).max()
+        limit = placement_mod.MAX_SWING_RADIUS["open_door"]
+        assert (s < 1.0) == expect_scaled and (np.isclose(radius, limit) if expect_scaled else radius < limit)
 
 
 def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Path,
@@ -160,6 +184,46 @@ def test_lids_start_open_and_other_parts_closed(tmp_path: Path) -> None:
     assert any(p.cls == "hinge_lid" for p in info.parts) and PART_BY_NAME["hinge_lid"].id in episode_mod.OPEN_AT_START
 
 
+def test_a_door_without_a_handle_starts_ajar(tmp_path: Path) -> None:
+    """Generated microwaves: seed 1's door has no handle and starts `AJAR` open from its closed end (its free edge
+    can be pinched); seed 0's has a handle and starts closed."""
+    for seed, has_handle in ((1, False), (0, True)):
+        folder = write_generated("Microwave", f"Microwave-{seed}", seed, tmp_path / f"Microwave-{seed}")
+        info = read_object(folder)
+        assert any(p.cls == "line_fixed_handle" for p in info.parts) == has_handle
+        door = next(p.link for p in info.parts if p.cls == "hinge_door")
+        j = info.joints[door]
+        lo, hi = j.limit
+        q = start_qpos(info)[j.name]
+        from_closed = min(abs(q - lo), abs(q - hi))
+        assert np.isclose(from_closed, 0.0 if has_handle else episode_mod.AJAR), (seed, q, j.limit)
+
+
+def test_the_oracle_turns_a_generated_hinge_handle_in_two_grasps(tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """A bucket's handle, lying on one side at the start, is turned over to the other side: gripped from above
+    across its plane up to upright, released, and re-gripped along its legs for the rest of the turn."""
+    bucket, _, handle = _generated(tmp_path, "Bucket", "hinge_handle")
+    real, chosen = episode_mod.best_plan, []  # the last call picks the plan the arm runs
+
+    def spy(arm, candidates):  # noqa: ANN001, ANN202
+        p, r = real(arm, candidates)
+        chosen.append(p)
+        return p, r
+
+    monkeypatch.setattr(episode_mod, "best_plan", spy)
+    r = run_episode(Episode(str(bucket), handle, "manipulate_handle", seed=0))
+    assert r.outcome.success, r.outcome
+    p = r.progress
+    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p) == r.outcome
+    names = [s.name for s in chosen[-1].segments]
+    assert names.count("close") == 2 and "release" in names  # two grasps
+    closes = [s for s in chosen[-1].segments if s.name == "close"]
+    assert closes[1].poses[0][2, 2] < -0.9  # the second grasp from above, along the upright legs
+    at_release = p[sum(len(s.poses) for s in chosen[-1].segments[:names.index("release")])]
+    assert 0.3 < at_release < 0.7  # about half-way (upright) when released
+
+
 def test_an_object_out_of_reach_is_a_failure_reason(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(placement_mod.REACH_POINT, "open_drawer", (2.5, 0.0, 0.35))
     r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
@@ -192,3 +256,15 @@ def test_a_crash_inside_an_episode_is_that_episodes_failure(table: Path, monkeyp
     assert calls == [1] and r.outcome.failure == "simulation error" and not r.outcome.success
     r2 = run_episode(Episode(str(table / "missing"), "link_1", "open_drawer", seed=3))
     assert r2.outcome.failure == "simulation error"  # an unreadable object too: recorded, not raised
+
+
+def test_the_upright_angle_turns_the_legs_up() -> None:
+    from pipeline.manipulation.policies import upright_angle
+    from pipeline.manipulation.targets import Box
+
+    lying = Box(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]), np.zeros(3), np.ones(3))  # z = +y
+    for axis, expect in (([1.0, 0.0, 0.0], np.pi / 2), ([-1.0, 0.0, 0.0], 3 * np.pi / 2)):
+        a = upright_angle(lying, np.array(axis))
+        assert np.isclose(a, expect), (axis, a)
+        turned = Rotation.from_rotvec(np.array(axis) * a).apply(lying.R[:, 2])
+        np.testing.assert_allclose(turned, [0, 0, 1], atol=1e-12)

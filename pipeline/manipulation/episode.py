@@ -24,16 +24,32 @@ from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.geometry.boxes import box_corners, box_pose
 from pipeline.geometry.kinematics import link_poses
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link, start_position
-from pipeline.manipulation.placement import VERTICAL_COS, keep_clear, object_scale, placement, reach_point
+from pipeline.manipulation.placement import (
+    VERTICAL_COS,
+    keep_clear,
+    object_scale,
+    placement,
+    reach_point,
+    swing_scale,
+)
 from pipeline.manipulation.policies import Plan, plan, plans
 from pipeline.manipulation.success import Outcome, SuccessRule, judge
-from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate, outward_axis
+from pipeline.manipulation.targets import (
+    HANDLE_CLASSES,
+    TASK_CLASS,
+    Box,
+    PartEstimate,
+    attach_handle,
+    estimate,
+    outward_axis,
+)
 from pipeline.render.views import link_vertices, posed_vertices
 from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED, SIM_HZ, Franka
 from pipeline.sim.sapien_scene import new_scene, pose_matrix
 
 log = logging.getLogger(__name__)
 BUTTON_CLASS = PART_BY_NAME["slider_button"].id
+DOOR_CLASS = PART_BY_NAME["hinge_door"].id
 DEFAULT_RULE = SuccessRule()
 
 IK_TOLERANCE = 0.01
@@ -109,6 +125,13 @@ def oracle_estimate(boxes: dict[str, tuple[int, Box]], link: str, task: str, T: 
     return estimate(cls, box.transformed(T, scale), handles, task)
 
 
+def part_swing_scale(boxes: dict[str, tuple[int, Box]], link: str, task: str) -> float:
+    """`swing_scale` of the target part `link` (object frame, unscaled): its box corners about its hinge."""
+    est = oracle_estimate(boxes, link, task, np.eye(4), 1.0)
+    box = boxes[link][1]
+    return swing_scale(task, box_corners(box.R, box.t, box.size), est.joint_axis, est.joint_origin)
+
+
 def _motion_sign(info: ObjectInfo, link: str, cls: int, box: Box) -> bool:
     """True when the joint's positive motion is the task's motion (the recipe axis of the annotated box)."""
     _, axis, _ = joint_from_box(cls, box.R, box.t, box.size)
@@ -119,12 +142,17 @@ def _motion_sign(info: ObjectInfo, link: str, cls: int, box: Box) -> bool:
 OPEN_AT_START = frozenset({PART_BY_NAME["hinge_lid"].id})
 """classes that start at the open end of their range: lids (a laptop's screen, a printer's scanner) would cover
 the buttons beneath them; no task targets them"""
+AJAR = 0.2
+"""radians a door without a handle starts open by: a parallel gripper cannot hold the free edge of a door closed
+flush with its frame (a microwave's door beside its control panel), and the seed's heuristic pinches that edge"""
 
 
 def start_qpos(info: ObjectInfo) -> dict[str, float]:
     """Every active joint at the closed end of its range (annotated parts by their recipe; others at the lower
-    limit, or 0 where 0 is within an infinite range), except the classes in `OPEN_AT_START`, at the open end."""
+    limit, or 0 where 0 is within an infinite range), except the classes in `OPEN_AT_START`, at the open end, and
+    a door without a handle (`attach_handle`), open by `AJAR`."""
     rest = object_boxes(info, {})
+    handles = [b for c, b in rest.values() if c in HANDLE_CLASSES]
     q = {}
     for child, j in info.joints.items():
         if j.type == "fixed":
@@ -132,8 +160,14 @@ def start_qpos(info: ObjectInfo) -> dict[str, float]:
         lo, hi = (j.limit if j.limit is not None else (-np.inf, np.inf))
         if child in rest and np.isfinite(lo) and np.isfinite(hi):
             cls, box = rest[child]
-            closed = start_position(lo, hi, _motion_sign(info, child, cls, box))
-            q[j.name] = closed if cls not in OPEN_AT_START else float(lo + hi - closed)
+            along = _motion_sign(info, child, cls, box)
+            closed = start_position(lo, hi, along)
+            if cls in OPEN_AT_START:
+                q[j.name] = float(lo + hi - closed)
+            elif cls == DOOR_CLASS and attach_handle(box, handles, "open_door") is None:
+                q[j.name] = float(np.clip(closed + (AJAR if along else -AJAR), lo, hi))
+            else:
+                q[j.name] = closed
         else:
             q[j.name] = float(lo) if np.isfinite(lo) else 0.0
     return q
@@ -188,7 +222,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         if cls != TASK_CLASS[ep.task]:
             raise ValueError(f"link {ep.link!r} is class {cls}, not the {ep.task} class {TASK_CLASS[ep.task]}")
         points = _object_points(info, q0, boxes)
-        scale = object_scale(np.ptp(points, axis=0))
+        scale = min(object_scale(np.ptp(points, axis=0)), part_swing_scale(boxes, ep.link, ep.task))
         anchor, approach, mean_approach = anchor_point(boxes, ep.link, ep.task, scale)
         outward = facing_arm(ep.task, boxes[ep.link][1], mean_approach)
         T = choose_placement(anchor, outward, points * scale, reach_point(ep.task, approach),
@@ -377,6 +411,8 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
     stalled: np.ndarray | None = None
     stalled_q: np.ndarray | None = None
     for seg in p.segments:
+        if not seg.grasping:  # released (a second grasp follows): a stall before it no longer holds the arm
+            stalled = stalled_q = None
         poses = seg.poses if stalled is None or seg.name != "hold" else np.repeat(stalled[None], len(seg.poses), 0)
         steps: Iterable[np.ndarray] = poses
         if seg is p.segments[-1] and seg.name == "hold":

@@ -1,7 +1,10 @@
 """Where an episode puts the object (docs/conventions.md §11): the target part in front of the arm, within reach.
 
 The arm's base is at the world origin facing +x. The object keeps its size (GAPartNet-format objects are in metres)
-unless its bounding-box diagonal exceeds `MAX_DIAGONAL`, in which case it is scaled down to it. It is turned about
+unless its bounding-box diagonal exceeds `MAX_DIAGONAL`, or the target part's swing radius (the farthest corner of
+its box from its hinge axis) exceeds the task's `MAX_SWING_RADIUS` (a door whose free edge would sweep an arc larger
+than the arm can follow: a room door, a refrigerator's full-height door), in which case it is scaled down to the
+smaller of the two limits (`object_scale`, `swing_scale`). It is turned about
 the world z axis so that the target part's outward direction (`outward`: the drawer's pull direction, the door's,
 button's and handle's +ẑ) points at the arm (world −x), as far as that direction is horizontal (for a direction within
 `VERTICAL_COS` of vertical, e.g. a button on top, the part's side of the object is turned towards the arm), then moved so that the part's grasp
@@ -43,6 +46,25 @@ def reach_point(task: str, approach: np.ndarray) -> np.ndarray:
 
 CLEARANCE_X = 0.32
 """metres: no part of the object nearer the arm's base (x) than this (the folded arm reaches x = 0.28)"""
+
+
+MAX_SWING_RADIUS = {"open_door": 0.5}
+"""metres: per revolute task, the largest swing radius (farthest box corner from the hinge axis) kept; the Panda
+follows a door's 1.55 rad arc about a hinge standing in front of it only up to about this radius (the generated
+test doors open at 0.28-0.53 m and fail from 0.61 m up; a room door is 0.9-1 m)"""
+
+
+def swing_scale(task: str, corners: np.ndarray, axis: np.ndarray, origin: np.ndarray) -> float:
+    """Scale factor that brings the part's swing radius within `MAX_SWING_RADIUS[task]`: 1 for a task without a
+    limit or a part within it. corners (8,3) the part's box corners, axis (3,) and origin (3,) its hinge line, all
+    in one frame (metres)."""
+    limit = MAX_SWING_RADIUS.get(task)
+    if limit is None:
+        return 1.0
+    a = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    d = np.asarray(corners, np.float64) - np.asarray(origin, np.float64)
+    radius = float(np.linalg.norm(d - np.outer(d @ a, a), axis=1).max())
+    return 1.0 if radius <= limit else limit / radius
 
 
 def object_scale(extent: np.ndarray) -> float:

@@ -8,9 +8,9 @@ the fingers close along, x = y × z. World metres, radians.
   or, without a handle, pinch the front panel's top edge from above; pull along +x̂ by the drawer's depth (box x).
 - open_door: grasp the handle (approaching against the door's front normal +ẑ), or pinch the free edge across the
   door's thickness; follow the arc about the estimated hinge by `DOOR_ANGLE`.
-- manipulate_handle: grasp the bar (along box x at the box's +ẑ face) from the side that faces up most (along
-  −ẑ, or across the handle's plane along ±ŷ) and turn it about its axis by `HANDLE_ANGLE`, the bar free to turn
-  in the grip.
+- manipulate_handle: grasp the bar (along box x at the box's +ẑ face) from above across the handle's plane (±ŷ),
+  turn it about its axis to upright, release, re-grasp along the legs (−ẑ) and turn it on to `HANDLE_ANGLE`, the
+  bar free to turn in the grip; or in one grasp from the side that faces up most.
 - press_button: fingers closed, approach along the button's +ẑ, press along −ẑ by the button's height (box z),
   and hold.
 """
@@ -41,6 +41,11 @@ FINGERTIPS = np.array([0.0, 0.0, 0.0095])
 """the closed fingers' tip centre in the TCP frame (metres; the Panda's finger geometry)"""
 GRIP_DEPTH = 0.01
 """metres: the deepest a handle's grip point lies inside its outer face"""
+REGRASP_BACK = 0.06
+"""metres the opened hand backs off along its approach before a second grasp"""
+REGRASP_MIN = 0.3
+"""radians: a hinge handle is turned in two grasps only when its bar's upright lies at least this far inside both
+ends of the turn"""
 READY_BACK = 0.15
 """metres from the pre-grasp pose back to the ready pose, the transit's length"""
 SETTLE_STEPS, CLOSE_STEPS, HOLD_STEPS = 15, 20, 30
@@ -126,18 +131,38 @@ def _back(T: np.ndarray, distance: float, direction: np.ndarray | None = None) -
     return out
 
 
-def _grasp_and_move(grasp: np.ndarray, motion: np.ndarray, name: str, free_axis: np.ndarray | None = None) -> Plan:
+def _grasp_and_move(grasp: np.ndarray, motion: np.ndarray, name: str, free_axis: np.ndarray | None = None,
+                    then: tuple[np.ndarray, np.ndarray] | None = None) -> Plan:
     """From the ready pose: transit to the pre-grasp pose, approach, close, follow `motion` (n,4,4) holding, hold
-    still; `free_axis`: see `Segment`."""
+    still; `free_axis`: see `Segment`. `then` (a second grasp pose (4,4), its motion (m,4,4)): after `motion`,
+    release, back off `REGRASP_BACK` along the approach, move to the second pre-grasp pose and grasp and move
+    again, before the final hold."""
     pre = _back(grasp, PRE_GRASP)
     ready = _back(pre, READY_BACK)
     segs = [Segment("transit", line(ready, pre, steps_for(READY_BACK, LINEAR_SPEED)), GRIPPER_OPEN),
-            Segment("approach", line(pre, grasp, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_OPEN),
-            Segment("settle", hold(grasp, SETTLE_STEPS), GRIPPER_OPEN),
-            Segment("close", hold(grasp, CLOSE_STEPS), GRIPPER_SQUEEZE),
-            Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis),
-            Segment("hold", hold(motion[-1], HOLD_STEPS), GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis)]
+            *_grip(pre, grasp),
+            Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis)]
+    end = motion[-1]
+    if then is not None:
+        grasp2, motion2 = then
+        back = _back(end, REGRASP_BACK)
+        pre2 = _back(grasp2, PRE_GRASP)
+        n = steps_for(float(np.linalg.norm(pre2[:3, 3] - back[:3, 3])), LINEAR_SPEED)
+        segs += [Segment("release", hold(end, CLOSE_STEPS), GRIPPER_OPEN),
+                 Segment("back off", line(end, back, steps_for(REGRASP_BACK, LINEAR_SPEED)), GRIPPER_OPEN),
+                 Segment("transit", line(back, pre2, n), GRIPPER_OPEN),
+                 *_grip(pre2, grasp2),
+                 Segment(name, motion2, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis)]
+        end = motion2[-1]
+    segs.append(Segment("hold", hold(end, HOLD_STEPS), GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis))
     return Plan(segs, grasp, ready)
+
+
+def _grip(pre: np.ndarray, grasp: np.ndarray) -> list[Segment]:
+    """Approach from the pre-grasp pose to the grasp pose (4,4 each) with the fingers open, settle, close."""
+    return [Segment("approach", line(pre, grasp, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_OPEN),
+            Segment("settle", hold(grasp, SETTLE_STEPS), GRIPPER_OPEN),
+            Segment("close", hold(grasp, CLOSE_STEPS), GRIPPER_SQUEEZE)]
 
 
 def handle_grasp(handle: Box, approach: np.ndarray) -> np.ndarray:
@@ -166,9 +191,10 @@ def open_drawer(est: PartEstimate) -> Plan:
 
 
 def open_door(est: PartEstimate) -> list[Plan]:
-    """Grasp the handle; without one, pinch the free edge across the door's thickness, from beyond the edge
-    (at the middle, a quarter up or down the edge), or from above at the edge's upper end when the door's edge
-    runs up and down. Each then follows the arc about the estimated hinge."""
+    """Grasp the handle; without one, pinch the free edge across the door's thickness: from above at the edge's
+    upper end when the edge runs up and down (clear of a control panel's knobs beside the edge), else (or where
+    the arm cannot follow that) from beyond the edge, at its middle, a quarter up or down. Each then follows the
+    arc about the estimated hinge."""
     b = est.box
     x, y, z = b.R.T
     if est.handle is not None:
@@ -177,8 +203,8 @@ def open_door(est: PartEstimate) -> list[Plan]:
         edge = b.t + y * (b.size[1] / 2 - 0.015)
         grasps = [pose(tcp_frame(-y, z), edge + x * f * b.size[0]) for f in (0.0, 0.25, -0.25)]
         up = x if x[2] >= 0 else -x
-        if up[2] > 0.9:  # the edge's top end, from above
-            grasps.append(pose(tcp_frame(-up, z), edge - y * 0.015 + up * (b.size[0] / 2 - 0.015)))
+        if up[2] > 0.9:  # the edge's top end, from above, first: clear of what stands beside the edge
+            grasps.insert(0, pose(tcp_frame(-up, z), edge - y * 0.015 + up * (b.size[0] / 2 - 0.015)))
     bar = est.handle.R[:, int(np.argmax(est.handle.size))] if est.handle is not None else est.joint_axis
     free = est.joint_axis if abs(float(bar @ _unit(est.joint_axis))) > 0.7 else None
     n = steps_for(DOOR_ANGLE, ANGULAR_SPEED)
@@ -186,20 +212,40 @@ def open_door(est: PartEstimate) -> list[Plan]:
             for g in grasps]
 
 
+def upright_angle(box: Box, axis: np.ndarray) -> float:
+    """Radians in [0, 2π) about `axis` (3,) (right-handed) that turn the box's +ẑ (a hinge handle's legs, from
+    its pivot to its bar) most upwards (world +z)."""
+    k, z = _unit(axis), box.R[:, 2]
+    up = np.array([0.0, 0.0, 1.0])
+    a = float(np.arctan2(np.cross(k, z) @ up, z @ up - (k @ z) * (k @ up)))
+    return a % (2 * np.pi)
+
+
 def manipulate_handle(est: PartEstimate) -> list[Plan]:
-    """Grasp the bar (along box x at the box's +ẑ face) along the legs (−ẑ, closing across ŷ) or across the
-    handle's plane (±ŷ, closing across ẑ), the one approaching most downwards first, and turn it about its axis
-    by `HANDLE_ANGLE`, the bar free to turn in the grip."""
+    """Grasp the bar (along box x at the box's +ẑ face) and turn it about its axis by `HANDLE_ANGLE`, the bar free
+    to turn in the grip. Preferred: in two grasps, first from across the handle's plane (±ŷ, closing across ẑ,
+    the side approaching most downwards: onto a bar lying on the body's side) up to the bar's upright (where that
+    hand would next meet the body), then, released and backed off, along the legs (−ẑ from above, closing across
+    ŷ: the hand stays outside the circle the bar sweeps) the rest of the way. Then in one grasp along the legs
+    or across the plane, the one approaching most downwards first."""
     b = est.box
     x, y, z = b.R.T
     grip = b.t + z * (b.size[2] / 2 - 0.005)
-    n = steps_for(HANDLE_ANGLE, ANGULAR_SPEED)
-    ways = sorted(((-z, y), (y, z), (-y, z)), key=lambda ac: float(ac[0][2]))
+    axis, origin = est.joint_axis, est.joint_origin
+    across = sorted(((y, z), (-y, z)), key=lambda ac: float(ac[0][2]))
     out = []
-    for approach, close in ways:
+    first = upright_angle(b, axis)
+    if REGRASP_MIN <= first <= HANDLE_ANGLE - REGRASP_MIN:
+        g1 = pose(tcp_frame(*across[0]), grip)
+        turn1 = arc(g1, axis, origin, first, steps_for(first, ANGULAR_SPEED))
+        g2 = arc(pose(tcp_frame(-z, y), grip), axis, origin, first, 1)[0]
+        rest = HANDLE_ANGLE - first
+        out.append(_grasp_and_move(g1, turn1, "turn", axis, then=(g2, arc(g2, axis, origin, rest,
+                                                                             steps_for(rest, ANGULAR_SPEED)))))
+    for approach, close in sorted(((-z, y), *across), key=lambda ac: float(ac[0][2])):
         g = pose(tcp_frame(approach, close), grip)
-        out.append(_grasp_and_move(g, arc(g, est.joint_axis, est.joint_origin, HANDLE_ANGLE, n), "turn",
-                                   est.joint_axis))  # the bar runs along the axis: it turns in the grip
+        out.append(_grasp_and_move(g, arc(g, axis, origin, HANDLE_ANGLE, steps_for(HANDLE_ANGLE, ANGULAR_SPEED)),
+                                   "turn", axis))  # the bar runs along the axis: it turns in the grip
     return out
 
 

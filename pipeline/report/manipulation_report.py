@@ -23,8 +23,9 @@ TASK_TITLES = {"open_drawer": "Drawer", "open_door": "Door", "manipulate_handle"
 SET_UP_NOTE = (
     "Published rows: real GAPartNet objects (20 seen and 20 unseen per task), the seed's SAPIEN set-up, success "
     "rates of the methods that ran after the seed's oracle filter. This project's rows: the profile's generated "
-    "objects (candidates per task and split as counted), the Panda at a fixed base with the object placed by "
-    "docs/conventions.md §11, scripted GAPartNet-style policies; the oracle row uses annotated poses and every "
+    "objects (candidates per task and split as counted), the Panda at a fixed base with the object placed (doors "
+    "wider than 0.5 m from the hinge scaled down to it) by docs/conventions.md §11, a door without a handle starting "
+    "0.2 rad ajar, scripted GAPartNet-style policies; the oracle row uses annotated poses and every "
     "candidate, the other rows only the candidates the oracle completed (n in brackets).")
 
 
