@@ -122,8 +122,7 @@ def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Pat
     q0 = start_qpos(info)
     boxes = episode_mod.object_boxes(info, q0)
     points = episode_mod._object_points(info, q0, boxes)
-    anchor, approach, mean = episode_mod.anchor_point(boxes, button, "press_button", 1.0)
-    outward = episode_mod.facing_arm("press_button", boxes[button][1], mean)
+    anchor, approach, outward = episode_mod.anchor_point(boxes, button, "press_button", 1.0)
     far = reach_point("press_button", approach) + [0.5, 0.0, 0.0]
     arm = episode_mod.kinematic_arm()
     monkeypatch.setattr(episode_mod, "PLACEMENT_OFFSETS", ((0.0, 0.0, 0.0), (-0.25, 0.0, 0.0), (-0.5, 0.0, 0.0)))
@@ -268,3 +267,45 @@ def test_the_upright_angle_turns_the_legs_up() -> None:
         assert np.isclose(a, expect), (axis, a)
         turned = Rotation.from_rotvec(np.array(axis) * a).apply(lying.R[:, 2])
         np.testing.assert_allclose(turned, [0, 0, 1], atol=1e-12)
+
+
+def test_warm_starts_follow_the_roll_out_path() -> None:
+    S = episode_mod.ROLL_OUT_STRIDE
+    qs = np.stack([np.full(9, v) for v in (0.0, 1.0, 3.0)])
+    prev = np.arange(9, dtype=float) / 10
+    ws = episode_mod.warm_start
+    np.testing.assert_allclose(ws([qs], 0, S + 2, prev)[:7], 1.0 + 2 / S * 2.0)  # between poses S and 2S
+    np.testing.assert_allclose(ws([qs], 0, 2 * S + 1, prev)[:7], 3.0)  # past the last: the last
+    np.testing.assert_allclose(ws([qs], 0, 2 * S + 1, prev)[7:], prev[7:])  # the fingers are not the arm's
+    assert ws([qs], 0, 3 * S, prev) is prev and ws([qs], 1, 0, prev) is prev  # beyond the roll-out: the previous
+
+
+def test_the_arm_runs_on_the_roll_outs_joint_path(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each control step's IK starts at the roll-out's joint positions for that pose (interpolated), not at the
+    previous step's solution: at every `ROLL_OUT_STRIDE`-th pose of the transit exactly the roll-out's."""
+    real_best, real_execute = episode_mod.best_plan, episode_mod._execute
+    chosen, starts = [], []
+
+    def spy_best(arm, candidates):  # noqa: ANN001, ANN202
+        chosen.append(real_best(arm, candidates))
+        return chosen[-1]
+
+    def spy_execute(scene, arm, *args, **kw):  # noqa: ANN001, ANN202
+        real_ik = arm.ik
+
+        def ik(target, initial=None, **k):  # noqa: ANN001, ANN202
+            starts.append(np.array(initial))
+            return real_ik(target, initial=initial, **k)
+
+        monkeypatch.setattr(arm, "ik", ik)
+        return real_execute(scene, arm, *args, **kw)
+
+    monkeypatch.setattr(episode_mod, "best_plan", spy_best)
+    monkeypatch.setattr(episode_mod, "_execute", spy_execute)
+    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
+    assert r.outcome.success, r.outcome
+    plan, roll = chosen[-1]
+    assert plan.segments[0].name == "transit" and len(roll.path[0]) >= 3
+    S = episode_mod.ROLL_OUT_STRIDE
+    for j in range(1, 3):
+        np.testing.assert_allclose(starts[j * S][:7], roll.path[0][j][:7], atol=1e-12)

@@ -177,24 +177,38 @@ def anchor_point(boxes: dict[str, tuple[int, Box]], link: str, task: str, scale:
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where the placement puts the object, from the oracle's preferred plan at the identity pose (object frame,
     scaled): (3,) the point put on the task's reach point, the middle of the path the grasp point travels, so
-    the whole motion stays in reach; (3,) the approach direction at the grasp; (3,) the mean approach direction
-    over the motion (a door's turns with it)."""
+    the whole motion stays in reach; (3,) the approach direction at the grasp; (3,) the direction turned towards
+    the arm (`facing_arm`)."""
     est = oracle_estimate(boxes, link, task, np.eye(4), scale)
     p = plan(task, est)
-    moving = [s.poses for s in p.segments if s.grasping or s.name == "press"]
-    path = np.concatenate([p.grasp[None, :3, 3], *[m[:, :3, 3] for m in moving]])
-    mean = np.concatenate([m[:, :3, 2] for m in moving]).mean(0)
-    return (path.min(0) + path.max(0)) / 2, p.grasp[:3, 2], mean
+    moving = np.concatenate([s.poses for s in p.segments if s.grasping or s.name == "press"])
+    path = np.concatenate([p.grasp[None, :3, 3], moving[:, :3, 3]])
+    return (path.min(0) + path.max(0)) / 2, p.grasp[:3, 2], facing_arm(task, est, p.grasp, moving)
 
 
-def facing_arm(task: str, box: Box, mean_approach: np.ndarray) -> np.ndarray:
-    """(3,) the object-frame direction that the placement turns towards the arm (world −x): the reverse of the
-    hand's mean approach direction over the motion, so the hand points away from the base on average (a door's
-    arc is centred on it); the part's outward axis (`outward_axis`) when that approach is near vertical."""
-    m = np.asarray(mean_approach, np.float64)
-    if np.linalg.norm(m) > 1e-6 and abs(m[2]) / np.linalg.norm(m) <= VERTICAL_COS:
+def _level(d: np.ndarray) -> bool:
+    n = float(np.linalg.norm(d))
+    return n > 1e-6 and abs(float(d[2])) / n <= VERTICAL_COS
+
+
+def facing_arm(task: str, est: PartEstimate, grasp: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """(3,) the object-frame direction that the placement turns towards the arm (world −x), from the estimate,
+    the grasp pose (4,4) and the TCP poses (n,4,4) that move the part: the reverse of the hand's mean approach
+    direction over the motion, so the hand points away from the base on average (a door's arc is centred on it);
+    when that is near vertical, for a door (its edge pinched from above) the mean direction from the hinge to the
+    grasp point over the motion (the arc bulges towards the base: a hand pointing down reaches a ring around the
+    base, 0.3-0.75 m out, and the arc's ends stay as near as its middle), else the part's outward axis
+    (`outward_axis`)."""
+    m = moving[:, :3, 2].mean(0)
+    if _level(m):
         return -m
-    return box.R[:, outward_axis(task)]
+    if task == "open_door":
+        a = est.joint_axis / np.linalg.norm(est.joint_axis)
+        d = moving[:, :3, 3] - est.joint_origin
+        radial = (d - np.outer(d @ a, a)).mean(0)
+        if _level(radial):
+            return radial
+    return est.box.R[:, outward_axis(task)]
 
 
 def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], float]:
@@ -223,8 +237,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             raise ValueError(f"link {ep.link!r} is class {cls}, not the {ep.task} class {TASK_CLASS[ep.task]}")
         points = _object_points(info, q0, boxes)
         scale = min(object_scale(np.ptp(points, axis=0)), part_swing_scale(boxes, ep.link, ep.task))
-        anchor, approach, mean_approach = anchor_point(boxes, ep.link, ep.task, scale)
-        outward = facing_arm(ep.task, boxes[ep.link][1], mean_approach)
+        anchor, approach, outward = anchor_point(boxes, ep.link, ep.task, scale)
         T = choose_placement(anchor, outward, points * scale, reach_point(ep.task, approach),
                              lambda T: plans(ep.task, oracle_estimate(boxes, ep.link, ep.task, T, scale)))
         springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
@@ -248,7 +261,8 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         ready = r.ready.copy()
         ready[ARM_DOF:] = p.segments[0].gripper
         robot.reset(ready)
-        failure = _execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, rule.max_steps)
+        failure = _execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, rule.max_steps,
+                           r.path)
         if recorder is not None:
             frames = recorder.frames
         return _finish(progress, rule, failure, est, frames, obs)
@@ -299,12 +313,15 @@ class _Recorder:
 class RollOut:
     """A kinematic roll-out of a plan: `ready` (9,) the joint positions the arm is reset to (None: the ready pose
     is out of reach); `complete`: IK followed every segment; `margin`: radians, the smallest distance of an arm
-    joint from its limits along the way (how far from the edge of the arm's reach the plan runs)."""
+    joint from its limits along the way (how far from the edge of the arm's reach the plan runs); `path`: per
+    segment, (m,9) the joint positions at its poses 0, `ROLL_OUT_STRIDE`, 2·`ROLL_OUT_STRIDE`, … as far as the
+    roll-out got (`warm_start`)."""
 
     ready: np.ndarray | None
     complete: bool
     margin: float
     """for an incomplete roll-out: minus the number of poses it did not reach"""
+    path: list[np.ndarray] = field(default_factory=list)
 
     @property
     def good(self) -> bool:
@@ -315,23 +332,42 @@ class RollOut:
         return other is None or (self.complete, self.margin) > (other.complete, other.margin)
 
 
+def warm_start(path: list[np.ndarray], segment: int, k: int, previous: np.ndarray) -> np.ndarray:
+    """(9,) where IK starts for pose `k` of plan segment `segment`: the roll-out's joint positions there
+    (`RollOut.path`, interpolated between its poses), so that the arm follows the branch of the arm's redundancy
+    the roll-out checked (solved from the previous solution at every 20 ms step, the IK drifts along the arm's
+    self-motion, e.g. straightening the elbow to its limit where the roll-out bent it); `previous` (9,) beyond
+    the roll-out's path."""
+    qs = path[segment] if segment < len(path) else np.empty((0, len(previous)))
+    j, f = divmod(k, ROLL_OUT_STRIDE)
+    if j >= len(qs):
+        return previous
+    q = qs[j] if j + 1 >= len(qs) else qs[j] + (f / ROLL_OUT_STRIDE) * (qs[j + 1] - qs[j])
+    out = np.array(previous, np.float64)
+    out[:ARM_DOF] = q[:ARM_DOF]
+    return out
+
+
 def roll_out(arm: Franka, p: Plan) -> RollOut:
     """Follow the plan by IK alone (every `ROLL_OUT_STRIDE` poses, no physics) from each of `Franka.ik_goals` for
     its ready pose, nearest the arm's current positions first: the first complete one with `GOOD_MARGIN`, else the
     complete one with the largest margin, else the one that follows the most poses (joints 5 and 6 at their limits
     midway end a door's arc)."""
-    todo = [(T, seg.free_axis) for seg in p.segments for T in seg.poses[::ROLL_OUT_STRIDE]]
+    todo = [(i, T, seg.free_axis) for i, seg in enumerate(p.segments) for T in seg.poses[::ROLL_OUT_STRIDE]]
     best: RollOut | None = None
     for g in arm.ik_goals(p.ready, IK_TOLERANCE):
         q, n = g.qpos, 0
         margin = arm.limit_margin(q)
-        for T, free in todo:
+        path: list[list[np.ndarray]] = [[] for _ in p.segments]
+        for i, T, free in todo:
             res = arm.ik(T, initial=q, free_axis=free)
             if res.error > IK_TOLERANCE:
                 break
             q, n = res.qpos, n + 1
+            path[i].append(q)
             margin = min(margin, arm.limit_margin(q))
-        r = RollOut(g.qpos, n == len(todo), margin if n == len(todo) else -float(len(todo) - n))
+        r = RollOut(g.qpos, n == len(todo), margin if n == len(todo) else -float(len(todo) - n),
+                    [np.asarray(qs).reshape(-1, len(g.qpos)) for qs in path])
         if r.good:
             return r
         if r.better_than(best):
@@ -401,16 +437,18 @@ def _hold_until_still(poses: np.ndarray, progress: list[float]) -> Iterator[np.n
 
 
 def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[], float], progress: list[float],
-             link: str, recorder: _Recorder | None, record_every: int, max_steps: int) -> str:
+             link: str, recorder: _Recorder | None, record_every: int, max_steps: int,
+             path: list[np.ndarray] | None = None) -> str:
     """Follow the plan step by step, appending the target's progress per control step; returns the failure reason
-    ('' when the plan ran to its end). `link`: the target part's link (slip checks)."""
+    ('' when the plan ran to its end). `link`: the target part's link (slip checks); `path`: the roll-out's
+    joint path (`RollOut.path`), where each step's IK starts (`warm_start`; None: from the previous solution)."""
     q = arm.qpos
     held_local: np.ndarray | None = None
     link_entity = next(lk for lk in scene.object.links if lk.name == link)
     step = 0
     stalled: np.ndarray | None = None
     stalled_q: np.ndarray | None = None
-    for seg in p.segments:
+    for s, seg in enumerate(p.segments):
         if not seg.grasping:  # released (a second grasp follows): a stall before it no longer holds the arm
             stalled = stalled_q = None
         poses = seg.poses if stalled is None or seg.name != "hold" else np.repeat(stalled[None], len(seg.poses), 0)
@@ -423,7 +461,8 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
             if stalled_q is not None and seg.name == "hold":
                 q = stalled_q  # hold the joints where they stopped (no IK: the pose is where the arm is)
             else:
-                res = arm.ik(target, initial=q, free_axis=seg.free_axis)
+                start = q if path is None or stalled is not None else warm_start(path, s, k, q)
+                res = arm.ik(target, initial=start, free_axis=seg.free_axis)
                 if (not res.ok and res.error > IK_TOLERANCE) or not arm.within_limits(res.qpos):
                     return "ik failure"
                 q = res.qpos
