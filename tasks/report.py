@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import logging
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -107,7 +108,11 @@ class RunBenchmark(StageTask):
             log.info("report: %s", r)
         for n, t in training.items():
             log.info("report: %s %s", n, t)
-        self._write_report(writer, inputs, rows, training, table1, table2, manip)
+        with tempfile.TemporaryDirectory(prefix="report-") as tmp:  # figures and videos are written with Path
+            folder = Path(tmp)
+            self._write_report(folder, inputs, rows, training, table1, table2, manip)
+            for f in sorted(folder.iterdir()):  # into the store's folder, on whatever filesystem the root is
+                (writer.path / f.name).write_bytes(f.read_bytes())
         return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})
 
     def run(self) -> None:
@@ -116,10 +121,10 @@ class RunBenchmark(StageTask):
         log.info("report: %s", path)
         print(f"report: {path}")  # noqa: T201 - the one line a user of `make benchmark` looks for
 
-    def _write_report(self, writer: StoreWriter, inputs: Mapping[str, Store], rows: list[dict[str, Any]],
+    def _write_report(self, folder: Path, inputs: Mapping[str, Store], rows: list[dict[str, Any]],
                       training: Mapping[str, Any], table1: str, table2: str,
-                      manip: Mapping[str, Mapping[str, np.ndarray]]) -> Any:
-        folder = Path(str(writer.path))  # the report folder is local (figures and videos are written with Path)
+                      manip: Mapping[str, Mapping[str, np.ndarray]]) -> Path:
+        """`report.md` with its figures and videos in the local `folder`; returns the report's path."""
         out = [f"# DisCo benchmark report: profile `{self.profile_name}`", ""]
         out += ["## Dataset", "", "| stage | fingerprint | objects | skipped | build seconds |", "|---|---|---|---|---|"]
         seconds = {n: _build_seconds(inputs[n]) for n in inputs}

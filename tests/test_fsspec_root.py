@@ -162,6 +162,9 @@ def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: UPath, tmp_path: 
         assert parallel._CLIENT is None
         assert stores.is_valid("report", RunBenchmark(profile="smoke", store_root=str(mem_root)).fingerprint,
                                mem_root)
+        report = stores.open_store("report", root=mem_root).path
+        assert {"report.md", "table1.md", "key_frames.png"} <= {p.name for p in report.iterdir()}  # on the root
+        assert not Path(str(report)).exists()  # not in a local folder named after the URL ("memory:/...")
     finally:
         parallel.reset_client()
     for stage in STAGES:
