@@ -68,13 +68,13 @@ def test_per_run_log_file(tmp_path: Path) -> None:
     cfg.write_text(f"[pipeline]\nlog_dir = {tmp_path / 'logs'}\n")
     env = {k: v for k, v in os.environ.items() if k != "DISCO_NO_LOG_FILE"}
     env.update(LUIGI_CONFIG_PATH=str(cfg), DISCO_STORE_ROOT=str(tmp_path / "stores"), PYTHONPATH=str(REPO))
-    r = subprocess.run([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "RunBenchmark",
+    r = subprocess.run([str(Path(sys.executable).parent / "luigi"), "--module", "tasks", "Render",
                         "--profile", "smoke"], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     logs = list((tmp_path / "logs").glob("run-*.log"))
     assert len(logs) == 1
-    text = logs[0].read_text()
-    assert '"stage": "report"' in text and "luigi-interface" in text
+    text = logs[0].read_text()  # both stages' events (assets upstream, then render) and Luigi's own lines
+    assert '"stage": "assets"' in text and '"stage": "render"' in text and "luigi-interface" in text
 
 
 def test_setup_system_script_is_a_fast_noop_when_done() -> None:
