@@ -28,6 +28,7 @@ from pipeline.manipulation.placement import (
     VERTICAL_COS,
     keep_clear,
     object_scale,
+    off_axis,
     placement,
     reach_point,
     swing_scale,
@@ -203,9 +204,7 @@ def facing_arm(task: str, est: PartEstimate, grasp: np.ndarray, moving: np.ndarr
     if _level(m):
         return -m
     if task == "open_door":
-        a = est.joint_axis / np.linalg.norm(est.joint_axis)
-        d = moving[:, :3, 3] - est.joint_origin
-        radial = (d - np.outer(d @ a, a)).mean(0)
+        radial = off_axis(moving[:, :3, 3], est.joint_axis, est.joint_origin).mean(0)
         if _level(radial):
             return radial
     return est.box.R[:, outward_axis(task)]

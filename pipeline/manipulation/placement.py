@@ -54,6 +54,14 @@ follows a door's 1.55 rad arc about a hinge standing in front of it only up to a
 test doors open at 0.28-0.53 m and fail from 0.61 m up; a room door is 0.9-1 m)"""
 
 
+def off_axis(points: np.ndarray, axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """(n,3) the offsets of `points` (n,3) from their feet on the line through `origin` (3,) along `axis` (3,)
+    (one frame, metres): perpendicular to the axis."""
+    a = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    d = np.asarray(points, np.float64) - np.asarray(origin, np.float64)
+    return d - np.outer(d @ a, a)
+
+
 def swing_scale(task: str, corners: np.ndarray, axis: np.ndarray, origin: np.ndarray) -> float:
     """Scale factor that brings the part's swing radius within `MAX_SWING_RADIUS[task]`: 1 for a task without a
     limit or a part within it. corners (8,3) the part's box corners, axis (3,) and origin (3,) its hinge line, all
@@ -61,9 +69,7 @@ def swing_scale(task: str, corners: np.ndarray, axis: np.ndarray, origin: np.nda
     limit = MAX_SWING_RADIUS.get(task)
     if limit is None:
         return 1.0
-    a = np.asarray(axis, np.float64) / np.linalg.norm(axis)
-    d = np.asarray(corners, np.float64) - np.asarray(origin, np.float64)
-    radius = float(np.linalg.norm(d - np.outer(d @ a, a), axis=1).max())
+    radius = float(np.linalg.norm(off_axis(corners, axis, origin), axis=1).max())
     return 1.0 if radius <= limit else limit / radius
 
 
