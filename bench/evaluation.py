@@ -16,18 +16,18 @@ from bench.common import best_of, report
 from bench.perception import _view
 from models.perception_net import PerceptionNet
 from pipeline.evaluation.inference import InferenceConfig, fit_pose, predict_view, single_view_batch
-from pipeline.perception.batch_losses import point_features
+from pipeline.perception.forward import ForwardConfig, point_features
 
 
 def run() -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as tmp:
         xyz, rgb = _view(Path(tmp))
     torch.manual_seed(0)
-    net = PerceptionNet(16).eval()
-    cfg = InferenceConfig(voxel_size=0.03)
+    net = PerceptionNet(16, 5).eval()
+    cfg = InferenceConfig(forward=ForwardConfig(voxel_size=0.03))
     x = single_view_batch(xyz, rgb)
     with torch.no_grad():
-        forward = best_of(lambda: net.heads(point_features(net, x, cfg.voxel_size)))
+        forward = best_of(lambda: net.heads(point_features(net, x, cfg.forward.voxel_size)))
     pred = predict_view(net, xyz, rgb, cfg)
     infer = best_of(lambda: predict_view(net, xyz, rgb, cfg))
 

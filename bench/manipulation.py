@@ -21,6 +21,7 @@ from pipeline.evaluation.inference import InferenceConfig
 from pipeline.manipulation.episode import Episode, run_episode, start_qpos
 from pipeline.manipulation.episode_scene import EpisodeScene
 from pipeline.manipulation.perception_loop import network_estimator
+from pipeline.perception.forward import ForwardConfig
 
 STEPS = 2000
 
@@ -63,8 +64,8 @@ def run() -> list[dict[str, Any]]:
         bare = _episodes_per_minute(small, 3)
         observed = _episodes_per_minute(full, 3)
         torch.manual_seed(0)
-        net = PerceptionNet(16).eval()
-        est = network_estimator(net, InferenceConfig(voxel_size=0.03), 20000)
+        net = PerceptionNet(16, 5).eval()
+        est = network_estimator(net, InferenceConfig(forward=ForwardConfig(voxel_size=0.03)), 20000)
         perceived = _episodes_per_minute(full, 2, estimator=est)
     ref_steps = f"object alone {alone:.0f} steps/s"
     ref_eps = f"oracle, 16 px observation {bare:.1f} /min"

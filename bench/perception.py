@@ -20,6 +20,7 @@ from models.perception_net import PerceptionNet
 from pipeline.assets.generate import write_generated
 from pipeline.geometry.sampling import sample_view
 from pipeline.perception.batch_losses import Batch, batch_losses
+from pipeline.perception.forward import ForwardConfig
 from pipeline.perception.inputs import network_input
 from pipeline.perception.voxels import grid_size, voxelize
 from pipeline.render.object_views import RenderSpec, render_object
@@ -74,11 +75,12 @@ def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]
         F.conv3d(dense, weight, padding=1).square().mean().backward()
 
     t_dense = _step_seconds(dense_level, device=device)
-    for n, warm in ((1, False), (4, False), (4, True)):
+    for n, warm, limit in ((1, False, 8), (4, False, 8), (4, True, 8), (4, True, 64)):
         batch = _batch(xyz, rgb, n, device)
+        cfg = ForwardConfig(max_proposals=limit, fg_threshold=0.0)  # every point foreground: proposals to spare
 
-        def step(batch: Batch = batch, warm: bool = warm) -> None:
-            loss = sum(batch_losses(net, batch, with_score=warm, with_npcs=warm, max_proposals=16).values())
+        def step(batch: Batch = batch, warm: bool = warm, cfg: ForwardConfig = cfg) -> None:
+            loss = sum(batch_losses(net, batch, warm, cfg).values())
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -90,7 +92,7 @@ def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]
             mem = f", peak CUDA memory {torch.cuda.max_memory_allocated() / 2**30:.2f} GiB"
         else:
             mem = f", peak memory {peak_rss(step)[1] / 2**30:.2f} GiB (process RSS)"
-        heads = "all heads (after warm-up, 16 proposals)" if warm else "point heads"
+        heads = f"all heads (after warm-up, at most {limit} proposals)" if warm else "point heads"
         rows.append(report(f"perception fwd+bwd, {len(idx)} voxels a view, batch {n}, {heads} ({device})", t / n,
                            "s/view", f"dense conv3d of the first level on the {g}^3 grid {t_dense:.3f} s{mem}",
                            t_dense / (t / n)))
@@ -115,12 +117,12 @@ def _quick_step(xyz: np.ndarray, rgb: np.ndarray, threads: int, repeats: int = 3
     """Seconds a view of a training step (batch 4, point heads) at `quick`'s voxel 0.03 with `threads` threads."""
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    net = PerceptionNet(16, 7)
+    net = PerceptionNet(16, 5)
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     batch = _batch(xyz, rgb, 4, "cpu")
 
     def step() -> None:
-        loss = sum(batch_losses(net, batch, False, False, voxel=0.03).values())
+        loss = sum(batch_losses(net, batch, False, ForwardConfig(voxel_size=0.03)).values())
         opt.zero_grad()
         loss.backward()
         opt.step()

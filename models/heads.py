@@ -23,15 +23,31 @@ def mlp(dims: list[int]) -> nn.Sequential:
 
 class PointHeads(nn.Module):
     """(N,z) point features -> semantic logits (N,10) (0 = others; foreground score 1 - p(others)) and offsets
-    (N,3) towards the instance centre, unit-ball units."""
+    (N,3) towards the instance centre, unit-ball units.
+
+    The buffer `log_class_weight` (10,) holds the log of the weights the semantic cross-entropy was trained with
+    (0: plain). A loss weighted by w_c is minimised by p_w(c|x) ∝ w_c p(c|x), so `calibrated` (the logits minus
+    log w) gives the probabilities of the unweighted data (logit adjustment), which the foreground rule reads."""
+
+    log_class_weight: torch.Tensor
 
     def __init__(self, feature_dim: int = 16) -> None:
         super().__init__()
         self.semantic = nn.Linear(feature_dim, N_SEM)
         self.offset = mlp([feature_dim, feature_dim, 3])
+        self.register_buffer("log_class_weight", torch.zeros(N_SEM))
 
     def forward(self, f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.semantic(f), self.offset(f)
+
+    def set_class_weight(self, weight: torch.Tensor | None) -> None:
+        """Record the semantic loss's class weights (10,) (None: plain cross-entropy)."""
+        with torch.no_grad():
+            self.log_class_weight.copy_(torch.zeros(N_SEM) if weight is None else weight.detach().cpu().log())
+
+    def calibrated(self, logits: torch.Tensor) -> torch.Tensor:
+        """(N,10) logits of the unweighted class probabilities: `logits - log_class_weight`."""
+        return logits - self.log_class_weight.to(logits.dtype)
 
 
 class _ProposalUNet(nn.Module):

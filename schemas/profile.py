@@ -40,7 +40,13 @@ class Profile(BaseModel):
     val_fraction: float = Field(default=0.1, ge=0, lt=1, description="train objects held out for early stopping")
     class_weight_power: float = Field(default=0.0, ge=0, le=1, description="semantic cross-entropy weighted by "
                                       "(1/class frequency)^power; 0 = plain, the seed's")
-    max_proposals: int = Field(default=64, ge=1, description="proposals per batch for ScoreNet and the NPCS head")
+    max_proposals: int = Field(default=64, ge=1, description="proposals per batch for ScoreNet and the NPCS head "
+                               "(class-stratified when a batch has more)")
+    cluster_radius: float = Field(default=0.03, gt=0, description="dual-set clustering radius, unit-ball units "
+                                  "(the seed: 0.03 at 20,000 points; sparser clouds need more)")
+    unet_levels: int = Field(default=7, ge=2, le=8, description="depth of the sparse UNet (the seed: 7)")
+    proposal_cell: float = Field(default=0.02, gt=0, description="floor of a ScoreNet / NPCS proposal grid cell, "
+                                 "unit-ball units (GAPartNet: 50 cells per unit at most)")
     distill_pixels: int = Field(default=1024, ge=16, description="pixels per view in L_2D-3D (InfoNCE)")
     teacher_epochs: int = Field(default=1, ge=1)
     teacher_batch_size: int = Field(default=8, ge=1)
@@ -75,6 +81,8 @@ PROFILES: dict[str, Profile] = {
         learning_rate=1e-2,
         class_weight_power=0.5,
         max_proposals=16,
+        unet_levels=4,
+        cluster_radius=0.1,
         distill_pixels=128,
         teacher_epochs=1,
         teacher_batch_size=4,
@@ -95,14 +103,15 @@ PROFILES: dict[str, Profile] = {
         generated_variants=1,
         epochs=16,
         batch_size=4,
-        warmup_epochs=12,
+        warmup_epochs=4,
         patience=6,
         learning_rate=1e-2,
         voxel_size=0.03,
         class_weight_power=0.5,
-        max_proposals=8,
+        max_proposals=32,
+        unet_levels=5,
         distill_pixels=1024,
-        teacher_epochs=3,
+        teacher_epochs=8,
         teacher_batch_size=8,
         teacher_width=32,
         manipulation_candidates=4,
@@ -123,6 +132,7 @@ PROFILES: dict[str, Profile] = {
         patience=40,
         learning_rate=1e-3,
         max_proposals=128,
+        unet_levels=6,
         distill_pixels=4096,
         teacher_epochs=100,
         teacher_batch_size=32,

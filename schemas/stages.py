@@ -6,6 +6,8 @@ to the largest object). Lengths are metres in the OpenCV camera frame unless an 
 
 from __future__ import annotations
 
+from typing import Any
+
 from schemas.contracts import ArraySpec as A
 from schemas.contracts import StageContract, register
 from schemas.store_meta import StageMeta
@@ -87,6 +89,10 @@ class PerceptionMeta(TrainingMeta):
     """validation mIoU of predicting the most frequent class everywhere (chance level)"""
     teacher: str = ""
     """fingerprint of the teacher store distillation used ('' without distillation)"""
+    levels: int = 7
+    """depth of the sparse UNet"""
+    forward: dict[str, Any] = {}
+    """the forward path's settings (`pipeline.perception.forward.ForwardConfig`), which inference reuses"""
 
 
 class EvaluateMeta(StageMeta):

@@ -16,13 +16,13 @@ from typing import Any
 import luigi
 import numpy as np
 
-from models.perception_net import PerceptionNet
 from pipeline.evaluation.evaluate_views import POSE_ERRORS, ViewResult, evaluate_views
 from pipeline.evaluation.inference import InferenceConfig
 from pipeline.evaluation.instance_ap import IOU_THRESHOLDS, N_PART_CLASSES
 from pipeline.evaluation.split_metrics import SplitMetrics, split_metrics
 from pipeline.geometry.boxes import box_corners
 from pipeline.perception.perception_training import METHODS
+from pipeline.perception.stored_weights import perception_network
 from pipeline.report.eval_tables import ap_table_markdown, pose_table_markdown
 from pipeline.report.segmentation_figure import segmentation_figure
 from pipeline.seeding import derive_seed
@@ -33,7 +33,7 @@ from tasks.base import StageTask
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.train_perception import TrainPerception
-from tasks.training_stage import device, read_weights, use_training_threads
+from tasks.training_stage import device, use_training_threads
 
 log = logging.getLogger(__name__)
 SPLITS = ("intra_test", "outer_test")
@@ -66,11 +66,9 @@ class Evaluate(StageTask):
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> EvaluateMeta:
         perception, points, render = inputs["perception"], inputs["points"], inputs["render"]
         meta = perception.stage_meta or {}
-        net = PerceptionNet(int(meta.get("feature_dim", self.feature_dim)))
-        net.load_state_dict(read_weights(perception, "net"))
-        net.to(device()).eval()
+        net, forward = perception_network(perception.group, meta, perception.path, device())
         p = self.prof
-        cfg = InferenceConfig(voxel_size=p.voxel_size, inlier_threshold=p.pose_inlier_threshold,
+        cfg = InferenceConfig(forward=forward, inlier_threshold=p.pose_inlier_threshold,
                               ransac_iterations=p.ransac_iterations)
         view_object = np.asarray(points.read("view_object"))
         object_ids, object_split = np.asarray(render.read("object_id")), np.asarray(render.read("split"))

@@ -62,7 +62,7 @@ class ManipulationBenchmark(PerItemStage):
     contract = stages.MANIPULATION
     function = run_candidate
     PROFILE_FIELDS = ("manipulation_candidates", "manipulation_max_steps", "image_size", "fov_deg", "n_points",
-                      "voxel_size", "pose_inlier_threshold", "ransac_iterations")
+                      "pose_inlier_threshold", "ransac_iterations")
     method = luigi.ChoiceParameter(choices=list(MANIPULATION_METHODS), default="oracle")
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")
     distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
@@ -100,9 +100,10 @@ class ManipulationBenchmark(PerItemStage):
             done = self._oracle_successes(inputs["oracle"])
             cands = [c for c in cands if (c[0], c[2], c[4]) in done]
             perception = inputs["perception"]
+            meta = dict(perception.stage_meta or {})
             extra = {"perception_path": str(perception.path),
-                     "feature_dim": int((perception.stage_meta or {}).get("feature_dim", self.feature_dim)),
-                     "voxel_size": p.voxel_size, "inlier_threshold": p.pose_inlier_threshold,
+                     "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
+                     "inlier_threshold": p.pose_inlier_threshold,
                      "ransac_iterations": p.ransac_iterations}
         first: set[str] = set()
         out = []

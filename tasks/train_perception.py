@@ -14,7 +14,9 @@ from typing import Any
 import luigi
 
 from models.encoder2d import Encoder2D
+from pipeline.perception.forward import ForwardConfig
 from pipeline.perception.perception_training import METHODS, PerceptionConfig, train_perception
+from pipeline.perception.stored_weights import network_spec
 from schemas import PerceptionMeta, stages
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
@@ -31,7 +33,8 @@ class TrainPerception(TrainingStage):
 
     contract = stages.PERCEPTION
     PROFILE_FIELDS = ("val_fraction", "epochs", "batch_size", "warmup_epochs", "patience", "learning_rate",
-                      "voxel_size", "max_proposals", "distill_pixels", "class_weight_power")
+                      "voxel_size", "max_proposals", "distill_pixels", "class_weight_power", "unet_levels",
+                      "proposal_cell", "cluster_radius")
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z, the per-point feature dimension (Table 1: 16/32/64)")
     distill_weight = luigi.FloatParameter(default=1.0, description="weight of L_2D-3D (disco only; 0: generated "
@@ -64,7 +67,9 @@ class TrainPerception(TrainingStage):
             method=str(self.method), feature_dim=int(self.feature_dim),
             distill_weight=float(self.distill_weight) if self.method == "disco" else 0.0, epochs=p.epochs,
             batch_size=p.batch_size, warmup_epochs=p.warmup_epochs, patience=p.patience,
-            learning_rate=p.learning_rate, voxel_size=p.voxel_size, max_proposals=p.max_proposals,
+            learning_rate=p.learning_rate, levels=p.unet_levels,
+            forward=ForwardConfig(voxel_size=p.voxel_size, radius=p.cluster_radius, max_proposals=p.max_proposals,
+                                  proposal_cell=p.proposal_cell),
             distill_pixels=p.distill_pixels, class_weight_power=p.class_weight_power, seed=self.seed)
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> PerceptionMeta:
@@ -81,6 +86,7 @@ class TrainPerception(TrainingStage):
         self.write_run(writer, result, modules, f"TrainPerception {cfg.method} z={cfg.feature_dim} "
                        f"w={cfg.distill_weight:g} ({self.profile_name})", chance)
         self._n_objects = len(selection.train) + len(selection.val)
-        return PerceptionMeta(**self.meta_fields(result, selection), method=cfg.method, feature_dim=cfg.feature_dim,
+        return PerceptionMeta(**self.meta_fields(result, selection), method=cfg.method,
                               distill_weight=cfg.distill_weight, majority_miou=chance,
+                              **network_spec(modules["net"], cfg.forward),  # type: ignore[arg-type]
                               teacher=inputs["teacher"].fingerprint if "teacher" in inputs else "")

@@ -3,6 +3,8 @@ the teacher run on the whole crop, and the class balance of the semantic losses 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -74,9 +76,10 @@ def test_distill_term_from_cached_features_equals_the_on_the_fly_formula(teacher
     f3_map = semantic(torch.stack([scatter_to_grid(f[batch == b], torch.from_numpy(v.grid3), GRID_3D)[0]
                                    for b, v in enumerate(views)]))
     f2_map = domain(teacher_features(teacher, torch.stack([v.crop for v in views])).half().float())
+    # each view's InfoNCE in units of its chance level, ln P (P = 50 pixels drawn)
     ref = torch.stack([distill_loss(f3_map[b].flatten(1)[:, torch.from_numpy(point_pixels(v))].T,
                                     f2_map[b].flatten(1)[:, torch.from_numpy(point_pixels(v))].T, max_pixels=50,
-                                    generator=g) for b, v in enumerate(views)]).mean()
+                                    generator=g) / math.log(50) for b, v in enumerate(views)]).mean()
     torch.testing.assert_close(got, ref, atol=2e-3, rtol=2e-3)
     with pytest.raises(ValueError, match="teacher feature sets"):
         distill_term(f, batch, views, [cache.features(views[0], 0)], domain, semantic, 50, g)

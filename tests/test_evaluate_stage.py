@@ -4,6 +4,7 @@ training leave every prediction as it was), and the pose fit and AP on ground tr
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -12,12 +13,11 @@ import numpy as np
 import pytest
 
 import stores
-from models.perception_net import PerceptionNet
 from pipeline.evaluation.evaluate_views import evaluate_views, oracle_predictor
 from pipeline.evaluation.inference import InferenceConfig
 from pipeline.evaluation.split_metrics import split_metrics
+from pipeline.perception.stored_weights import perception_network
 from tasks import Evaluate, MakeDataset
-from tasks.training_stage import read_weights
 
 
 def build(task: luigi.Task) -> bool:
@@ -87,13 +87,15 @@ def test_predictions_do_not_depend_on_the_labels(evaluated: Path) -> None:
     names = ("points", "annotate", "render")
     inputs: Mapping[str, Any] = {n: stores.open(n, root=evaluated) for n in names}
     perception = stores.open("perception", root=evaluated)
-    net = PerceptionNet(int(perception.stage_meta["feature_dim"]))
-    net.load_state_dict(read_weights(perception, "net"))
+    net, forward = perception_network(perception.group, perception.stage_meta, perception.path)
     views = [int(v) for v in np.asarray(stores.open("evaluate", root=evaluated).read("view"))[:4]]
-    cfg = InferenceConfig(voxel_size=0.03, ransac_iterations=20)
+    # every point foreground and every proposal kept: the smoke network's predictions are then never empty
+    cfg = InferenceConfig(forward=replace(forward, fg_threshold=0.0), score_threshold=0.0, ransac_iterations=20)
     real = evaluate_views(net, inputs, views, cfg, seed=0, progress=False)
     fake = evaluate_views(net, {**inputs, "annotate": _Shuffled(inputs["annotate"])}, views, cfg, seed=0,
                           progress=False)
+    assert all(len(r.prediction.classes) > 0 and np.any(r.prediction.sem > 0) for r in real), \
+        "non-empty predictions (else the comparison shows nothing)"
     for a, b in zip(real, fake, strict=True):
         assert np.array_equal(a.prediction.sem, b.prediction.sem)
         assert np.array_equal(a.prediction.masks, b.prediction.masks)

@@ -53,10 +53,16 @@ def test_teacher_and_disco_stores(data_root: Path, tmp_path: Path) -> None:
         assert (s.path / FIGURE).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert p.stage_meta["teacher"] == t.fingerprint and p.stage_meta["method"] == "disco"
     assert np.all(p.read("distill")[:] > 0), "the distillation term was trained"
+    # the optimised loss is the task terms plus w x the distillation term, epoch by epoch (means of per-step sums)
+    terms = sum(np.asarray(p.read(t)[:], np.float64) for t in ("sem", "offset_l1", "offset_dir", "score", "npcs"))
+    np.testing.assert_allclose(p.read("train_loss")[:], terms + p.stage_meta["distill_weight"] * p.read("distill")[:],
+                               rtol=1e-4, atol=1e-5)
     assert np.all(p.read("npcs")[: task.prof.warmup_epochs] == 0), "the NPCS head waits for its warm-up"
     # the stored weights are the network: loaded into fresh modules they reproduce themselves
-    net = PerceptionNet(16)
+    net = PerceptionNet(16, int(p.stage_meta["levels"]))
     net.load_state_dict(read_weights(p, "net"))
+    assert p.stage_meta["levels"] == task.prof.unet_levels
+    assert p.stage_meta["forward"]["proposal_cell"] == task.prof.proposal_cell
     teacher = Encoder2D(width=int(t.stage_meta["width"]))
     teacher.load_state_dict(read_weights(t, "teacher"))
     assert {"domain", "semantic"} <= {k.split("/")[1] for k, _ in p.arrays() if k.startswith("weights/")}

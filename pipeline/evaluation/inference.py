@@ -1,10 +1,10 @@
 """Part instances and poses of one view from the network's predictions only (docs/conventions.md §9, §10).
 
-Per view: per-point features, the semantic and offset heads; the foreground score of a point is 1 − p(others) (the
-seed's), a point below `fg_threshold` (0.4) is background and every other point takes its most likely part class;
-dual-set clustering of the foreground by predicted class; ScoreNet's score per proposal; proposals with fewer than
-`min_points` points or a score below `score_threshold` (0.09) are dropped; NMS at point-set IoU `nms_iou` (0.3);
-the NPCS head's channel of each kept instance's predicted class. Nothing here reads a label.
+Per view: the one forward pass (`pipeline.perception.forward.forward`, the path training takes: features, point
+heads, the calibrated foreground rule, dual-set clustering by predicted class, ScoreNet, the NPCS head), then
+proposals with fewer than `min_points` points or a score below `score_threshold` (0.09) are dropped, NMS at
+point-set IoU `nms_iou` (0.3), and the NPCS head's channel of each kept instance's predicted class. Nothing here
+reads a label.
 
 Poses (`fit_pose`): RANSAC over Umeyama similarities from the predicted NPCS to the observed points (unit-ball
 frame, inlier threshold in unit-ball units), the box from the inliers' NPCS extent, metric through the view's
@@ -13,7 +13,7 @@ centre and radius, the joint from the box by the class recipe (`pipeline.assets.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -22,19 +22,16 @@ from models.heads import NPCSHead
 from models.perception_net import PerceptionNet
 from pipeline.assets.recipes import joint_from_box
 from pipeline.geometry.similarity import ransac_similarity
-from pipeline.perception.batch_losses import Batch, point_features
-from pipeline.perception.clustering import dual_set_proposals, nms
-from pipeline.perception.voxels import proposal_voxels
+from pipeline.perception.clustering import nms
+from pipeline.perception.forward import Batch, ForwardConfig, Outputs, forward
 
 
 @dataclass(frozen=True)
 class InferenceConfig:
-    """The seed's inference thresholds (docs/conventions.md §10) and the pose fit's."""
+    """The forward path's settings (shared with training) and the seed's post-processing and pose-fit ones
+    (docs/conventions.md §10)."""
 
-    voxel_size: float = 0.02
-    radius: float = 0.03
-    min_points: int = 5
-    fg_threshold: float = 0.4
+    forward: ForwardConfig = field(default_factory=ForwardConfig)
     score_threshold: float = 0.09
     nms_iou: float = 0.3
     pose_min_points: int = 10
@@ -92,46 +89,43 @@ def single_view_batch(xyz: np.ndarray, rgb: np.ndarray, device: str | torch.devi
                  torch.zeros(0, dtype=torch.int64, device=device))
 
 
-@torch.no_grad()
-def predict_view(net: PerceptionNet, xyz: np.ndarray, rgb: np.ndarray, cfg: InferenceConfig,
-                 device: str | torch.device = "cpu") -> ViewPrediction:
-    """Instances of one view: xyz (N,3) unit-ball frame, rgb (N,3) in [0,1] (`pipeline.perception.inputs`)."""
-    net.eval()
-    x = single_view_batch(xyz, rgb, device)
-    f = point_features(net, x, cfg.voxel_size)
-    logits, offsets = net.heads(f)
-    prob = torch.softmax(logits, 1)
-    fg = 1.0 - prob[:, 0]
-    part = prob[:, 1:].argmax(1) + 1
-    sem = torch.where(fg >= cfg.fg_threshold, part, torch.zeros_like(part))
-    n = len(xyz)
-    sem_np, fg_np = sem.cpu().numpy().astype(np.int64), fg.cpu().numpy().astype(np.float32)
+def view_prediction(out: Outputs, cfg: InferenceConfig) -> ViewPrediction:
+    """The instances of a one-view forward pass `out`: proposals scored at least `score_threshold`, NMS at
+    `nms_iou`, each kept instance's points' NPCS in its predicted class's channel (a shared point: the
+    higher-scored instance's)."""
+    sem_np = out.sem.cpu().numpy().astype(np.int64)
+    fg_np = out.fg.cpu().numpy().astype(np.float32)
+    n = len(sem_np)
     empty = ViewPrediction(sem_np, fg_np, np.zeros((0, n), bool), np.zeros(0, np.int64), np.zeros(0, np.float32),
                            np.zeros((n, 3), np.float32))
-    props = dual_set_proposals(x.xyz.cpu().numpy(), offsets.cpu().numpy(), sem_np, cfg.radius, cfg.min_points)
-    if not props:
+    if not out.has_heads or not out.proposals:
         return empty
-    tprops = [torch.from_numpy(p).to(device) for p in props]
-    idx, vfeat, inverse, point_index = proposal_voxels(x.xyz, f, tprops)
-    scores = torch.sigmoid(net.scorenet(idx, vfeat, len(props))).cpu().numpy().astype(np.float32)
-    classes = np.array([np.bincount(sem_np[p], minlength=10)[1:].argmax() + 1 for p in props], np.int64)
-    masks = np.zeros((len(props), n), bool)
-    for k, p in enumerate(props):
-        masks[k, p] = True
+    assert out.score_logits is not None and out.npcs_all is not None and out.classes is not None
+    assert out.which is not None and out.point_index is not None
+    scores = torch.sigmoid(out.score_logits).cpu().numpy().astype(np.float32)
+    classes = out.classes.cpu().numpy().astype(np.int64)
+    masks = np.zeros((len(out.proposals), n), bool)
+    for k, p in enumerate(out.proposals):
+        masks[k, p.cpu().numpy()] = True
     keep = np.flatnonzero(scores >= cfg.score_threshold)
     if len(keep) == 0:
         return empty
     kept = keep[nms(masks[keep], scores[keep], cfg.nms_iou)]
-    pred_all = net.npcs(idx, vfeat, len(props), inverse)  # (sum n_k, 9, 3)
-    which = torch.cat([torch.full((len(p),), k, device=device) for k, p in enumerate(props)])
-    entry_class = torch.from_numpy(classes).to(device)[which]
-    chosen = NPCSHead.select(pred_all, entry_class).cpu().numpy()
-    which_np, point_np = which.cpu().numpy(), point_index.cpu().numpy()
+    chosen = NPCSHead.select(out.npcs_all, out.classes[out.which]).cpu().numpy()
+    which_np, point_np = out.which.cpu().numpy(), out.point_index.cpu().numpy()
     npcs = np.zeros((n, 3), np.float32)
     for k in kept[::-1].tolist():  # the higher-scored instance wins a shared point
         sel = which_np == k
         npcs[point_np[sel]] = chosen[sel]
     return ViewPrediction(sem_np, fg_np, masks[kept], classes[kept], scores[kept], npcs)
+
+
+@torch.no_grad()
+def predict_view(net: PerceptionNet, xyz: np.ndarray, rgb: np.ndarray, cfg: InferenceConfig,
+                 device: str | torch.device = "cpu") -> ViewPrediction:
+    """Instances of one view: xyz (N,3) unit-ball frame, rgb (N,3) in [0,1] (`pipeline.perception.inputs`)."""
+    net.eval()
+    return view_prediction(forward(net, single_view_batch(xyz, rgb, device), cfg.forward), cfg)
 
 
 def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndarray, radius: float,

@@ -80,11 +80,16 @@ def ransac_similarity(src: np.ndarray, dst: np.ndarray, threshold: float, iterat
     inl = (r < threshold) & valid[:, None]
     count = inl.sum(1)
     spent = np.where(inl, r, 0.0).sum(1)
-    order = np.lexsort((np.arange(len(count)), spent, -count))
-    best = int(order[0])
+    best = best_hypothesis(count, spent)
     if not valid[best] or count[best] < 3:
         raise ValueError("RANSAC found no hypothesis with 3 inliers")
     return _refit(src, dst, inl[best], threshold)
+
+
+def best_hypothesis(count: np.ndarray, spent: np.ndarray) -> int:
+    """The hypothesis RANSAC keeps: the most inliers (count (B,)); ties: the smaller summed inlier residual
+    (spent (B,)), then the earlier."""
+    return int(np.lexsort((np.arange(len(count)), spent, -count))[0])
 
 
 def ransac_similarity_reference(src: np.ndarray, dst: np.ndarray, threshold: float, iterations: int = 200,

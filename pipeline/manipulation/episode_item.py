@@ -14,43 +14,40 @@ from pipeline.evaluation.inference import InferenceConfig
 from pipeline.manipulation.episode import Episode, Estimator, run_episode
 from pipeline.manipulation.perception_loop import network_estimator
 from pipeline.manipulation.success import SuccessRule
-from pipeline.perception.stored_weights import read_state
+from pipeline.perception.forward import ForwardConfig
+from pipeline.perception.stored_weights import perception_network
 
 log = logging.getLogger(__name__)
 RECORD_EVERY = 10
 """control steps between two key frames of a recorded episode"""
 RECORD_SIZE = 192
 """pixels (square) of the report camera"""
-_NETS: dict[tuple[str, int], PerceptionNet] = {}
+_NETS: dict[str, tuple[PerceptionNet, ForwardConfig]] = {}
 
 
-def _network(perception_path: str, feature_dim: int) -> PerceptionNet:
-    """The trained network under `weights/net/` of the committed perception store at `perception_path` (the stage
-    verified it before the episodes started), read once per process."""
-    key = (perception_path, int(feature_dim))
-    net = _NETS.get(key)
-    if net is None:
+def _network(perception_path: str, meta: dict[str, Any]) -> tuple[PerceptionNet, ForwardConfig]:
+    """The trained network of the committed perception store at `perception_path` (the stage verified it before
+    the episodes started) and its forward settings (`meta`: the store's stage meta), read once per process."""
+    got = _NETS.get(perception_path)
+    if got is None:
         import zarr
 
-        state = read_state(zarr.open_group(perception_path, mode="r"), "net", perception_path)
-        net = PerceptionNet(int(feature_dim))
-        net.load_state_dict(state)
-        net.eval()
-        _NETS[key] = net
-    return net
+        got = perception_network(zarr.open_group(perception_path, mode="r"), meta, perception_path)
+        _NETS[perception_path] = got
+    return got
 
 
 def run_candidate(folder: str, link: str, task: str, method: str, seed: int, image_size: int, fov_deg: float,
-                  n_points: int, max_steps: int, record: bool, perception_path: str = "", feature_dim: int = 16,
-                  voxel_size: float = 0.02, inlier_threshold: float = 0.02, ransac_iterations: int = 100
+                  n_points: int, max_steps: int, record: bool, perception_path: str = "",
+                  perception_meta: dict[str, Any] | None = None, inlier_threshold: float = 0.02,
+                  ransac_iterations: int = 100
                   ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
     progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`."""
     estimator: Estimator | None = None
     if method != "oracle":
-        net = _network(perception_path, feature_dim)
-        cfg = InferenceConfig(voxel_size=voxel_size, inlier_threshold=inlier_threshold,
-                              ransac_iterations=ransac_iterations)
+        net, forward = _network(perception_path, perception_meta or {})
+        cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations)
         estimator = network_estimator(net, cfg, n_points)
     ep = Episode(folder, link, task, seed, image_size, fov_deg)
     result = run_episode(ep, estimator, SuccessRule(max_steps=max_steps), record_every=RECORD_EVERY if record else 0,

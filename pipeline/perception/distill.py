@@ -1,7 +1,10 @@
 """L_2D-3D of a batch (docs/conventions.md §10): each view's 3D point features are laid on the 223x223 pixel grid of
 its crop (`scatter_to_grid`), brought to 112x112 by the semantic adaptor, and compared (InfoNCE, `distill_loss`)
 with the frozen teacher's 512-d features of the same crop through the domain adaptor, at the 112x112 pixels that
-hold points (at most `max_pixels` a view, drawn by a seeded generator).
+hold points (at most `max_pixels` a view, drawn by a seeded generator). Each view's InfoNCE is divided by ln P (P
+the pixels compared): the term is then 1 for features that tell no pixel from another, 0 for perfect ones, whatever
+the pixel budget, so at the start it is of the order of the task terms (raw, it starts at ln 1024 = 6.9 on `quick`
+and swamps them).
 
 The teacher is frozen and its input (the unaugmented crop of a view in one colour source) is fixed, so its features
 are a function of (view, source): `TeacherCache` computes them once, at the pixels that hold points, in float16,
@@ -12,6 +15,7 @@ the budget it computes them again on every use, to the same values. Training thu
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -93,5 +97,5 @@ def distill_term(f: torch.Tensor, batch: torch.Tensor, views: Sequence[View], ta
             keep = torch.randperm(len(idx), generator=generator)[:max_pixels].to(device)
         f3 = f3_map[b].flatten(1)[:, idx[keep]].T
         f2 = domain.per_pixel(targets[b][keep].to(f3.dtype))
-        losses.append(distill_loss(f3, f2, max_pixels=max_pixels, generator=generator))
+        losses.append(distill_loss(f3, f2, max_pixels=max_pixels, generator=generator) / math.log(max(len(keep), 2)))
     return torch.stack(losses).mean()

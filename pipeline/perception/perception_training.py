@@ -5,14 +5,15 @@ variants, plus `distill_weight` · L_2D-3D from the frozen 2D teacher).
 Per epoch e: the train views in an order drawn from (seed, e); per view a colour source and augmentations drawn
 from (seed, e, view); Adam on the sum of the loss terms (ScoreNet and the NPCS head from epoch `warmup_epochs`),
 its rate on a cosine from `learning_rate` to a tenth of it over the epoch limit (`learning_rate`). Validation: the held-out views with render colours, no augmentation, the same task terms (no distillation), and
-the semantic mIoU.
+the semantic mIoU of the labels inference gives (the calibrated foreground rule), all from one forward pass per
+view.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +22,11 @@ from tqdm.auto import tqdm
 
 from models.encoder2d import DomainAdaptor, Encoder2D, SemanticAdaptor
 from models.perception_net import PerceptionNet
-from pipeline.perception.batch_losses import batch_losses, point_features
+from pipeline.perception.batch_losses import output_losses
 from pipeline.perception.class_balance import class_prior, class_weights, start_from_prior, weight_tensor
 from pipeline.perception.distill import TeacherCache, distill_term
 from pipeline.perception.fit import FitResult, fit
+from pipeline.perception.forward import ForwardConfig, forward
 from pipeline.perception.inputs import sample_augmentation
 from pipeline.perception.metrics import confusion, majority_miou, mean_iou
 from pipeline.perception.view_data import View, ViewReader, ViewSelection, augmented, collate
@@ -50,13 +52,13 @@ class PerceptionConfig:
     warmup_epochs: int = 0
     patience: int = 10
     learning_rate: float = 1e-3
-    voxel_size: float = 0.02
-    max_proposals: int = 64
+    forward: ForwardConfig = field(default_factory=lambda: ForwardConfig(max_proposals=64))
+    """the forward path (voxel size, clustering, foreground rule, proposals per batch), shared with inference"""
+    levels: int = 7
+    """depth of the sparse UNet"""
     distill_pixels: int = 1024
     seed: int = 0
     class_weight_power: float = 0.0
-    radius: float = 0.03
-    min_points: int = 5
     teacher_cache_mb: int = 4096
     """memory for the frozen teacher's features (`distill.TeacherCache`); a bigger cache changes no value, only
     how often the teacher runs"""
@@ -76,7 +78,7 @@ def build_modules(cfg: PerceptionConfig, teacher_dim: int = 512) -> dict[str, to
     """The trained modules, initialised from (seed, 'perception/init'): the network, and for distillation the
     domain and semantic adaptors."""
     torch.manual_seed(derive_seed(cfg.seed, SEED_STAGE, "init"))
-    modules: dict[str, torch.nn.Module] = {"net": PerceptionNet(cfg.feature_dim)}
+    modules: dict[str, torch.nn.Module] = {"net": PerceptionNet(cfg.feature_dim, cfg.levels)}
     if cfg.distills:
         modules["domain"] = DomainAdaptor(teacher_dim, cfg.feature_dim)
         modules["semantic"] = SemanticAdaptor(cfg.feature_dim)
@@ -113,6 +115,7 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
     assert isinstance(net, PerceptionNet)
     prior = class_prior(reader, selection.train)
     class_weight = weight_tensor(prior, cfg.class_weight_power, device)
+    net.heads.set_class_weight(class_weight)
     if checkpoint is None or not checkpoint.is_file():
         start_from_prior(net.heads.semantic.bias, prior * class_weights(prior, cfg.class_weight_power))
     params = [p for m in modules.values() for p in m.parameters()]
@@ -122,10 +125,9 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
     def losses(views: list[View], sources: list[int], epoch: int, step: int, with_distill: bool
                ) -> dict[str, torch.Tensor]:
         x = collate(views, device)
-        f = point_features(net, x, cfg.voxel_size)
-        warm = epoch >= cfg.warmup_epochs
-        terms = batch_losses(net, x, warm, warm, cfg.voxel_size, cfg.radius, cfg.min_points, cfg.max_proposals, f=f,
-                             class_weight=class_weight)
+        out = forward(net, x, cfg.forward, heads=epoch >= cfg.warmup_epochs)
+        terms = output_losses(out, x, class_weight)
+        f = out.f
         if with_distill:
             g = torch.Generator().manual_seed(derive_seed(cfg.seed, SEED_STAGE, f"distill/{epoch}/{step}"))
             assert cache is not None
@@ -144,8 +146,7 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
                    disable=not progress, dynamic_ncols=True)
         for k, batch_views in enumerate(bar):
             terms = losses(*_epoch_views(reader, cfg, batch_views, epoch, cache), epoch, k, cfg.distills)
-            total = sum(terms[t] for t in TASK_TERMS) + (cfg.distill_weight * terms["distill"]
-                                                         if "distill" in terms else 0.0)
+            total = total_loss(terms, cfg.distill_weight)
             optimizer.zero_grad(set_to_none=True)
             total.backward()  # type: ignore[union-attr]
             optimizer.step()
@@ -168,6 +169,12 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
     return result, modules
 
 
+def total_loss(terms: dict[str, torch.Tensor], distill_weight: float) -> torch.Tensor:
+    """The optimised loss: the task terms' sum plus `distill_weight` · the distillation term (when present)."""
+    total = torch.stack([terms[t] for t in TASK_TERMS]).sum()
+    return total + distill_weight * terms["distill"] if "distill" in terms else total
+
+
 def learning_rate(cfg: PerceptionConfig, epoch: int) -> float:
     """The learning rate of `epoch` (0-based): cosine from `learning_rate` down to a tenth of it at the last epoch
     of the limit. A function of the epoch alone, so a resumed run sets the same rate."""
@@ -185,13 +192,11 @@ def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: P
     warm = epoch >= cfg.warmup_epochs
     for vs in steps:
         x = collate([reader.view(v) for v in vs.tolist()], device)
-        f = point_features(net, x, cfg.voxel_size)
-        terms = batch_losses(net, x, warm, warm, cfg.voxel_size, cfg.radius, cfg.min_points, cfg.max_proposals, f=f,
-                             class_weight=class_weight)
+        passed = forward(net, x, cfg.forward, heads=warm)  # once per view: the losses and labels from one pass
+        terms = output_losses(passed, x, class_weight)
         for t in TASK_TERMS:
             sums[t] += float(terms[t])
-        pred = net.heads(f)[0].argmax(1)
-        conf += confusion(pred.cpu().numpy(), x.sem.cpu().numpy())
+        conf += confusion(passed.sem.cpu().numpy(), x.sem.cpu().numpy())
     out = {f"val_{t}": s / len(steps) for t, s in sums.items()}
     out["val_loss"] = sum(out.values())
     out["val_miou"] = mean_iou(conf)

@@ -1,11 +1,20 @@
 """A module's state dict as a training stage stores it: one array per parameter under `weights/<module>/` of the
-store's zarr group (written by `tasks.training_stage.TrainingStage.write_run`)."""
+store's zarr group (written by `tasks.training_stage.TrainingStage.write_run`), and the perception network with the
+forward settings it was trained with (`network_spec` is what the store's meta records, `perception_network` reads
+it back)."""
 
 from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, replace
+from typing import Any
 
 import numpy as np
 import torch
 import zarr
+
+from models.perception_net import PerceptionNet
+from pipeline.perception.forward import ForwardConfig
 
 
 def read_state(group: zarr.Group, module: str, where: object = "") -> dict[str, torch.Tensor]:
@@ -19,3 +28,21 @@ def read_state(group: zarr.Group, module: str, where: object = "") -> dict[str, 
     if not state:
         raise KeyError(f"{where or 'the store'} holds no weights of module {module!r}")
     return state
+
+
+def network_spec(net: PerceptionNet, cfg: ForwardConfig) -> dict[str, Any]:
+    """What a perception store's meta records of its network beside the weights: the shape (feature_dim,
+    levels) and the forward path's settings, so that inference builds the same network and takes the same path
+    (`perception_network`)."""
+    return {"feature_dim": int(net.feature_dim), "levels": int(net.levels), "forward": asdict(cfg)}
+
+
+def perception_network(group: zarr.Group, meta: Mapping[str, Any], where: object = "",
+                       device: str | torch.device = "cpu") -> tuple[PerceptionNet, ForwardConfig]:
+    """The trained network of a perception store (root group `group`, stage meta `meta`), in eval mode on
+    `device`, and the forward settings it was trained with, for inference: every proposal kept
+    (`max_proposals` None). Stores written before the meta held `levels` / `forward` get the defaults."""
+    net = PerceptionNet(int(meta.get("feature_dim", 16)), int(meta.get("levels", 7)))
+    net.load_state_dict(read_state(group, "net", where))
+    fields = {k: v for k, v in dict(meta.get("forward") or {}).items() if k in ForwardConfig.__dataclass_fields__}
+    return net.to(device).eval(), replace(ForwardConfig(**fields), max_proposals=None)

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from pipeline.perception.batch_losses import Batch
+from pipeline.perception.forward import Batch
 from pipeline.perception.inputs import Augmentation, augment_view, network_input
 from pipeline.perception.voxels import crop_pixels
 from pipeline.seeding import derive_seed

@@ -90,12 +90,14 @@ def scatter_to_grid(features: torch.Tensor, grid_pixel: torch.Tensor, size: int 
     return grid.T.reshape(features.shape[1], size, size), (counts > 0).reshape(size, size)
 
 
-def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[torch.Tensor], size: int = 50
-                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[torch.Tensor], size: int = 50,
+                    min_cell: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Every proposal on its own `size`^3 grid, as one batch of voxels (ScoreNet, the NPCS head).
 
     xyz (N,3), features (N,C), proposals: K (n_k,) int64 point-index tensors. Each proposal's points are scaled
-    into [0, size) by their bounding box (its longest side spans the grid; aspect kept). Returns indices (M,4) int32
+    into [0, size) by their bounding box (its longest side spans the grid; aspect kept), but a cell is never
+    smaller than `min_cell` (unit-ball units; GAPartNet caps the scale at 50 cells per unit, i.e. 0.02): a small
+    proposal stretched over the whole grid would leave its voxels without neighbours. Returns indices (M,4) int32
     (proposal, i, j, k), voxel features (M,C) (means), inverse (sum n_k,) the voxel of each listed point, and
     point_index (sum n_k,) the point each listed entry is."""
     if not proposals:
@@ -106,8 +108,8 @@ def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[t
     p = xyz[point_index].to(torch.float64)
     lo = torch.stack([xyz[q].to(torch.float64).min(0).values for q in proposals])[which]
     hi = torch.stack([xyz[q].to(torch.float64).max(0).values for q in proposals])[which]
-    span = (hi - lo).max(1, keepdim=True).values.clamp_min(1e-9)
-    cells = torch.floor((p - lo) / span * size).to(torch.int64).clamp_(0, size - 1)
+    cell = ((hi - lo).max(1, keepdim=True).values / size).clamp_min(max(min_cell, 1e-12))
+    cells = torch.floor((p - lo) / cell).to(torch.int64).clamp_(0, size - 1)
     uniq, inverse = unique_rows(torch.cat([which[:, None], cells], 1))
     summed = torch.zeros(len(uniq), features.shape[1], dtype=features.dtype, device=features.device)
     summed.index_add_(0, inverse, features[point_index])
