@@ -23,6 +23,7 @@ from pipeline.perception.perception_training import total_loss
 from pipeline.perception.view_data import ViewReader, augmented, collate, select_views
 from pipeline.seeding import rng_for
 from schemas.profile import get_profile
+from tasks.training_stage import view_arrays
 
 log = logging.getLogger("bench.gpu_training")
 
@@ -34,7 +35,7 @@ def run(root: Path, steps: int, warmup: int) -> list[dict[str, object]]:
     pts, ann, ren = inputs["points"], inputs["annotate"], inputs["render"]
     sel = select_views(pts.read("view_object"), ann.read("view_has_part"), ren.read("object_id"), ren.read("split"),
                        p.val_fraction, p.seed)
-    reader = ViewReader(inputs, [])
+    reader = ViewReader(view_arrays(inputs))
     torch.manual_seed(0)
     net = PerceptionNet(16, p.unet_levels).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=p.learning_rate)

@@ -75,7 +75,7 @@ def _rows(xyz: np.ndarray, rgb: np.ndarray, device: str) -> list[dict[str, Any]]
         F.conv3d(dense, weight, padding=1).square().mean().backward()
 
     t_dense = _step_seconds(dense_level, device=device)
-    for n, warm, limit in ((1, False, 8), (4, False, 8), (4, True, 8), (4, True, 64)):
+    for n, warm, limit in ((1, False, 8), (4, False, 8), (4, True, 8), (4, True, 32)):
         batch = _batch(xyz, rgb, n, device)
         cfg = ForwardConfig(max_proposals=limit, fg_threshold=0.0)  # every point foreground: proposals to spare
 

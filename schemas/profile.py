@@ -56,6 +56,8 @@ class Profile(BaseModel):
     pose_inlier_threshold: float = Field(default=0.02, gt=0, description="RANSAC inlier distance of the NPCS pose "
                                          "fit, unit-ball units")
     ransac_iterations: int = Field(default=100, ge=1)
+    pose_extent_quantile: float = Field(default=1.0, gt=0, le=1, description="a fitted box's half extent per axis: "
+                                        "this quantile of its inliers' |NPCS| (1: the maximum)")
     bootstrap_samples: int = Field(default=1000, ge=0, description="resamplings of objects for the 95 % intervals")
     # manipulation (ManipulationBenchmark; docs/conventions.md §11)
     manipulation_candidates: int = Field(default=20, ge=1, description="candidate objects per task and split (the "
@@ -111,9 +113,11 @@ PROFILES: dict[str, Profile] = {
         max_proposals=32,
         unet_levels=5,
         distill_pixels=1024,
-        teacher_epochs=8,
+        teacher_epochs=3,
         teacher_batch_size=8,
         teacher_width=32,
+        pose_inlier_threshold=0.04,
+        pose_extent_quantile=0.9,
         manipulation_candidates=4,
     ),
     "paper": Profile(

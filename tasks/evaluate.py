@@ -16,11 +16,11 @@ from typing import Any
 import luigi
 import numpy as np
 
-from pipeline.evaluation.evaluate_views import POSE_ERRORS, ViewResult, evaluate_views
+from pipeline.evaluation.evaluate_views import EvalArrays, TruthArrays, ViewResult, evaluate_views
 from pipeline.evaluation.inference import InferenceConfig
 from pipeline.evaluation.instance_ap import IOU_THRESHOLDS, N_PART_CLASSES
+from pipeline.evaluation.prediction_table import prediction_table
 from pipeline.evaluation.split_metrics import SplitMetrics, split_metrics
-from pipeline.geometry.boxes import box_corners
 from pipeline.perception.perception_training import METHODS
 from pipeline.perception.stored_weights import perception_network
 from pipeline.report.eval_tables import ap_table_markdown, pose_table_markdown
@@ -39,11 +39,22 @@ log = logging.getLogger(__name__)
 SPLITS = ("intra_test", "outer_test")
 
 
+def eval_arrays(inputs: Mapping[str, Store]) -> EvalArrays:
+    """The `EvalArrays` of the points, annotate and render stores: the one place evaluation reads their array
+    names. Per-view arrays stay lazy (zarr)."""
+    p, a, r = inputs["points"], inputs["annotate"], inputs["render"]
+    truth = TruthArrays(a["sem"], a["ins"], a["npcs"], *(a.read(n) for n in (
+        "inst_view", "inst_index", "inst_class", "inst_R", "inst_t", "inst_size", "inst_joint_type",
+        "inst_joint_axis", "inst_joint_origin")))
+    return EvalArrays(p["xyz"], p["rgb"], p.read("center"), p.read("radius"), truth, p["pixel"],
+                      p.read("render_view"), r.read("K"))
+
+
 class Evaluate(StageTask):
     """Segmentation AP / mIoU and pose errors of one TrainPerception store on both test splits."""
 
     contract = stages.EVALUATE
-    PROFILE_FIELDS = ("pose_inlier_threshold", "ransac_iterations", "bootstrap_samples")
+    PROFILE_FIELDS = ("pose_inlier_threshold", "ransac_iterations", "bootstrap_samples", "pose_extent_quantile")
     MACHINE_SHARE = 0.5  # single-threaded numpy / torch work: two evaluations side by side, like training runs
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z of the evaluated network (as TrainPerception)")
@@ -69,13 +80,14 @@ class Evaluate(StageTask):
         net, forward = perception_network(perception.group, meta, perception.path, device())
         p = self.prof
         cfg = InferenceConfig(forward=forward, inlier_threshold=p.pose_inlier_threshold,
-                              ransac_iterations=p.ransac_iterations)
+                              ransac_iterations=p.ransac_iterations, extent_quantile=p.pose_extent_quantile)
         view_object = np.asarray(points.read("view_object"))
         object_ids, object_split = np.asarray(render.read("object_id")), np.asarray(render.read("split"))
         views = {s: np.flatnonzero(object_split[view_object] == s) for s in SPLITS}
         log.info("evaluate: %s z=%s on %s", self.method, self.feature_dim,
                  {s: f"{len(v)} views of {len(np.unique(view_object[v]))} objects" for s, v in views.items()})
-        results = {s: evaluate_views(net, inputs, v.tolist(), cfg, self.seed, device()) for s, v in views.items()}
+        arrays = eval_arrays(inputs)
+        results = {s: evaluate_views(net, arrays, v.tolist(), cfg, self.seed, device()) for s, v in views.items()}
         metrics = {s: split_metrics(results[s], object_ids[view_object[views[s]]], p.bootstrap_samples,
                                     derive_seed(self.seed, "evaluate", f"bootstrap/{s}")) for s in SPLITS}
         rows = self._write_views(writer, results, view_object, object_ids, object_split)
@@ -84,7 +96,7 @@ class Evaluate(StageTask):
         (writer.path / "ap_per_class.md").write_text(ap_table_markdown({s: metrics[s] for s in SPLITS}, title))
         (writer.path / "pose.md").write_text(pose_table_markdown(rows, title))
         for s in SPLITS:
-            self._figure(writer, s, results[s], inputs)
+            self._figure(writer, s, results[s], arrays)
         for s, m in metrics.items():
             log.info("evaluate %s %s: mAP %.3f [%.3f, %.3f] AP50 %.3f mIoU %.3f (%d AP classes, %d views); "
                      "5°5cm %.3f, 10°10cm %.3f over %d matched", self.method, s, m.mAP, *m.mAP_ci, m.AP50, m.mIoU,
@@ -99,58 +111,14 @@ class Evaluate(StageTask):
                                 metrics.items()})
 
     def _write_views(self, writer: StoreWriter, results: Mapping[str, list[ViewResult]], view_object: np.ndarray,
-                     object_ids: np.ndarray, object_split: np.ndarray) -> dict[str, list[Any]]:
-        """Every per-view and per-prediction array; returns the prediction table's columns."""
+                     object_ids: np.ndarray, object_split: np.ndarray) -> dict[str, np.ndarray]:
+        """Every per-view and per-prediction array (`prediction_table`); returns them."""
         flat = [r for s in SPLITS for r in results[s]]
-        n_points = int(self.prof.n_points)
-        pred_ins = np.full((len(flat), n_points), -1, np.int32)
-        rows: dict[str, list[Any]] = {k: [] for k in (
-            "pred_view", "pred_split", "pred_class", "pred_score", "pred_n_points", "pred_pose_ok", "pred_R",
-            "pred_t", "pred_size", "pred_bbox", "pred_joint_type", "pred_joint_axis", "pred_joint_origin",
-            "pred_match", "pred_match_iou", *POSE_ERRORS)}
-        for i, r in enumerate(flat):
-            pr = r.prediction
-            gt_rows = r.gt.rows
-            own = pr.point_instance()
-            pred_ins[i] = np.where(own >= 0, own + len(rows["pred_view"]), -1)
-            for k, pose in enumerate(r.poses):
-                rows["pred_view"].append(r.view)
-                rows["pred_split"].append(str(object_split[view_object[r.view]]))
-                rows["pred_class"].append(int(pr.classes[k]))
-                rows["pred_score"].append(float(pr.scores[k]))
-                rows["pred_n_points"].append(int(pr.masks[k].sum()))
-                rows["pred_pose_ok"].append(bool(pose.ok))
-                rows["pred_R"].append(pose.R)
-                rows["pred_t"].append(pose.t)
-                rows["pred_size"].append(pose.size)
-                rows["pred_bbox"].append(box_corners(pose.R, pose.t, pose.size) if pose.ok else np.full((8, 3), np.nan))
-                rows["pred_joint_type"].append(pose.joint_type)
-                rows["pred_joint_axis"].append(pose.joint_axis if pose.joint_axis is not None else np.zeros(3))
-                rows["pred_joint_origin"].append(pose.joint_origin if pose.joint_origin is not None else np.zeros(3))
-                m = int(r.match[k])
-                rows["pred_match"].append(int(gt_rows[m]) if m >= 0 else -1)
-                rows["pred_match_iou"].append(float(r.match_iou[k]))
-                for e in POSE_ERRORS:
-                    rows[e].append(float(r.errors[e][k]))
+        arrays = prediction_table(flat, object_split[view_object], object_ids[view_object], int(self.prof.n_points))
         for spec in self.contract.arrays:
-            if spec.dims[0] != "prediction":
-                continue
-            values = rows[spec.name]
-            shape = {"pred_R": (0, 3, 3), "pred_bbox": (0, 8, 3)}.get(spec.name, (0, 3) if spec.dims[1:] else (0,))
-            data = np.asarray(values, dtype=None if spec.dtype == "str" else spec.dtype) if values else np.zeros(
-                shape, dtype=str if spec.dtype == "str" else spec.dtype)
-            writer.write(spec.name, data, dims=spec.dims)
-        writer.write("view", np.array([r.view for r in flat], np.int64), dims=("view",))
-        writer.write("view_split", [str(object_split[view_object[r.view]]) for r in flat], dims=("view",))
-        writer.write("view_object", [str(object_ids[view_object[r.view]]) for r in flat], dims=("view",))
-        writer.write("pred_sem", np.stack([r.prediction.sem for r in flat]).astype(np.int8) if flat else
-                     np.zeros((0, n_points), np.int8), dims=("view", "point"))
-        writer.write("pred_fg", np.stack([r.prediction.fg_score for r in flat]) if flat else
-                     np.zeros((0, n_points), np.float32), dims=("view", "point"))
-        writer.write("pred_ins", pred_ins, dims=("view", "point"))
-        writer.write("pred_npcs", np.stack([r.prediction.npcs for r in flat]) if flat else
-                     np.zeros((0, n_points, 3), np.float32), dims=("view", "point", "xyz"))
-        return rows
+            if spec.name in arrays:
+                writer.write(spec.name, arrays[spec.name], dims=spec.dims)
+        return arrays
 
     def _write_rows(self, writer: StoreWriter, metrics: Mapping[str, SplitMetrics], distill_weight: float) -> None:
         ms = [metrics[s] for s in SPLITS]
@@ -169,10 +137,10 @@ class Evaluate(StageTask):
             writer.write(name, np.array([getattr(m, name) for m in ms], np.int64), dims=("row",))
         assert all(m.ap.shape == (len(IOU_THRESHOLDS), N_PART_CLASSES) for m in ms)
 
-    def _figure(self, writer: StoreWriter, split: str, results: list[ViewResult], inputs: Mapping[str, Store]) -> None:
+    def _figure(self, writer: StoreWriter, split: str, results: list[ViewResult], arrays: EvalArrays) -> None:
         if not results:
             return
-        fig = segmentation_figure(results, inputs, f"{self.method} z={self.feature_dim}: {split}", n_views=4)
+        fig = segmentation_figure(results, arrays, f"{self.method} z={self.feature_dim}: {split}", n_views=4)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=80)
         import matplotlib.pyplot as plt

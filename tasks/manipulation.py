@@ -62,7 +62,7 @@ class ManipulationBenchmark(PerItemStage):
     contract = stages.MANIPULATION
     function = run_candidate
     PROFILE_FIELDS = ("manipulation_candidates", "manipulation_max_steps", "image_size", "fov_deg", "n_points",
-                      "pose_inlier_threshold", "ransac_iterations")
+                      "pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile")
     method = luigi.ChoiceParameter(choices=list(MANIPULATION_METHODS), default="oracle")
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")
     distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
@@ -103,7 +103,7 @@ class ManipulationBenchmark(PerItemStage):
             meta = dict(perception.stage_meta or {})
             extra = {"perception_path": str(perception.path),
                      "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
-                     "inlier_threshold": p.pose_inlier_threshold,
+                     "inlier_threshold": p.pose_inlier_threshold, "extent_quantile": p.pose_extent_quantile,
                      "ransac_iterations": p.ransac_iterations}
         first: set[str] = set()
         out = []

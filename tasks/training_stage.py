@@ -22,8 +22,8 @@ import numpy as np
 import torch
 
 from pipeline.perception.fit import FitResult
-from pipeline.perception.stored_weights import read_state
-from pipeline.perception.view_data import ViewReader, ViewSelection, select_views
+from pipeline.perception.stored_weights import read_state, weight_arrays
+from pipeline.perception.view_data import ViewArrays, ViewReader, ViewSelection, generated_rows, select_views
 from pipeline.report.training_figure import training_figure
 from schemas import StageContract
 from stores import Store, StoreWriter, layout
@@ -61,6 +61,18 @@ def read_weights(store: Store, module: str) -> dict[str, torch.Tensor]:
     return read_state(store.group, module, store.path)
 
 
+def view_arrays(inputs: Mapping[str, Store]) -> ViewArrays:
+    """The `ViewArrays` of the points, annotate and render stores in `inputs` (and generated, when there): the one
+    place their array names are read for training. Per-view arrays stay lazy (zarr)."""
+    p, a, r = inputs["points"], inputs["annotate"], inputs["render"]
+    gen = inputs.get("generated")
+    rows = None if gen is None else generated_rows(r.read("view_object"), r.read("object_id"),
+                                                    [s.key for s in gen.meta.skipped], int(gen["rgb"].shape[0]))
+    return ViewArrays(p["xyz"], p["rgb"], p["pixel"], p.read("center"), p.read("radius"), p.read("render_view"),
+                      a["sem"], a["ins"], a["npcs"], a.read("inst_view"), a.read("inst_index"), a.read("inst_class"),
+                      r["rgb"], gen["rgb"] if gen is not None else None, rows)
+
+
 class TrainingStage(StageTask):
     """Base of a training stage: set `contract`; `build` calls `train` and `write_run`."""
 
@@ -81,8 +93,7 @@ class TrainingStage(StageTask):
         p, a, r = inputs["points"], inputs["annotate"], inputs["render"]
         selection = select_views(p.read("view_object"), a.read("view_has_part"), r.read("object_id"),
                                  r.read("split"), self.prof.val_fraction, self.seed)
-        gen = inputs.get("generated")
-        reader = ViewReader(inputs, [s.key for s in gen.meta.skipped] if gen is not None else [])
+        reader = ViewReader(view_arrays(inputs))
         log.info("%s: %d training views, %d validation views (objects %s), %d views without a GAPart left out; "
                  "device %s, %d torch threads", self.STAGE, len(selection.train), len(selection.val),
                  selection.val_objects, selection.n_without_part, device(), torch.get_num_threads())
@@ -95,10 +106,8 @@ class TrainingStage(StageTask):
         for spec in self.contract.arrays:
             values = result.curves.get(spec.name, [0.0] * result.epochs_run)
             writer.write(spec.name, np.asarray(values, dtype=spec.dtype), dims=spec.dims)
-        for module, m in modules.items():
-            for key, t in m.state_dict().items():
-                arr = t.detach().cpu().numpy()
-                writer.write(f"weights/{module}/{key}", arr, dims=tuple(f"d{i}" for i in range(arr.ndim)))
+        for name, arr in weight_arrays(modules).items():
+            writer.write(name, arr, dims=tuple(f"d{i}" for i in range(arr.ndim)))
         buf = io.BytesIO()
         fig = training_figure(result.curves, title, result.best_epoch, chance_miou)
         fig.savefig(buf, format="png", dpi=90)

@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 
 import stores
-from pipeline.evaluation.evaluate_views import evaluate_views, oracle_predictor
+from pipeline.evaluation.evaluate_views import EvalArrays, ViewPrediction, evaluate_views, oracle_predictor
 from pipeline.evaluation.inference import InferenceConfig
 from pipeline.evaluation.split_metrics import split_metrics
 from pipeline.perception.stored_weights import perception_network
 from tasks import Evaluate, MakeDataset
+from tasks.evaluate import eval_arrays
 
 
 def build(task: luigi.Task) -> bool:
@@ -59,28 +60,22 @@ def test_evaluate_store_holds_both_splits(evaluated: Path) -> None:
     assert "| part class |" in (ev.path / "ap_per_class.md").read_text()
 
 
-class _Shuffled:
-    """The annotate store with every label of every view replaced (sem, ins, npcs permuted over points; boxes
-    moved): a prediction that reads none of them cannot change."""
+class _Permuted:
+    """A per-view array whose every view comes back permuted over its points."""
 
-    def __init__(self, store: Any) -> None:
-        self.store = store
+    def __init__(self, arr: Any) -> None:
+        self.arr = arr
 
-    def read(self, name: str) -> np.ndarray:
-        arr = np.asarray(self.store.read(name))
-        if name in ("inst_t",):
-            return arr + 1.0
-        return arr
+    def __getitem__(self, v: int) -> np.ndarray:
+        return np.random.default_rng(v).permutation(np.asarray(self.arr[v]))
 
-    def __getitem__(self, name: str) -> Any:
-        arr = self.store[name]
 
-        class _Rows:
-            def __getitem__(self, v: int) -> np.ndarray:
-                x = np.asarray(arr[v])
-                return np.random.default_rng(v).permutation(x)
-
-        return _Rows() if name in ("sem", "ins", "npcs") else arr
+def _shuffled(arrays: EvalArrays) -> EvalArrays:
+    """The arrays with every label of every view replaced (sem, ins, npcs permuted over points; boxes moved): a
+    prediction that reads none of them cannot change."""
+    t = arrays.truth
+    truth = replace(t, sem=_Permuted(t.sem), ins=_Permuted(t.ins), npcs=_Permuted(t.npcs), inst_t=t.inst_t + 1.0)
+    return replace(arrays, truth=truth)
 
 
 def test_predictions_do_not_depend_on_the_labels(evaluated: Path) -> None:
@@ -91,9 +86,9 @@ def test_predictions_do_not_depend_on_the_labels(evaluated: Path) -> None:
     views = [int(v) for v in np.asarray(stores.open("evaluate", root=evaluated).read("view"))[:4]]
     # every point foreground and every proposal kept: the smoke network's predictions are then never empty
     cfg = InferenceConfig(forward=replace(forward, fg_threshold=0.0), score_threshold=0.0, ransac_iterations=20)
-    real = evaluate_views(net, inputs, views, cfg, seed=0, progress=False)
-    fake = evaluate_views(net, {**inputs, "annotate": _Shuffled(inputs["annotate"])}, views, cfg, seed=0,
-                          progress=False)
+    arrays = eval_arrays(inputs)
+    real = evaluate_views(net, arrays, views, cfg, seed=0, progress=False)
+    fake = evaluate_views(net, _shuffled(arrays), views, cfg, seed=0, progress=False)
     assert all(len(r.prediction.classes) > 0 and np.any(r.prediction.sem > 0) for r in real), \
         "non-empty predictions (else the comparison shows nothing)"
     for a, b in zip(real, fake, strict=True):
@@ -114,7 +109,8 @@ def test_ground_truth_as_prediction_scores_perfectly_through_the_same_path(evalu
     annotate = inputs["annotate"]
     views = [int(v) for v in np.asarray(stores.open("evaluate", root=evaluated).read("view"))]
     cfg = InferenceConfig(inlier_threshold=1e-3, ransac_iterations=20)
-    results = evaluate_views(oracle_predictor(annotate), inputs, views, cfg, seed=0, progress=False)
+    arrays = eval_arrays(inputs)
+    results = evaluate_views(oracle_predictor(arrays.truth), arrays, views, cfg, seed=0, progress=False)
     objects = np.asarray(stores.open("evaluate", root=evaluated).read("view_object"))
     m = split_metrics(results, objects, samples=20, seed=0)
     assert m.mAP == pytest.approx(1.0) and m.AP50 == pytest.approx(1.0) and m.mIoU == pytest.approx(1.0)
@@ -150,3 +146,27 @@ def test_evaluate_follows_the_network_it_names(evaluated: Path) -> None:
                     distill_weight=0.0).fingerprint == base.fingerprint
     disco = Evaluate(profile="smoke", store_root=str(evaluated), method="disco", distill_weight=0.0)
     assert disco.requires()["perception"].method == "disco" and disco.fingerprint != base.fingerprint
+
+
+def test_the_pose_fit_follows_the_predicted_npcs(evaluated: Path) -> None:
+    """The ground truth as predictions, but each instance's NPCS turned by a known Q (npcs · Q, i.e. Qᵀ per point):
+    since p = s R npcs + t, the fitted rotation is R Q. Catches: the fit reading the annotated NPCS."""
+    inputs: Mapping[str, Any] = {n: stores.open(n, root=evaluated) for n in ("points", "annotate", "render")}
+    arrays = eval_arrays(inputs)
+    views = [int(v) for v in np.asarray(stores.open("evaluate", root=evaluated).read("view"))][:6]
+    a = np.deg2rad(30.0)
+    Q = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    oracle = oracle_predictor(arrays.truth)
+
+    def turned(xyz: np.ndarray, rgb: np.ndarray, v: int) -> ViewPrediction:
+        p = oracle(xyz, rgb, v)
+        return replace(p, npcs=(p.npcs.astype(np.float64) @ Q).astype(np.float32))
+
+    cfg = InferenceConfig(inlier_threshold=1e-3, ransac_iterations=20)
+    checked = 0
+    for r in evaluate_views(turned, arrays, views, cfg, seed=0, progress=False):
+        for k, pose in enumerate(r.poses):
+            if pose.ok and r.match[k] >= 0:
+                np.testing.assert_allclose(pose.R, r.gt.R[r.match[k]] @ Q, atol=2e-3)
+                checked += 1
+    assert checked >= 3

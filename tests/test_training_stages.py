@@ -21,7 +21,7 @@ from models.encoder2d import Encoder2D
 from models.perception_net import PerceptionNet
 from pipeline.perception.view_data import ViewReader
 from tasks import MakeDataset, TrainPerception
-from tasks.training_stage import FIGURE, read_weights
+from tasks.training_stage import FIGURE, read_weights, view_arrays
 
 
 def build(task: luigi.Task) -> bool:
@@ -94,7 +94,7 @@ def test_training_reads_train_objects_only(data_root: Path) -> None:
 
 def test_disco_views_take_generated_colours(data_root: Path) -> None:
     inputs = {n: stores.open(n, root=data_root) for n in ("points", "annotate", "render", "generated")}
-    reader = ViewReader(inputs)
+    reader = ViewReader(view_arrays(inputs))
     assert reader.n_sources == 2
     a, b = reader.view(0, 0, with_crop=True), reader.view(0, 1, with_crop=True)
     assert np.array_equal(a.xyz, b.xyz) and np.array_equal(a.sem, b.sem), "same points, same labels"

@@ -1,7 +1,7 @@
 """Evaluation of test views (docs/conventions.md §9): predictions of each view (`inference.predict_view`), a pose
 per predicted instance (`inference.fit_pose`), each prediction matched to a ground-truth instance, and the pose
-errors of the matched ones. Reads the points, annotate and render stores through `ArraySource`; the ground truth is
-used only to score, after the predictions are made.
+errors of the matched ones. Reads `EvalArrays` (the points and annotate stores' arrays, named in the task layer:
+`tasks.evaluate.eval_arrays`); the ground truth is used only to score, after the predictions are made.
 
 Matching for pose errors: a prediction is matched to the ground-truth instance of its view with the highest
 point-set IoU, when that IoU exceeds 0.5 and the classes agree (the symmetry group that the rotation error
@@ -11,8 +11,9 @@ minimises over is the class's).
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -25,7 +26,6 @@ from pipeline.evaluation.pose_errors import axis_angle_error, box_iou_3d, line_d
 from pipeline.perception.clustering import mask_iou
 from pipeline.perception.inputs import network_input
 from pipeline.perception.metrics import confusion
-from pipeline.perception.view_data import ArraySource
 from pipeline.seeding import derive_seed
 
 log = logging.getLogger(__name__)
@@ -67,29 +67,64 @@ class ViewResult:
     """the view's ground-truth instances (scoring only)"""
 
 
-class GroundTruthReader:
-    """Per-view ground truth from the annotate store."""
+@dataclass(frozen=True)
+class TruthArrays:
+    """The annotate store's arrays the scoring reads: per view sem / ins (V,N), npcs (V,N,3) (lazy arrays may do);
+    per annotated instance its view, index in the view, class, R (3,3), t (3,), size (3,), joint type, axis and
+    origin."""
 
-    def __init__(self, annotate: ArraySource) -> None:
-        self.annotate = annotate
-        iv = np.asarray(annotate.read("inst_view"))
-        ii = np.asarray(annotate.read("inst_index"))
+    sem: Any
+    ins: Any
+    npcs: Any
+    inst_view: np.ndarray
+    inst_index: np.ndarray
+    inst_class: np.ndarray
+    inst_R: np.ndarray
+    inst_t: np.ndarray
+    inst_size: np.ndarray
+    inst_joint_type: np.ndarray
+    inst_joint_axis: np.ndarray
+    inst_joint_origin: np.ndarray
+
+
+@dataclass(frozen=True)
+class EvalArrays:
+    """What evaluating views reads: the points' xyz (V,N,3) camera frame and rgb (V,N,3) uint8, centre (V,3) and
+    radius (V,) of the unit ball, and the ground truth (scoring only); for the figures the points' pixels (V,N,2),
+    their render rows (V,) and the render's intrinsics K (R,3,3)."""
+
+    xyz: Any
+    rgb: Any
+    center: np.ndarray
+    radius: np.ndarray
+    truth: TruthArrays
+    pixel: Any = None
+    render_view: np.ndarray | None = None
+    K: np.ndarray | None = None
+
+
+class GroundTruthReader:
+    """Per-view ground truth from `TruthArrays`."""
+
+    def __init__(self, truth: TruthArrays) -> None:
+        self.truth = truth
+        iv, ii = np.asarray(truth.inst_view), np.asarray(truth.inst_index)
         order = np.lexsort((ii, iv))
         self._rows, self._view = order, iv[order]
-        self._arrays = {name: np.asarray(annotate.read(name)) for name in
-                        ("inst_index", "inst_class", "inst_R", "inst_t", "inst_size", "inst_joint_type",
-                         "inst_joint_axis", "inst_joint_origin")}
 
     def view(self, v: int) -> tuple[np.ndarray, GroundTruth]:
         """(sem (N,), the view's instances)."""
-        sem = np.asarray(self.annotate["sem"][v]).astype(np.int64)
-        ins = np.asarray(self.annotate["ins"][v]).astype(np.int64)
+        t = self.truth
+        sem = np.asarray(t.sem[v]).astype(np.int64)
+        ins = np.asarray(t.ins[v]).astype(np.int64)
         s, e = np.searchsorted(self._view, [v, v + 1])
         rows = self._rows[s:e]
-        a = {k: arr[rows] for k, arr in self._arrays.items()}
-        masks = np.stack([ins == i for i in a["inst_index"].tolist()]) if len(rows) else np.zeros((0, len(ins)), bool)
-        return sem, GroundTruth(masks, a["inst_class"].astype(np.int64), a["inst_R"], a["inst_t"], a["inst_size"],
-                                a["inst_joint_type"], a["inst_joint_axis"], a["inst_joint_origin"], rows)
+        index = np.asarray(t.inst_index)[rows]
+        masks = np.stack([ins == i for i in index.tolist()]) if len(rows) else np.zeros((0, len(ins)), bool)
+        return sem, GroundTruth(masks, np.asarray(t.inst_class)[rows].astype(np.int64), np.asarray(t.inst_R)[rows],
+                                np.asarray(t.inst_t)[rows], np.asarray(t.inst_size)[rows],
+                                np.asarray(t.inst_joint_type)[rows], np.asarray(t.inst_joint_axis)[rows],
+                                np.asarray(t.inst_joint_origin)[rows], rows)
 
 
 def pose_errors(pose: PartPose, gt: GroundTruth, g: int, part_class: int) -> dict[str, float]:
@@ -119,30 +154,29 @@ def network_predictor(net: PerceptionNet, cfg: InferenceConfig, device: str | to
     return lambda xyz, rgb, v: predict_view(net, xyz, rgb, cfg, device)
 
 
-def oracle_predictor(annotate: ArraySource) -> Predictor:
-    """The ground truth of the annotate store dressed as predictions (score 1 per instance, its class, its NPCS):
-    what a perfect network would output. For testing the evaluation path only."""
-    truth = GroundTruthReader(annotate)
+def oracle_predictor(arrays: TruthArrays) -> Predictor:
+    """The ground truth dressed as predictions (score 1 per instance, its class, its NPCS): what a perfect network
+    would output. For testing the evaluation path only."""
+    truth = GroundTruthReader(arrays)
 
     def predict(xyz: np.ndarray, rgb: np.ndarray, v: int) -> ViewPrediction:
         sem, gt = truth.view(v)
         return ViewPrediction(sem, (sem > 0).astype(np.float32), gt.masks, gt.classes,
-                              np.ones(len(gt.classes), np.float32), np.asarray(annotate["npcs"][v], np.float32))
+                              np.ones(len(gt.classes), np.float32), np.asarray(arrays.npcs[v], np.float32))
 
     return predict
 
 
-def evaluate_views(net: PerceptionNet | Predictor, inputs: Mapping[str, ArraySource], views: Sequence[int],
+def evaluate_views(net: PerceptionNet | Predictor, arrays: EvalArrays, views: Sequence[int],
                    cfg: InferenceConfig, seed: int, device: str | torch.device = "cpu", progress: bool = True
                    ) -> list[ViewResult]:
     """Evaluate points views `views` (rows of the points store) with `net` (or any `Predictor`)."""
     predict = network_predictor(net, cfg, device) if isinstance(net, PerceptionNet) else net
-    points = inputs["points"]
-    center, radius = np.asarray(points.read("center")), np.asarray(points.read("radius"))
-    truth = GroundTruthReader(inputs["annotate"])
+    center, radius = np.asarray(arrays.center), np.asarray(arrays.radius)
+    truth = GroundTruthReader(arrays.truth)
     out = []
     for v in tqdm(list(views), desc="evaluate", unit="view", disable=not progress, dynamic_ncols=True):
-        xyz, rgb = network_input(np.asarray(points["xyz"][v]), np.asarray(points["rgb"][v]), center[v],
+        xyz, rgb = network_input(np.asarray(arrays.xyz[v]), np.asarray(arrays.rgb[v]), center[v],
                                  float(radius[v]))
         pred = predict(xyz, rgb, int(v))
         poses = [fit_pose(pred.npcs[m], xyz[m], int(c), center[v], float(radius[v]), cfg,

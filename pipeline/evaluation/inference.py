@@ -38,6 +38,8 @@ class InferenceConfig:
     inlier_threshold: float = 0.02
     """RANSAC inlier distance, unit-ball units"""
     ransac_iterations: int = 100
+    extent_quantile: float = 1.0
+    """the box's half extent per axis is this quantile of the inliers' |NPCS| (1: the maximum)"""
 
 
 @dataclass
@@ -133,7 +135,8 @@ def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndar
     """The pose of one instance from its points' predicted NPCS (n,3) and unit-ball coordinates xyz (n,3); center
     (3,) and radius (metres) undo the unit-ball normalisation. NPCS = Rᵀ(p − t₀)/s with t₀ the box centre and s its
     diagonal, so p = s R npcs + t₀: the box is centred at t₀ and spans the inliers' NPCS extent symmetrically,
-    2·max|npcs| per axis times s. (The min-to-max extent would move the centre towards the visible side of a
+    2·q(|npcs|) per axis times s, q the `extent_quantile` (1: the maximum; below 1 a few stray NPCS predictions
+    cannot inflate the box). (The min-to-max extent would move the centre towards the visible side of a
     partially seen part; the symmetric one is exact as soon as each axis's visible points reach one face.)"""
     center = np.asarray(center, np.float64)
     nan3 = np.full(3, np.nan)
@@ -147,7 +150,8 @@ def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndar
     except ValueError as exc:
         fail.reason = str(exc)
         return fail
-    half = np.abs(npcs[inliers]).max(0)  # NPCS is centred on the box: its extent is symmetric about the origin
+    # NPCS is centred on the box: its extent is symmetric about the origin
+    half = np.quantile(np.abs(npcs[inliers]), cfg.extent_quantile, axis=0)
     size = 2.0 * s * half * radius
     t = t0 * radius + center
     jtype, axis, origin = joint_from_box(int(part_class), R, t, size)

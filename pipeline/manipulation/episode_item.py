@@ -40,14 +40,15 @@ def _network(perception_path: str, meta: dict[str, Any]) -> tuple[PerceptionNet,
 def run_candidate(folder: str, link: str, task: str, method: str, seed: int, image_size: int, fov_deg: float,
                   n_points: int, max_steps: int, record: bool, perception_path: str = "",
                   perception_meta: dict[str, Any] | None = None, inlier_threshold: float = 0.02,
-                  ransac_iterations: int = 100
+                  ransac_iterations: int = 100, extent_quantile: float = 1.0
                   ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
     progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`."""
     estimator: Estimator | None = None
     if method != "oracle":
         net, forward = _network(perception_path, perception_meta or {})
-        cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations)
+        cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations,
+                              extent_quantile=extent_quantile)
         estimator = network_estimator(net, cfg, n_points)
     ep = Episode(folder, link, task, seed, image_size, fov_deg)
     result = run_episode(ep, estimator, SuccessRule(max_steps=max_steps), record_every=RECORD_EVERY if record else 0,

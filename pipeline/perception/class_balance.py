@@ -14,7 +14,7 @@ def class_prior(reader: ViewReader, views: np.ndarray, n_classes: int = 10, max_
     """(C,) frequencies of the semantic classes over the points of (at most `max_views`, evenly spaced) `views`,
     floored at 1e-4 and renormalised."""
     pick = views[np.linspace(0, len(views) - 1, min(len(views), max_views)).round().astype(int)]
-    counts = sum(np.bincount(np.asarray(reader.annotate["sem"][int(v)]).astype(np.int64), minlength=n_classes)
+    counts = sum(np.bincount(np.asarray(reader.arrays.sem[int(v)]).astype(np.int64), minlength=n_classes)
                  for v in pick.tolist())
     return floored_frequencies(np.asarray(counts, np.float64))
 

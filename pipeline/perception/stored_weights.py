@@ -17,6 +17,13 @@ from models.perception_net import PerceptionNet
 from pipeline.perception.forward import ForwardConfig
 
 
+def weight_arrays(modules: Mapping[str, torch.nn.Module]) -> dict[str, np.ndarray]:
+    """Every module's state dict as the arrays a training store holds, by name `weights/<module>/<key>` (what
+    `read_state` reads back)."""
+    return {f"weights/{module}/{key}": t.detach().cpu().numpy() for module, m in modules.items()
+            for key, t in m.state_dict().items()}
+
+
 def read_state(group: zarr.Group, module: str, where: object = "") -> dict[str, torch.Tensor]:
     """The state dict of `module` in `group` (a training store's root group); KeyError naming `where` (the store's
     path, for the message) when it holds none."""

@@ -1,4 +1,5 @@
-"""The views training reads, from the `points`, `annotate`, `render` and `generated` stores (docs/conventions.md §10).
+"""The views training reads, from the arrays of the `points`, `annotate`, `render` and `generated` stores
+(`ViewArrays`, named in the task layer; docs/conventions.md §10).
 
 - `select_views`: the training views of the `train` objects, split into train and validation by object, the
   validation objects drawn by the root seed alone (`validation_objects`, about `val_fraction` of them, the same for
@@ -12,7 +13,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -136,58 +137,78 @@ class View:
     crop: torch.Tensor | None
 
 
-class ViewReader:
-    """Reads training views from the stores (one zarr chunk per view and array: lazily, so a `paper`-sized set
-    need not fit in memory)."""
+@dataclass(frozen=True)
+class ViewArrays:
+    """The arrays the views are read from, by role (the task layer names them: `tasks.training_stage.view_arrays`).
+    Per points view V: xyz (V,N,3) camera frame, rgb (V,N,3) uint8, pixel (V,N,2), center (V,3), radius (V,),
+    render_view (V,) its render row, sem / ins (V,N), npcs (V,N,3); per annotated instance: inst_view, inst_index,
+    inst_class; per render view R: render_rgb (R,H,W,3) uint8; and the generated variants generated_rgb (G,K,H,W,3)
+    with generated_row (R,) each render view's row there (-1: none), or None without them. Per-view arrays may be
+    lazy (zarr), so that a `paper`-sized set need not fit in memory; they are read one view at a time."""
 
-    def __init__(self, inputs: Mapping[str, ArraySource], generated_skipped: Sequence[str] = ()) -> None:
-        """inputs: the points, annotate and render stores, and optionally generated (whose skipped object keys are
-        `generated_skipped`)."""
-        self.points, self.annotate, self.render = inputs["points"], inputs["annotate"], inputs["render"]
-        self.generated = inputs.get("generated")
-        self.render_view = self.points.read("render_view")
-        self.center, self.radius = self.points.read("center"), self.points.read("radius")
-        iv, ii, ic = (self.annotate.read(n) for n in ("inst_view", "inst_index", "inst_class"))
-        order = np.lexsort((ii, iv))
-        self._inst_view, self._inst_class = iv[order], ic[order].astype(np.int64)
-        self._gen_rows = None if self.generated is None else generated_rows(
-            self.render.read("view_object"), self.render.read("object_id"), generated_skipped,
-            int(self.generated["rgb"].shape[0]))
+    xyz: Any
+    rgb: Any
+    pixel: Any
+    center: np.ndarray
+    radius: np.ndarray
+    render_view: np.ndarray
+    sem: Any
+    ins: Any
+    npcs: Any
+    inst_view: np.ndarray
+    inst_index: np.ndarray
+    inst_class: np.ndarray
+    render_rgb: Any
+    generated_rgb: Any | None = None
+    generated_row: np.ndarray | None = None
+
+
+class ViewReader:
+    """Reads training views from `ViewArrays` (one view at a time)."""
+
+    def __init__(self, arrays: ViewArrays) -> None:
+        self.arrays = a = arrays
+        order = np.lexsort((np.asarray(a.inst_index), np.asarray(a.inst_view)))
+        self._inst_view = np.asarray(a.inst_view)[order]
+        self._inst_class = np.asarray(a.inst_class)[order].astype(np.int64)
+        self.generated = a.generated_rgb
+        self._gen_rows = a.generated_row
 
     @property
     def n_sources(self) -> int:
         """Colour sources per view: the render, plus each generated variant."""
-        return 1 + (int(self.generated["rgb"].shape[1]) if self.generated is not None else 0)
+        return 1 + (int(self.generated.shape[1]) if self.generated is not None else 0)
 
     def image(self, v: int, source: int) -> np.ndarray:
         """(H,W,3) uint8 image of points view v: the render (source 0) or generated variant source - 1."""
-        rv = int(self.render_view[v])
+        rv = int(self.arrays.render_view[v])
         if source == 0:
-            return np.asarray(self.render["rgb"][rv])
+            return np.asarray(self.arrays.render_rgb[rv])
         if self._gen_rows is None or not 0 < source < self.n_sources:
             raise ValueError(f"colour source {source} does not exist (sources: 0 .. {self.n_sources - 1})")
         row = int(self._gen_rows[rv])
         assert self.generated is not None
         if row < 0:
             raise ValueError(f"view {v} has no generated images (its object was skipped by GenerateImages)")
-        return np.asarray(self.generated["rgb"][row, source - 1])
+        return np.asarray(self.generated[row, source - 1])
 
     def view(self, v: int, source: int = 0, with_crop: bool = False) -> View:
         """Points view v with colours from `source` (0 render, k generated variant k - 1)."""
-        pixel = np.asarray(self.points["pixel"][v]).astype(np.int64)
+        a = self.arrays
+        pixel = np.asarray(a.pixel[v]).astype(np.int64)
         if source == 0 and not with_crop:
-            rgb_u8 = np.asarray(self.points["rgb"][v])
+            rgb_u8 = np.asarray(a.rgb[v])
             image = None
         else:
             image = self.image(v, source)
             rgb_u8 = image[pixel[:, 0], pixel[:, 1]]
-        xyz, rgb = network_input(np.asarray(self.points["xyz"][v]), rgb_u8, self.center[v], float(self.radius[v]))
-        ins = np.asarray(self.annotate["ins"][v]).astype(np.int64)
+        xyz, rgb = network_input(np.asarray(a.xyz[v]), rgb_u8, a.center[v], float(a.radius[v]))
+        ins = np.asarray(a.ins[v]).astype(np.int64)
         s, e = np.searchsorted(self._inst_view, [v, v + 1])
         top, left, side = square_box(pixel)
         pt = torch.from_numpy(pixel)
-        return View(v, xyz, rgb, np.asarray(self.annotate["sem"][v]).astype(np.int64), np.where(ins >= 0, ins, -1),
-                    np.asarray(self.annotate["npcs"][v]), self._inst_class[s:e],
+        return View(v, xyz, rgb, np.asarray(a.sem[v]).astype(np.int64), np.where(ins >= 0, ins, -1),
+                    np.asarray(a.npcs[v]), self._inst_class[s:e],
                     crop_pixels(pt, top, left, side, GRID_3D).numpy(), crop_pixels(pt, top, left, side, GRID_2D).numpy(),
                     crop_image(image, top, left, side) if with_crop and image is not None else None)
 

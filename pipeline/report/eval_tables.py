@@ -73,7 +73,7 @@ def ap_table_markdown(metrics: Mapping[str, SplitMetrics], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def pose_table_markdown(rows: Mapping[str, Sequence[Any]], title: str) -> str:
+def pose_table_markdown(rows: Mapping[str, Sequence[Any] | np.ndarray], title: str) -> str:
     """Per part class and split, over the matched predictions (IoU > 0.5, same class): their number, the median
     rotation (°), translation (cm), relative scale error, mean 3D IoU, median joint-axis (°) and joint-origin (cm)
     errors, and the accuracy at 5°5cm and 10°10cm."""

@@ -4,16 +4,15 @@ pixels of the camera image (the view as the camera saw it)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pipeline.evaluation.evaluate_views import ViewResult
+from pipeline.evaluation.evaluate_views import EvalArrays, ViewResult
 from pipeline.geometry.boxes import box_corners
 from pipeline.geometry.camera import project
-from pipeline.perception.view_data import ArraySource
 from pipeline.report.view_figure import EDGES, _class_colour
 
 INSTANCE_COLOURS = plt.get_cmap("tab20")(np.arange(20))[:, :3]
@@ -33,23 +32,24 @@ def pick_views(results: Sequence[ViewResult], n_views: int) -> list[int]:
     return [with_part[i] for i in idx]
 
 
-def segmentation_figure(results: Sequence[ViewResult], inputs: Mapping[str, ArraySource], title: str,
+def segmentation_figure(results: Sequence[ViewResult], arrays: EvalArrays, title: str,
                         n_views: int = 4, max_boxes: int = 12) -> Any:
     """Figure of `n_views` sample views (rows) x 6 panels (pc, pred sem, gt sem, pred ins, gt ins, pred bbox: the
     boxes of the `max_boxes` best-scored instances, coloured by predicted class)."""
-    points, annotate, render = inputs["points"], inputs["annotate"], inputs["render"]
-    rv = np.asarray(points.read("render_view"))
+    if arrays.pixel is None or arrays.render_view is None or arrays.K is None:
+        raise ValueError("the segmentation figure needs the points' pixels, their render rows and K")
+    rv, truth = np.asarray(arrays.render_view), arrays.truth
     chosen = pick_views(results, n_views)
     fig, axes = plt.subplots(len(chosen), 6, figsize=(18, 3.2 * len(chosen)), squeeze=False)
     for row, i in enumerate(chosen):
         r = results[i]
         v = r.view
-        pixel = np.asarray(points["pixel"][v]).astype(np.int64)
-        rgb = np.asarray(points["rgb"][v]) / 255.0
-        gt_sem = np.asarray(annotate["sem"][v]).astype(np.int64)
-        gt_ins = np.asarray(annotate["ins"][v]).astype(np.int64)
+        pixel = np.asarray(arrays.pixel[v]).astype(np.int64)
+        rgb = np.asarray(arrays.rgb[v]) / 255.0
+        gt_sem = np.asarray(truth.sem[v]).astype(np.int64)
+        gt_ins = np.asarray(truth.ins[v]).astype(np.int64)
         pred_ins = r.prediction.point_instance()
-        K = np.asarray(render["K"][int(rv[v])])
+        K = np.asarray(arrays.K[int(rv[v])])
         colours = [rgb, np.stack([_class_colour(c) for c in r.prediction.sem]),
                    np.stack([_class_colour(c) for c in gt_sem]), _instance_colours(pred_ins),
                    _instance_colours(np.where(gt_ins >= 0, gt_ins, -1)), rgb * 0.5 + 0.5]
