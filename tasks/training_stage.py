@@ -68,9 +68,10 @@ def view_arrays(inputs: Mapping[str, Store]) -> ViewArrays:
     gen = inputs.get("generated")
     rows = None if gen is None else generated_rows(r.read("view_object"), r.read("object_id"),
                                                     [s.key for s in gen.meta.skipped], int(gen["rgb"].shape[0]))
-    return ViewArrays(p["xyz"], p["rgb"], p["pixel"], p.read("center"), p.read("radius"), p.read("render_view"),
-                      a["sem"], a["ins"], a["npcs"], a.read("inst_view"), a.read("inst_index"), a.read("inst_class"),
-                      r["rgb"], gen["rgb"] if gen is not None else None, rows)
+    return ViewArrays(a["sem"], a["ins"], a["npcs"], a.read("inst_view"), a.read("inst_index"), a.read("inst_class"),
+                      xyz=p["xyz"], rgb=p["rgb"], pixel=p["pixel"], center=p.read("center"),
+                      radius=p.read("radius"), render_view=p.read("render_view"), render_rgb=r["rgb"],
+                      generated_rgb=gen["rgb"] if gen is not None else None, generated_row=rows)
 
 
 class TrainingStage(StageTask):

@@ -26,6 +26,7 @@ from pipeline.evaluation.pose_errors import axis_angle_error, box_iou_3d, line_d
 from pipeline.perception.clustering import mask_iou
 from pipeline.perception.inputs import network_input
 from pipeline.perception.metrics import confusion
+from pipeline.perception.view_data import LabelArrays
 from pipeline.seeding import derive_seed
 
 log = logging.getLogger(__name__)
@@ -68,23 +69,16 @@ class ViewResult:
 
 
 @dataclass(frozen=True)
-class TruthArrays:
-    """The annotate store's arrays the scoring reads: per view sem / ins (V,N), npcs (V,N,3) (lazy arrays may do);
-    per annotated instance its view, index in the view, class, R (3,3), t (3,), size (3,), joint type, axis and
-    origin."""
+class TruthArrays(LabelArrays):
+    """The annotate store's arrays the scoring reads: the labels, and per annotated instance R (3,3), t (3,),
+    size (3,), joint type, axis and origin."""
 
-    sem: Any
-    ins: Any
-    npcs: Any
-    inst_view: np.ndarray
-    inst_index: np.ndarray
-    inst_class: np.ndarray
-    inst_R: np.ndarray
-    inst_t: np.ndarray
-    inst_size: np.ndarray
-    inst_joint_type: np.ndarray
-    inst_joint_axis: np.ndarray
-    inst_joint_origin: np.ndarray
+    inst_R: np.ndarray | None = None
+    inst_t: np.ndarray | None = None
+    inst_size: np.ndarray | None = None
+    inst_joint_type: np.ndarray | None = None
+    inst_joint_axis: np.ndarray | None = None
+    inst_joint_origin: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -138,27 +138,34 @@ class View:
 
 
 @dataclass(frozen=True)
-class ViewArrays:
-    """The arrays the views are read from, by role (the task layer names them: `tasks.training_stage.view_arrays`).
-    Per points view V: xyz (V,N,3) camera frame, rgb (V,N,3) uint8, pixel (V,N,2), center (V,3), radius (V,),
-    render_view (V,) its render row, sem / ins (V,N), npcs (V,N,3); per annotated instance: inst_view, inst_index,
-    inst_class; per render view R: render_rgb (R,H,W,3) uint8; and the generated variants generated_rgb (G,K,H,W,3)
-    with generated_row (R,) each render view's row there (-1: none), or None without them. Per-view arrays may be
-    lazy (zarr), so that a `paper`-sized set need not fit in memory; they are read one view at a time."""
+class LabelArrays:
+    """The annotate store's per-point labels, per points view V: sem / ins (V,N), npcs (V,N,3) (lazy arrays may do),
+    and per annotated instance its view, its index in the view and its class."""
 
-    xyz: Any
-    rgb: Any
-    pixel: Any
-    center: np.ndarray
-    radius: np.ndarray
-    render_view: np.ndarray
     sem: Any
     ins: Any
     npcs: Any
     inst_view: np.ndarray
     inst_index: np.ndarray
     inst_class: np.ndarray
-    render_rgb: Any
+
+
+@dataclass(frozen=True)
+class ViewArrays(LabelArrays):
+    """The arrays the views are read from, by role (the task layer names them: `tasks.training_stage.view_arrays`):
+    the labels, and per points view V xyz (V,N,3) camera frame, rgb (V,N,3) uint8, pixel (V,N,2), center (V,3),
+    radius (V,), render_view (V,) its render row; per render view R: render_rgb (R,H,W,3) uint8; and the generated
+    variants generated_rgb (G,K,H,W,3) with generated_row (R,) each render view's row there (-1: none), or None
+    without them. Per-view arrays may be lazy (zarr), so that a `paper`-sized set need not fit in memory; they are
+    read one view at a time."""
+
+    xyz: Any = None
+    rgb: Any = None
+    pixel: Any = None
+    center: Any = None
+    radius: Any = None
+    render_view: Any = None
+    render_rgb: Any = None
     generated_rgb: Any | None = None
     generated_row: np.ndarray | None = None
 
