@@ -89,6 +89,9 @@ class PerItemStage(StageTask):
 
     contract: ClassVar[StageContract]
     function: ClassVar[Callable[..., tuple[dict[str, np.ndarray], dict[str, Any]]]]
+    EMPTY_INNER: ClassVar[Mapping[str, tuple[int, ...]] | None] = None
+    """None: a per-item array that no item produced is left to `finish`. A mapping: the runner writes each such
+    array empty, (0, *EMPTY_INNER.get(name, zeros)) (e.g. no episode recorded, or no candidate at all)."""
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         raise NotImplementedError
@@ -172,7 +175,10 @@ class PerItemStage(StageTask):
             shapes = [d["shapes"].get(spec.name) for d in infos]
             tagged = [spec.name in it.tags for it in done]
             if all(s is None for s in shapes) and not any(tagged):
-                continue  # not per item: finish() writes it
+                if self.EMPTY_INNER is not None:
+                    empty = self.EMPTY_INNER.get(spec.name, (0,) * (len(spec.dims) - 1))
+                    create_array(writer.group, spec, (0, *empty))
+                continue  # else not per item: finish() writes it
             rows = [self._rows(spec.lead, d) for d in infos]
             inner = [max(s[k] for s in shapes if s is not None) for k in range(1, len(spec.dims))] \
                 if any(s is not None for s in shapes) else []

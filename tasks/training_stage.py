@@ -10,7 +10,6 @@ run holds half the machine's units (luigi.cfg [resources]), so two runs train si
 
 from __future__ import annotations
 
-import io
 import logging
 import os
 import shutil
@@ -24,6 +23,7 @@ import torch
 from pipeline.perception.fit import FitResult
 from pipeline.perception.stored_weights import read_state, weight_arrays
 from pipeline.perception.view_data import ViewArrays, ViewReader, ViewSelection, generated_rows, select_views
+from pipeline.report.figures import figure_png
 from pipeline.report.training_figure import training_figure
 from schemas import StageContract
 from stores import Store, StoreWriter, layout
@@ -109,13 +109,8 @@ class TrainingStage(StageTask):
             writer.write(spec.name, np.asarray(values, dtype=spec.dtype), dims=spec.dims)
         for name, arr in weight_arrays(modules).items():
             writer.write(name, arr, dims=tuple(f"d{i}" for i in range(arr.ndim)))
-        buf = io.BytesIO()
         fig = training_figure(result.curves, title, result.best_epoch, chance_miou)
-        fig.savefig(buf, format="png", dpi=90)
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-        (writer.path / FIGURE).write_bytes(buf.getvalue())
+        (writer.path / FIGURE).write_bytes(figure_png(fig, dpi=90))
 
     def meta_fields(self, result: FitResult, selection: ViewSelection) -> dict[str, Any]:
         seconds = result.curves.get("seconds", [0.0])

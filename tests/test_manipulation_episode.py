@@ -12,6 +12,8 @@ from scipy.spatial.transform import Rotation
 
 import pipeline.manipulation.episode as episode_mod
 import pipeline.manipulation.placement as placement_mod
+import pipeline.manipulation.roll_out as roll_out_mod
+import pipeline.manipulation.start_state as start_state_mod
 from pipeline.assets.gapartnet_io import ObjectInfo, read_object
 from pipeline.assets.generate import write_generated
 from pipeline.assets.taxonomy import PART_BY_NAME
@@ -105,7 +107,7 @@ def test_a_room_door_is_scaled_to_the_swing_radius(tmp_path: Path) -> None:
     for category, expect_scaled in (("Door", True), ("Safe", False)):
         _, info, door = _generated(tmp_path, category, "hinge_door")
         boxes = episode_mod.object_boxes(info, start_qpos(info))
-        s = episode_mod.part_swing_scale(boxes, door, "open_door")
+        s = start_state_mod.part_swing_scale(boxes, door, "open_door")
         est = episode_mod.oracle_estimate(boxes, door, "open_door", np.eye(4), s)
         box = est.box
         d = box_corners(box.R, box.t, box.size) - est.joint_origin
@@ -121,11 +123,11 @@ def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Pat
     _, info, button = _generated(tmp_path, "Remote", "slider_button")
     q0 = start_qpos(info)
     boxes = episode_mod.object_boxes(info, q0)
-    points = episode_mod._object_points(info, q0, boxes)
+    points = start_state_mod.object_points(info, q0, boxes)
     anchor, approach, outward = episode_mod.anchor_point(boxes, button, "press_button", 1.0)
     far = reach_point("press_button", approach) + [0.5, 0.0, 0.0]
-    arm = episode_mod.kinematic_arm()
-    monkeypatch.setattr(episode_mod, "PLACEMENT_OFFSETS", ((0.0, 0.0, 0.0), (-0.25, 0.0, 0.0), (-0.5, 0.0, 0.0)))
+    arm = roll_out_mod.kinematic_arm()
+    monkeypatch.setattr(roll_out_mod, "PLACEMENT_OFFSETS", ((0.0, 0.0, 0.0), (-0.25, 0.0, 0.0), (-0.5, 0.0, 0.0)))
     tried = []
 
     def plans_at(T: np.ndarray) -> list:  # noqa: ANN401 - list of Plan
@@ -134,9 +136,9 @@ def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Pat
 
     centre = (points.min(0) + points.max(0)) / 2
     unmoved = keep_clear(placement(anchor, outward, 1.0, far, centre), points)
-    assert not any(episode_mod.roll_out(arm, p).complete for p in plans_at(unmoved))
+    assert not any(roll_out_mod.roll_out(arm, p).complete for p in plans_at(unmoved))
     tried.clear()
-    chosen = episode_mod.choose_placement(anchor, outward, points, far, plans_at)
+    chosen = roll_out_mod.choose_placement(anchor, outward, points, far, plans_at)
     assert len(tried) >= 2 and chosen[0, 3] < unmoved[0, 3] - 0.2  # it searched, and moved the object nearer
     _, roll = episode_mod.best_plan(arm, plans_at(chosen))
     assert roll.complete and roll.ready is not None and arm.within_limits(roll.ready)
@@ -180,7 +182,7 @@ def test_lids_start_open_and_other_parts_closed(tmp_path: Path) -> None:
         assert at_end, (part.cls, q[j.name], j.limit)
         if part.cls == "hinge_lid":  # the screen starts open (its range's far end from closed), keys uncovered
             assert abs(q[j.name]) > 1.0, q[j.name]
-    assert any(p.cls == "hinge_lid" for p in info.parts) and PART_BY_NAME["hinge_lid"].id in episode_mod.OPEN_AT_START
+    assert any(p.cls == "hinge_lid" for p in info.parts) and PART_BY_NAME["hinge_lid"].id in start_state_mod.OPEN_AT_START
 
 
 def test_a_door_without_a_handle_starts_ajar(tmp_path: Path) -> None:
@@ -195,7 +197,7 @@ def test_a_door_without_a_handle_starts_ajar(tmp_path: Path) -> None:
         lo, hi = j.limit
         q = start_qpos(info)[j.name]
         from_closed = min(abs(q - lo), abs(q - hi))
-        assert np.isclose(from_closed, 0.0 if has_handle else episode_mod.AJAR), (seed, q, j.limit)
+        assert np.isclose(from_closed, 0.0 if has_handle else start_state_mod.AJAR), (seed, q, j.limit)
 
 
 def test_the_oracle_turns_a_generated_hinge_handle_in_two_grasps(tmp_path: Path,
@@ -270,7 +272,7 @@ def test_the_upright_angle_turns_the_legs_up() -> None:
 
 
 def test_warm_starts_follow_the_roll_out_path() -> None:
-    S = episode_mod.ROLL_OUT_STRIDE
+    S = roll_out_mod.ROLL_OUT_STRIDE
     qs = np.stack([np.full(9, v) for v in (0.0, 1.0, 3.0)])
     prev = np.arange(9, dtype=float) / 10
     ws = episode_mod.warm_start
@@ -306,6 +308,6 @@ def test_the_arm_runs_on_the_roll_outs_joint_path(table: Path, monkeypatch: pyte
     assert r.outcome.success, r.outcome
     plan, roll = chosen[-1]
     assert plan.segments[0].name == "transit" and len(roll.path[0]) >= 3
-    S = episode_mod.ROLL_OUT_STRIDE
+    S = roll_out_mod.ROLL_OUT_STRIDE
     for j in range(1, 3):
         np.testing.assert_allclose(starts[j * S][:7], roll.path[0][j][:7], atol=1e-12)

@@ -5,6 +5,7 @@ trained network is read once per process and store (`_network`)."""
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,16 @@ def _network(perception_path: str, meta: dict[str, Any]) -> tuple[PerceptionNet,
         got = perception_network(zarr.open_group(perception_path, mode="r"), meta, perception_path)
         _NETS[perception_path] = got
     return got
+
+
+def perception_args(perception_path: str, meta: Mapping[str, Any], inlier_threshold: float, extent_quantile: float,
+                    ransac_iterations: int) -> dict[str, Any]:
+    """The arguments of `run_candidate` that a perception method adds: where its network is, the part of the
+    store's meta that rebuilds it, and the pose fit's settings."""
+    return {"perception_path": perception_path,
+            "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
+            "inlier_threshold": inlier_threshold, "extent_quantile": extent_quantile,
+            "ransac_iterations": ransac_iterations}
 
 
 def run_candidate(folder: str, link: str, task: str, method: str, seed: int, image_size: int, fov_deg: float,

@@ -276,7 +276,7 @@ POLICIES: dict[str, Callable[[PartEstimate], Plan | list[Plan]]] = {"open_drawer
 
 def plans(task: str, est: PartEstimate) -> list[Plan]:
     """The plans of `task` for the estimate, the preferred first (the episode runs the first the arm can follow:
-    `pipeline.manipulation.episode.feasible`)."""
+    `pipeline.manipulation.roll_out.best_plan`)."""
     out = POLICIES[task](est)
     return out if isinstance(out, list) else [out]
 

@@ -18,3 +18,15 @@ def save_figure(fig: Any, out: Path, dpi: int = 90) -> Path:
     plt.close(fig)
     log.info("wrote %s", out)
     return out
+
+
+def figure_png(fig: Any, dpi: int = 90) -> bytes:
+    """`fig` as PNG bytes, the figure closed (for a store's path, which need not be a local folder)."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plt.close(fig)
+    return buf.getvalue()

@@ -1,0 +1,78 @@
+"""Which episodes a manipulation run holds, and how they add up (docs/conventions.md §11): the candidates per
+task and split, the ones the oracle completed (every other method runs only those), and the success rates."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from pipeline.manipulation.targets import TASK_CLASS, TASKS
+from pipeline.seeding import derive_seed
+
+SPLIT_CHOICES = ("train", "intra_test", "outer_test")
+Candidate = tuple[str, str, str, str, str]
+"""(task, split, object_id, folder, link)"""
+
+
+
+def candidates(object_id: np.ndarray, split: np.ndarray, path: np.ndarray, part_object: np.ndarray,
+               part_class: np.ndarray, part_link: np.ndarray, splits: Sequence[str], per_split: int
+               ) -> list[Candidate]:
+    """Every candidate, in task, split, assets order: per task and split the first `per_split` objects of the
+    split with a part of the task's class, each with its first such part. object_id, split, path (O,) the assets
+    store's object table; part_object, part_class, part_link (P,) its part table."""
+    out = []
+    for task in TASKS:
+        for s in splits:
+            n = 0
+            for o in np.flatnonzero(np.asarray(split) == s):
+                links = part_link[(part_object == o) & (part_class == TASK_CLASS[task])]
+                if len(links) and n < per_split:
+                    out.append((task, s, str(object_id[o]), str(path[o]), str(links[0])))
+                    n += 1
+    return out
+
+
+def completed(task: np.ndarray, object_id: np.ndarray, link: np.ndarray, success: np.ndarray
+              ) -> set[tuple[str, str, str]]:
+    """(task, object_id, link) of the successful episodes of a run (the oracle's: the other methods' candidates)."""
+    return {(str(t), str(o), str(lk)) for t, o, lk, s in zip(task, object_id, link, success, strict=True) if bool(s)}
+
+
+def success_rates(task: np.ndarray, split: np.ndarray, success: np.ndarray, splits: Sequence[str]
+                  ) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, int]]]:
+    """Per task and split the success rate (NaN without episodes) and the number of episodes."""
+    rate: dict[str, dict[str, float]] = {}
+    count: dict[str, dict[str, int]] = {}
+    for t in TASKS:
+        rate[t], count[t] = {}, {}
+        for s in splits:
+            sel = (task == t) & (split == s)
+            count[t][s] = int(sel.sum())
+            rate[t][s] = float(success[sel].mean()) if sel.any() else float("nan")
+    return rate, count
+
+
+def parse_splits(text: str, choices: Sequence[str] = SPLIT_CHOICES) -> list[str]:
+    """'intra_test,outer_test' -> the splits; ValueError naming the choices for an unknown or empty list."""
+    out = [s.strip() for s in str(text).split(",") if s.strip()]
+    if not out or any(s not in choices for s in out):
+        raise ValueError(f"--splits {text!r}: choose from {', '.join(choices)}")
+    return out
+
+
+def episodes(cands: Sequence[Candidate], done: set[tuple[str, str, str]] | None, root_seed: int
+             ) -> list[tuple[str, Candidate, int, bool]]:
+    """(key 'task/object/link', candidate, episode seed, recorded) of each episode to run: every candidate, or with
+    `done` (the oracle's `completed`) only those; the first episode of each task is recorded. The seed comes from
+    (root seed, 'manipulation', key) alone, so every method sees the same observation viewpoint."""
+    out, first = [], set()
+    for c in cands:
+        task, _, oid, _, link = c
+        if done is not None and (task, oid, link) not in done:
+            continue
+        key = f"{task}/{oid}/{link}"
+        out.append((key, c, derive_seed(root_seed, "manipulation", key), task not in first))
+        first.add(task)
+    return out

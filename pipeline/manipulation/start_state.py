@@ -1,0 +1,132 @@
+"""An episode's object before the arm (docs/conventions.md §11): its part boxes at a joint state, the start state
+of its joints, the oracle's estimate of the target part, the door scale, and the point and direction the placement
+puts within the arm's reach."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.annotate.view_labels import posed_boxes
+from pipeline.assets.gapartnet_io import ObjectInfo
+from pipeline.assets.recipes import joint_from_box
+from pipeline.assets.taxonomy import PART_BY_NAME
+from pipeline.geometry.boxes import box_corners, box_pose
+from pipeline.geometry.kinematics import link_poses
+from pipeline.manipulation.episode_scene import start_position
+from pipeline.manipulation.placement import VERTICAL_COS, off_axis, swing_scale
+from pipeline.manipulation.policies import plan
+from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate, attach_handle, estimate, outward_axis
+from pipeline.render.views import link_vertices, posed_vertices
+
+DOOR_CLASS = PART_BY_NAME["hinge_door"].id
+
+
+def object_boxes(info: ObjectInfo, qpos: dict[str, float]) -> dict[str, tuple[int, Box]]:
+    """part link -> (class id, Box) in the object frame (metres, unscaled) at joint positions `qpos`."""
+    corners = posed_boxes(info, qpos)
+    out = {}
+    for p in info.parts:
+        R, t, S = box_pose(corners[p.link])
+        out[p.link] = (PART_BY_NAME[p.cls].id, Box(R, t, S))
+    return out
+
+
+def oracle_estimate(boxes: dict[str, tuple[int, Box]], link: str, task: str, T: np.ndarray,
+                    scale: float) -> PartEstimate:
+    """The ground-truth estimate: the annotated box of `link` and the handles, carried into the world."""
+    cls, box = boxes[link]
+    handles = [b.transformed(T, scale) for c, b in boxes.values() if c in HANDLE_CLASSES]
+    return estimate(cls, box.transformed(T, scale), handles, task)
+
+
+def part_swing_scale(boxes: dict[str, tuple[int, Box]], link: str, task: str) -> float:
+    """`swing_scale` of the target part `link` (object frame, unscaled): its box corners about its hinge."""
+    est = oracle_estimate(boxes, link, task, np.eye(4), 1.0)
+    box = boxes[link][1]
+    return swing_scale(task, box_corners(box.R, box.t, box.size), est.joint_axis, est.joint_origin)
+
+
+def motion_sign(info: ObjectInfo, link: str, cls: int, box: Box) -> bool:
+    """True when the joint's positive motion is the task's motion (the recipe axis of the annotated box)."""
+    _, axis, _ = joint_from_box(cls, box.R, box.t, box.size)
+    j_axis, _ = info.joint_world(link)
+    return bool(axis is not None and float(j_axis @ axis) > 0)
+
+
+OPEN_AT_START = frozenset({PART_BY_NAME["hinge_lid"].id})
+"""classes that start at the open end of their range: lids (a laptop's screen, a printer's scanner) would cover
+the buttons beneath them; no task targets them"""
+AJAR = 0.2
+"""radians a door without a handle starts open by: a parallel gripper cannot hold the free edge of a door closed
+flush with its frame (a microwave's door beside its control panel), and the seed's heuristic pinches that edge"""
+
+
+def start_qpos(info: ObjectInfo) -> dict[str, float]:
+    """Every active joint at the closed end of its range (annotated parts by their recipe; others at the lower
+    limit, or 0 where 0 is within an infinite range), except the classes in `OPEN_AT_START`, at the open end, and
+    a door without a handle (`attach_handle`), open by `AJAR`."""
+    rest = object_boxes(info, {})
+    handles = [b for c, b in rest.values() if c in HANDLE_CLASSES]
+    q = {}
+    for child, j in info.joints.items():
+        if j.type == "fixed":
+            continue
+        lo, hi = (j.limit if j.limit is not None else (-np.inf, np.inf))
+        if child in rest and np.isfinite(lo) and np.isfinite(hi):
+            cls, box = rest[child]
+            along = motion_sign(info, child, cls, box)
+            closed = start_position(lo, hi, along)
+            if cls in OPEN_AT_START:
+                q[j.name] = float(lo + hi - closed)
+            elif cls == DOOR_CLASS and attach_handle(box, handles, "open_door") is None:
+                q[j.name] = float(np.clip(closed + (AJAR if along else -AJAR), lo, hi))
+            else:
+                q[j.name] = closed
+        else:
+            q[j.name] = float(lo) if np.isfinite(lo) else 0.0
+    return q
+
+
+def anchor_point(boxes: dict[str, tuple[int, Box]], link: str, task: str, scale: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the placement puts the object, from the oracle's preferred plan at the identity pose (object frame,
+    scaled): (3,) the point put on the task's reach point, the middle of the path the grasp point travels, so
+    the whole motion stays in reach; (3,) the approach direction at the grasp; (3,) the direction turned towards
+    the arm (`facing_arm`)."""
+    est = oracle_estimate(boxes, link, task, np.eye(4), scale)
+    p = plan(task, est)
+    moving = np.concatenate([s.poses for s in p.segments if s.grasping or s.name == "press"])
+    path = np.concatenate([p.grasp[None, :3, 3], moving[:, :3, 3]])
+    return (path.min(0) + path.max(0)) / 2, p.grasp[:3, 2], facing_arm(task, est, p.grasp, moving)
+
+
+def _level(d: np.ndarray) -> bool:
+    n = float(np.linalg.norm(d))
+    return n > 1e-6 and abs(float(d[2])) / n <= VERTICAL_COS
+
+
+def facing_arm(task: str, est: PartEstimate, grasp: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """(3,) the object-frame direction that the placement turns towards the arm (world −x), from the estimate,
+    the grasp pose (4,4) and the TCP poses (n,4,4) that move the part: the reverse of the hand's mean approach
+    direction over the motion, so the hand points away from the base on average (a door's arc is centred on it);
+    when that is near vertical, for a door (its edge pinched from above) the mean direction from the hinge to the
+    grasp point over the motion (the arc bulges towards the base: a hand pointing down reaches a ring around the
+    base, 0.3-0.75 m out, and the arc's ends stay as near as its middle), else the part's outward axis
+    (`outward_axis`)."""
+    m = moving[:, :3, 2].mean(0)
+    if _level(m):
+        return -m
+    if task == "open_door":
+        radial = off_axis(moving[:, :3, 3], est.joint_axis, est.joint_origin).mean(0)
+        if _level(radial):
+            return radial
+    return est.box.R[:, outward_axis(task)]
+
+
+def object_points(info: ObjectInfo, qpos: dict[str, float], boxes: dict[str, tuple[int, Box]]) -> np.ndarray:
+    """(M,3) object-frame points (metres, unscaled) of the object at `qpos`: its visual mesh vertices, or its part
+    boxes' corners when it has no readable mesh."""
+    verts = link_vertices(info.visuals)
+    if not verts:
+        return np.concatenate([box_corners(b.R, b.t, b.size) for _, b in boxes.values()])
+    return posed_vertices(verts, link_poses(info, qpos))
