@@ -102,9 +102,8 @@ class GroundTruthReader:
 
     def __init__(self, truth: TruthArrays) -> None:
         self.truth = truth
-        iv, ii = np.asarray(truth.inst_view), np.asarray(truth.inst_index)
-        order = np.lexsort((ii, iv))
-        self._rows, self._view = order, iv[order]
+        order = truth.instance_order()
+        self._rows, self._view = order, np.asarray(truth.inst_view)[order]
 
     def view(self, v: int) -> tuple[np.ndarray, GroundTruth]:
         """(sem (N,), the view's instances)."""

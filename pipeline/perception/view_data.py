@@ -149,6 +149,10 @@ class LabelArrays:
     inst_index: np.ndarray
     inst_class: np.ndarray
 
+    def instance_order(self) -> np.ndarray:
+        """(I,) the instance rows sorted by (view, index in the view): each view's instances in index order."""
+        return np.lexsort((np.asarray(self.inst_index), np.asarray(self.inst_view)))
+
 
 @dataclass(frozen=True)
 class ViewArrays(LabelArrays):
@@ -175,29 +179,28 @@ class ViewReader:
 
     def __init__(self, arrays: ViewArrays) -> None:
         self.arrays = a = arrays
-        order = np.lexsort((np.asarray(a.inst_index), np.asarray(a.inst_view)))
+        order = a.instance_order()
         self._inst_view = np.asarray(a.inst_view)[order]
         self._inst_class = np.asarray(a.inst_class)[order].astype(np.int64)
-        self.generated = a.generated_rgb
-        self._gen_rows = a.generated_row
 
     @property
     def n_sources(self) -> int:
         """Colour sources per view: the render, plus each generated variant."""
-        return 1 + (int(self.generated.shape[1]) if self.generated is not None else 0)
+        gen = self.arrays.generated_rgb
+        return 1 + (int(gen.shape[1]) if gen is not None else 0)
 
     def image(self, v: int, source: int) -> np.ndarray:
         """(H,W,3) uint8 image of points view v: the render (source 0) or generated variant source - 1."""
         rv = int(self.arrays.render_view[v])
         if source == 0:
             return np.asarray(self.arrays.render_rgb[rv])
-        if self._gen_rows is None or not 0 < source < self.n_sources:
+        gen, rows = self.arrays.generated_rgb, self.arrays.generated_row
+        if gen is None or rows is None or not 0 < source < self.n_sources:
             raise ValueError(f"colour source {source} does not exist (sources: 0 .. {self.n_sources - 1})")
-        row = int(self._gen_rows[rv])
-        assert self.generated is not None
+        row = int(rows[rv])
         if row < 0:
             raise ValueError(f"view {v} has no generated images (its object was skipped by GenerateImages)")
-        return np.asarray(self.generated[row, source - 1])
+        return np.asarray(gen[row, source - 1])
 
     def view(self, v: int, source: int = 0, with_crop: bool = False) -> View:
         """Points view v with colours from `source` (0 render, k generated variant k - 1)."""
