@@ -102,6 +102,16 @@ class StageTask(luigi.Task):
         total = machine_units()
         return {"machine": max(1, min(total, round(total * self.MACHINE_SHARE)))}
 
+    PRIORITY: ClassVar[int] = 0
+    """Luigi's scheduling priority (higher first among the tasks that can run; luigi raises a stage's upstream to
+    at least its own). A task that cannot get its units reserves them against every lower-priority task, so a
+    whole-machine stage ranked above a training run would hold a free unit idle until the other run ends: the
+    long single-unit stages (training) rank above the short whole-machine ones (episodes, report)."""
+
+    @property
+    def priority(self) -> int:  # type: ignore[override]
+        return self.PRIORITY
+
     # -- identity ----------------------------------------------------------------------------------------------
     @property
     def profile_name(self) -> str:

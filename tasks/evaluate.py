@@ -49,6 +49,7 @@ class Evaluate(StageTask):
     contract = stages.EVALUATE
     PROFILE_FIELDS = ("pose_inlier_threshold", "ransac_iterations", "bootstrap_samples", "pose_extent_quantile")
     MACHINE_SHARE = 0.5  # single-threaded numpy / torch work: two evaluations side by side, like training runs
+    PRIORITY = 10  # after the training runs, before the whole-machine episodes
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z of the evaluated network (as TrainPerception)")
     distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")

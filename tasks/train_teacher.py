@@ -25,6 +25,7 @@ class TrainTeacher2D(TrainingStage):
     """2D part segmentation of 224x224 crops of the train views' renders and generated images."""
 
     contract = stages.TEACHER
+    PRIORITY = 30  # the distilled run waits for it
     PROFILE_FIELDS = ("val_fraction", "teacher_epochs", "teacher_batch_size", "teacher_width",
                       "teacher_learning_rate", "patience", "class_weight_power")
     backbone = luigi.Parameter(default="", description="optional checkpoint file on disk to start the encoder from "

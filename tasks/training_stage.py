@@ -80,6 +80,7 @@ class TrainingStage(StageTask):
     contract: ClassVar[StageContract]
     PROFILE_FIELDS: ClassVar[Sequence[str]] = ("val_fraction",)
     MACHINE_SHARE: ClassVar[float] = 0.5  # two training runs side by side (luigi.cfg [resources], [training])
+    PRIORITY: ClassVar[int] = 20  # before evaluations and episodes: a free unit goes to the next training run
 
     def run(self) -> None:
         use_training_threads()

@@ -217,3 +217,28 @@ def test_source_edited_during_a_run(toy: Path, store_root: Path, monkeypatch: py
     assert RUNS == {"toy_a": 3, "toy_b": 1}
     b = stores.open("toy_b")
     assert b.meta.upstream == {"toy_a": stores.open("toy_a").fingerprint}
+
+
+def test_a_free_unit_goes_to_the_next_training_run_not_to_a_waiting_episode_stage() -> None:
+    """Luigi's scheduler with the real stages' resources and priorities, on a 2-unit machine: the `disco w=0` run
+    has just ended, the baseline run still trains, and three stages wait (added downstream first, as luigi adds
+    them): the episodes of the finished run (whole machine), the distilled run and an evaluation (one unit each).
+    The free unit goes to the distilled run. Without the priorities the episode stage, ranked first by age,
+    reserves the whole machine and the unit stays idle until the baseline ends (~13 min in a quick run)."""
+    from luigi.scheduler import DONE, PENDING, RUNNING, Scheduler
+
+    from tasks.evaluate import Evaluate
+    from tasks.manipulation import ManipulationBenchmark
+    from tasks.train_perception import TrainPerception
+
+    ablation, baseline = TrainPerception(method="disco", distill_weight=0.0), TrainPerception(method="baseline")
+    episodes = ManipulationBenchmark(method="disco", distill_weight=0.0)
+    distilled, evaluation = TrainPerception(method="disco"), Evaluate(method="disco", distill_weight=0.0)
+    assert baseline.resources == distilled.resources == {"machine": 1} and episodes.resources == {"machine": 2}
+    scheduler = Scheduler(resources={"machine": 2})
+    scheduler.add_worker("w", {"workers": 2})
+    for task, status, deps in ((episodes, PENDING, [ablation]), (distilled, PENDING, []),
+                               (evaluation, PENDING, [ablation]), (ablation, DONE, []), (baseline, RUNNING, [])):
+        scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
+                           deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
+    assert scheduler.get_work(worker="w")["task_id"] == distilled.task_id
