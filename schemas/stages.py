@@ -233,12 +233,17 @@ PERCEPTION = register(StageContract(
 
 VIEW, PRED, ROW = ("view",), ("prediction",), ("row",)
 EVALUATE = register(StageContract(
-    stage="evaluate", task="Evaluate", meta=EvaluateMeta,
-    doc="predictions only, on the intra_test and outer_test views of one method's network: per view and point, per "
-        "predicted instance (pose, box, joint, its match and pose errors), and one summary row per split. "
+    stage="evaluate", task="Evaluate", meta=EvaluateMeta, item="object",
+    doc="predictions only, on the intra_test and outer_test views of one method's network (one item per test "
+        "object): per view and point, per predicted instance (pose, box, joint, its match and pose errors), and one "
+        "summary row per split, computed from the per-view arrays alone (view_confusion, view_gt_count, pred_tp). "
         "Markdown tables ap_per_class.md and pose.md and figures segmentation_<split>.png beside the arrays",
     arrays=(A("view", "int64", VIEW, doc="row of the points store"), A("view_split", "str", VIEW),
             A("view_object", "str", VIEW),
+            A("view_confusion", "int64", ("view", "predicted", "true"), doc="semantic confusion of the view's "
+              "points, classes 0-9"),
+            A("view_gt_count", "int64", ("view", "class"), doc="ground-truth instances of the view per class 0-9 "
+              "(0 unused): the AP denominators"),
             A("pred_sem", "int8", ("view", "point"), chunk_lead=1, doc="0 background (foreground score < 0.4)"),
             A("pred_fg", "float32", ("view", "point"), chunk_lead=1, doc="1 - p(others)"),
             A("pred_ins", "int32", ("view", "point"), chunk_lead=1, fill_value=-1,
@@ -255,6 +260,8 @@ EVALUATE = register(StageContract(
             A("pred_joint_origin", "float64", ("prediction", "xyz")),
             A("pred_match", "int64", PRED, doc="row of the annotate instance table (IoU > 0.5, same class), -1 none"),
             A("pred_match_iou", "float64", PRED),
+            A("pred_tp", "bool", ("prediction", "threshold"), doc="a true positive at each AP IoU threshold "
+              "(matched within its view, in decreasing score)"),
             *(A(e, "float64", PRED, doc="NaN when unmatched or undefined") for e in
               ("rot_err_deg", "trans_err_cm", "scale_err", "iou_3d", "axis_err_deg", "origin_err_cm")),
             A("ap_threshold", "float64", ("threshold",)),

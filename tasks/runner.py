@@ -93,6 +93,10 @@ class PerItemStage(StageTask):
     """None: a per-item array that no item produced is left to `finish`. A mapping: the runner writes each such
     array empty, (0, *EMPTY_INNER.get(name, zeros)) (e.g. no episode recorded, or no candidate at all)."""
 
+    IN_PROCESS: ClassVar[bool] = False
+    """True: the items run one after another in the stage's own process (a stage that holds part of the machine,
+    `MACHINE_SHARE` < 1, and must not fan out over every core), still one block per item in the work area"""
+
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         raise NotImplementedError
 
@@ -142,12 +146,12 @@ class PerItemStage(StageTask):
         bar = tqdm(total=len(items), initial=self.reused, desc=self.STAGE, unit=self.contract.item or "item",
                    dynamic_ncols=True, leave=False)
         here_only = is_process_local(self.root)
-        if here_only and todo:
+        if here_only and todo and not self.IN_PROCESS:
             log.info("%s: the store root %s is visible to this process only; running per-item work here, not on "
                      "Dask workers", self.STAGE, self.root)
         fn = type(self).function
         try:
-            for j, result, err in map_unordered(run_item, todo, fn, paths, sync=here_only):
+            for j, result, err in map_unordered(run_item, todo, fn, paths, sync=here_only or self.IN_PROCESS):
                 key = todo[j].key
                 if isinstance(err, SkipObject):
                     blocks.save(key, {}, {"__skipped__": str(err)})

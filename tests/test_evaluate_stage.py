@@ -17,6 +17,7 @@ from pipeline.evaluation.evaluate_views import EvalArrays, ViewPrediction, evalu
 from pipeline.evaluation.inference import InferenceConfig
 from pipeline.evaluation.split_metrics import split_metrics
 from pipeline.perception.stored_weights import perception_network
+from schemas import stages
 from tasks import Evaluate, MakeDataset
 from tasks.evaluate import eval_arrays
 
@@ -170,3 +171,93 @@ def test_the_pose_fit_follows_the_predicted_npcs(evaluated: Path) -> None:
                 np.testing.assert_allclose(pose.R, r.gt.R[r.match[k]] @ Q, atol=2e-3)
                 checked += 1
     assert checked >= 3
+
+
+def test_objects_evaluated_one_by_one_give_the_table_and_metrics_of_one_pass(evaluated: Path) -> None:
+    """Evaluate's items: each test object's views alone (`object_arrays`, `object_results`, `object_table`), their
+    tables concatenated as the runner does and pred_ins moved by `prediction_offsets`, then `table_metrics` on
+    the table alone: the same predictions, poses, matches, instance rows and metrics as one `evaluate_views` pass
+    over every view with `split_metrics`. A permissive forward (every point foreground, every proposal kept) gives
+    the smoke network predictions to compare. Catches: an item's pred_ins left uncounted, matches left as an
+    object's own instance rows, pose seeds from an item's row instead of the view's, metrics that differ when read
+    from the table."""
+    from pipeline.evaluation.evaluate_object import INSTANCE_FIELDS, object_arrays, object_results
+    from pipeline.evaluation.evaluate_splits import SPLITS, object_table, prediction_offsets, table_metrics
+    from pipeline.evaluation.prediction_table import prediction_table
+    from pipeline.seeding import derive_seed
+
+    inputs: Mapping[str, Any] = {n: stores.open(n, root=evaluated) for n in ("points", "annotate", "render")}
+    points, annotate = inputs["points"], inputs["annotate"]
+    perception = stores.open("perception", root=evaluated)
+    net, forward = perception_network(perception.group, perception.stage_meta, perception.path)
+    cfg = InferenceConfig(forward=replace(forward, fg_threshold=0.0), score_threshold=0.0, ransac_iterations=10)
+    ev = stores.open("evaluate", root=evaluated)
+    views, view_object = np.asarray(ev.read("view")), np.array(ev.read("view_object").tolist())
+    view_split = np.array(ev.read("view_split").tolist())
+    inst = {k: np.asarray(annotate.read(k)) for k in INSTANCE_FIELDS}
+    center, radius = np.asarray(points.read("center")), np.asarray(points.read("radius"))
+    tables = []
+    for obj in dict.fromkeys(view_object.tolist()):  # objects in table order, as Evaluate's items
+        vs = views[view_object == obj]
+        rows = np.flatnonzero(np.isin(inst["inst_view"], vs))
+        sel = vs.tolist()
+        arrays = object_arrays(*(np.asarray(s[n].get_orthogonal_selection((np.asarray(sel),))) for s, n in (
+            (points, "xyz"), (points, "rgb"), (annotate, "sem"), (annotate, "ins"), (annotate, "npcs"))),
+            sel, center[vs], radius[vs], {k: v[rows] for k, v in inst.items()})
+        tables.append(object_table(object_results(net, arrays, sel, rows, cfg, seed=0), str(view_split[
+            view_object == obj][0]), str(obj), points["xyz"].shape[1]))
+    table = {k: np.concatenate([t[k] for t in tables]) for k in tables[0]}
+    offsets = prediction_offsets(table["view_object"], table["pred_view"], table["view"])
+    table["pred_ins"] = np.where(table["pred_ins"] >= 0, table["pred_ins"] + offsets[:, None], -1)
+
+    whole = evaluate_views(net, eval_arrays(inputs), views.tolist(), cfg, seed=0, progress=False)
+    split_of = {int(v): str(s) for v, s in zip(views, view_split, strict=True)}
+    object_of = {int(v): str(o) for v, o in zip(views, view_object, strict=True)}
+    expected = prediction_table(whole, split_of, object_of, points["xyz"].shape[1])
+    assert len(expected["pred_view"]) > 20 and (expected["pred_match"] >= 0).sum() > 3, "predictions to compare"
+    assert len(tables) > 1 and np.count_nonzero(offsets) > 0, "items after the first hold predictions"
+    for name in ("view", "pred_view", "pred_ins", "pred_class", "pred_score", "pred_match", "pred_sem"):
+        assert np.array_equal(table[name], expected[name]), name
+    for name in ("pred_R", "rot_err_deg", "trans_err_cm", "pred_match_iou"):
+        np.testing.assert_array_equal(table[name], expected[name], err_msg=name)
+    got = table_metrics(table, seed=0, bootstrap_samples=20)
+    for s in SPLITS:
+        in_split = [r for r in whole if split_of[r.view] == s]
+        want = split_metrics(in_split, np.array([object_of[r.view] for r in in_split]), 20,
+                             derive_seed(0, "evaluate", f"bootstrap/{s}"))
+        for name in ("mAP", "AP50", "mIoU", "acc_5_5", "acc_10_10", "n_matched", "n_objects"):
+            assert getattr(got[s], name) == pytest.approx(getattr(want, name), nan_ok=True), (s, name)
+        np.testing.assert_allclose(got[s].mAP_ci, want.mAP_ci)
+        np.testing.assert_allclose(got[s].ap, want.ap)
+
+
+def test_a_killed_evaluate_resumes_with_the_objects_it_had_finished(evaluated: Path, tmp_path: Path) -> None:
+    """Evaluate on the per-item runner: SIGKILLed once some objects are done, the re-run evaluates only the others
+    and writes the store an uninterrupted run wrote (every array the same)."""
+    import os
+    import shutil
+
+    from store_helpers import kill_luigi_when
+
+    root = tmp_path / "root"
+    shutil.copytree(evaluated, root, ignore=lambda d, names: ["evaluate"] if Path(d) == evaluated else [])
+    work = root / "evaluate"
+    env = dict(os.environ, DISCO_STORE_ROOT=str(root), DISCO_NO_LOG_FILE="1")
+    kill_luigi_when(["Evaluate", "--profile", "smoke", "--method", "baseline"], env,
+                    lambda: len(list(work.glob("*.work/*.done.json"))) >= 3, 300, "Evaluate made no progress")
+    kept = len(list(work.glob("*.work/*.done.json")))
+    assert not list(work.glob("*.zarr")), "no store under its final name after the kill"
+    clean = stores.open("evaluate", root=evaluated)
+    n_objects = len(set(np.asarray(clean.read("view_object")).tolist()))
+    assert 3 <= kept < n_objects
+    resumed = Evaluate(profile="smoke", store_root=str(root), method="baseline")
+    assert build(resumed)
+    assert (resumed.reused, resumed.computed) == (kept, n_objects - kept), "the resume reuses the finished objects"
+    again = stores.open("evaluate", root=root)
+    assert again.fingerprint == clean.fingerprint
+    names = [name for name, _ in clean.arrays()]
+    assert set(stages.EVALUATE.names) <= set(names)
+    for name in names:
+        a, b = np.asarray(again.read(name)), np.asarray(clean.read(name))
+        assert a.shape == b.shape and (np.array_equal(a, b, equal_nan=True) if a.dtype.kind == "f" else
+                                       np.array_equal(a, b)), name

@@ -1,63 +1,95 @@
-"""One network evaluated on both test splits (docs/conventions.md §9): the views of each split, their evaluation
-(`evaluate_views`), the split metrics with bootstrap intervals over objects, and what the evaluate store holds
-beside the per-view table (`prediction_table`): one metrics row per split and the markdown tables and figures."""
+"""One network evaluated on both test splits (docs/conventions.md §9), in two halves that meet in the evaluate
+store's arrays: per test object, its views' table (`object_table`: the predictions' table of `prediction_table`
+and what the split metrics need of each view, its semantic confusion, its ground-truth counts and each
+prediction's true positives), and over the whole table, the split metrics with bootstrap intervals over objects
+(`table_metrics`), the summary rows (`summary_arrays`) and the markdown tables and figures (`store_files`). The
+metrics read the table alone, so they are the same whether the objects were evaluated in one run or resumed."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import torch
 
-from models.perception_net import PerceptionNet
-from pipeline.evaluation.evaluate_views import EvalArrays, ViewResult, evaluate_views
-from pipeline.evaluation.inference import InferenceConfig
-from pipeline.evaluation.instance_ap import IOU_THRESHOLDS, N_PART_CLASSES
+from pipeline.evaluation.evaluate_views import EvalArrays, ViewResult
+from pipeline.evaluation.instance_ap import IOU_THRESHOLDS, N_PART_CLASSES, ViewRecord
 from pipeline.evaluation.prediction_table import prediction_table
-from pipeline.evaluation.split_metrics import SplitMetrics, split_metrics
+from pipeline.evaluation.split_metrics import SplitMetrics, record_metrics
 from pipeline.report.eval_tables import ap_table_markdown, pose_table_markdown
 from pipeline.report.figures import figure_png
 from pipeline.report.segmentation_figure import segmentation_figure
 from pipeline.seeding import derive_seed
 
 SPLITS = ("intra_test", "outer_test")
+METRIC_INPUTS = ("view", "view_split", "view_object", "view_confusion", "view_gt_count", "pred_view", "pred_class",
+                 "pred_score", "pred_tp", "pred_match", "rot_err_deg", "trans_err_cm")
+"""the arrays of the evaluate store that `table_metrics` reads"""
 
 
-@dataclass
-class SplitEvaluation:
-    """Per split: the rows of the points store evaluated, their results and the split's metrics."""
-
-    views: dict[str, np.ndarray]
-    results: dict[str, list[ViewResult]]
-    metrics: dict[str, SplitMetrics]
-
-
-def evaluate_splits(net: PerceptionNet, arrays: EvalArrays, view_object: np.ndarray, object_ids: np.ndarray,
-                    object_split: np.ndarray, cfg: InferenceConfig, seed: int, bootstrap_samples: int,
-                    device: str | torch.device = "cpu") -> SplitEvaluation:
-    """Evaluate every view of each split in `SPLITS`: view_object (V,) each points view's object (a row of
-    object_ids / object_split, the render store's object table)."""
-    views = {s: np.flatnonzero(object_split[view_object] == s) for s in SPLITS}
-    results = {s: evaluate_views(net, arrays, v.tolist(), cfg, seed, device) for s, v in views.items()}
-    metrics = {s: split_metrics(results[s], object_ids[view_object[views[s]]], bootstrap_samples,
-                                derive_seed(seed, "evaluate", f"bootstrap/{s}")) for s in SPLITS}
-    return SplitEvaluation(views, results, metrics)
+def object_table(results: Sequence[ViewResult], split: str, object_id: str, n_points: int) -> dict[str, np.ndarray]:
+    """The evaluate store's per-view and per-prediction arrays of one object's evaluated views (all of one split):
+    `prediction_table` (its pred_ins counting from this object's first prediction) plus view_confusion (V,10,10),
+    view_gt_count (V,10) and pred_tp (P,T)."""
+    views = [r.view for r in results]
+    out = prediction_table(results, {v: split for v in views}, {v: object_id for v in views}, n_points)
+    out["view_confusion"] = np.stack([r.confusion for r in results]).astype(np.int64) if results else np.zeros(
+        (0, 10, 10), np.int64)
+    out["view_gt_count"] = np.stack([r.record.gt_per_class for r in results]).astype(np.int64) if results else \
+        np.zeros((0, N_PART_CLASSES + 1), np.int64)
+    tp = [r.record.tp.T for r in results]
+    out["pred_tp"] = np.concatenate(tp).astype(bool) if tp else np.zeros((0, len(IOU_THRESHOLDS)), bool)
+    return out
 
 
-def store_arrays(ev: SplitEvaluation, view_object: np.ndarray, object_ids: np.ndarray, object_split: np.ndarray,
-                 n_points: int, method: str, feature_dim: int, distill_weight: float) -> dict[str, np.ndarray]:
-    """Every array of the evaluate store by its contract name: the per-view and per-prediction table
-    (`prediction_table`) and one metrics row per split."""
-    flat = [r for s in SPLITS for r in ev.results[s]]
-    out = prediction_table(flat, object_split[view_object], object_ids[view_object], n_points)
-    ms = [ev.metrics[s] for s in SPLITS]
-    out["ap_threshold"] = np.asarray(IOU_THRESHOLDS, np.float64)
-    out["method"] = np.array([method] * len(ms), dtype=str)
-    out["feature_dim"] = np.full(len(ms), int(feature_dim), np.int64)
-    out["distill_weight"] = np.full(len(ms), float(distill_weight))
-    out["split"] = np.array(SPLITS, dtype=str)
+def prediction_offsets(view_object: np.ndarray, pred_view: np.ndarray, view: np.ndarray) -> np.ndarray:
+    """(V,) per view row of an assembled evaluate table, the table row of its object's first prediction (0 for an
+    object without any): what turns an item's pred_ins (counted from its own first prediction) into table rows.
+    view_object (V,), view (V,) the view rows' object and points-store row; pred_view (P,) each prediction's."""
+    row_of = {int(v): i for i, v in enumerate(view.tolist())}
+    first: dict[str, int] = {}
+    for k, v in enumerate(pred_view.tolist()):
+        first.setdefault(str(view_object[row_of[int(v)]]), k)
+    return np.array([first.get(str(o), 0) for o in view_object.tolist()], np.int64)
+
+
+def view_records(table: Mapping[str, np.ndarray], rows: np.ndarray) -> list[ViewRecord]:
+    """The AP records of view rows `rows` of an evaluate table: each view's predictions in table order."""
+    pred_view = np.asarray(table["pred_view"])
+    out = []
+    for i in rows.tolist():
+        k = np.flatnonzero(pred_view == int(table["view"][i]))
+        out.append(ViewRecord(np.asarray(table["pred_class"])[k].astype(np.int64),
+                              np.asarray(table["pred_score"])[k].astype(np.float64),
+                              np.asarray(table["pred_tp"])[k].T.astype(bool),
+                              np.asarray(table["view_gt_count"][i]).astype(np.int64), tuple(IOU_THRESHOLDS)))
+    return out
+
+
+def table_metrics(table: Mapping[str, np.ndarray], seed: int, bootstrap_samples: int) -> dict[str, SplitMetrics]:
+    """Per split of `SPLITS`, the metrics of its views in an evaluate table (the arrays `METRIC_INPUTS`)."""
+    out = {}
+    view_split = np.asarray(table["view_split"])
+    for s in SPLITS:
+        rows = np.flatnonzero(view_split == s)
+        in_split = np.isin(np.asarray(table["pred_view"]), np.asarray(table["view"])[rows])
+        matched = in_split & (np.asarray(table["pred_match"]) >= 0)
+        out[s] = record_metrics(view_records(table, rows), np.asarray(table["view_confusion"])[rows],
+                                np.asarray(table["rot_err_deg"])[matched], np.asarray(table["trans_err_cm"])[matched],
+                                np.asarray(table["view_object"])[rows], bootstrap_samples,
+                                derive_seed(seed, "evaluate", f"bootstrap/{s}"))
+    return out
+
+
+def summary_arrays(metrics: Mapping[str, SplitMetrics], method: str, feature_dim: int, distill_weight: float
+                   ) -> dict[str, np.ndarray]:
+    """The evaluate store's summary arrays by contract name: one row per split of `SPLITS`, and ap_threshold."""
+    ms = [metrics[s] for s in SPLITS]
+    out: dict[str, np.ndarray] = {"ap_threshold": np.asarray(IOU_THRESHOLDS, np.float64),
+                                  "method": np.array([method] * len(ms), dtype=str),
+                                  "feature_dim": np.full(len(ms), int(feature_dim), np.int64),
+                                  "distill_weight": np.full(len(ms), float(distill_weight)),
+                                  "split": np.array(SPLITS, dtype=str)}
     for name in ("mAP", "AP50", "mIoU", "acc_5_5", "acc_10_10"):
         out[name] = np.array([getattr(m, name) for m in ms], np.float64)
     for name in ("mAP_ci", "AP50_ci", "mIoU_ci", "ap", "class_iou"):
@@ -68,13 +100,16 @@ def store_arrays(ev: SplitEvaluation, view_object: np.ndarray, object_ids: np.nd
     return out
 
 
-def store_files(ev: SplitEvaluation, table: Mapping[str, Any], arrays: EvalArrays, title: str) -> dict[str, bytes]:
+def store_files(metrics: Mapping[str, SplitMetrics], table: Mapping[str, Any], arrays: EvalArrays, title: str
+                ) -> dict[str, bytes]:
     """The files beside the arrays: `ap_per_class.md`, `pose.md` and `segmentation_<split>.png` (4 sample views
     of each split that has any)."""
-    files = {"ap_per_class.md": ap_table_markdown(ev.metrics, title).encode(),
+    files = {"ap_per_class.md": ap_table_markdown(metrics, title).encode(),
              "pose.md": pose_table_markdown(table, title).encode()}
+    view_split = np.asarray(table["view_split"])
     for s in SPLITS:
-        if ev.results[s]:
-            files[f"segmentation_{s}.png"] = figure_png(segmentation_figure(ev.results[s], arrays, f"{title}: {s}",
+        rows = np.flatnonzero(view_split == s)
+        if len(rows):
+            files[f"segmentation_{s}.png"] = figure_png(segmentation_figure(table, rows, arrays, f"{title}: {s}",
                                                                             n_views=4), dpi=80)
     return files

@@ -161,19 +161,26 @@ def oracle_predictor(arrays: TruthArrays) -> Predictor:
 
 
 def evaluate_views(net: PerceptionNet | Predictor, arrays: EvalArrays, views: Sequence[int],
-                   cfg: InferenceConfig, seed: int, device: str | torch.device = "cpu", progress: bool = True
-                   ) -> list[ViewResult]:
-    """Evaluate points views `views` (rows of the points store) with `net` (or any `Predictor`)."""
+                   cfg: InferenceConfig, seed: int, device: str | torch.device = "cpu", progress: bool = True,
+                   ids: Sequence[int] | None = None) -> list[ViewResult]:
+    """Evaluate views `views` (rows of `arrays`) with `net` (or any `Predictor`). `ids`: each view's row in the
+    points store when `arrays` hold a subset of it (default: `views` themselves): the pose fit's seeds and
+    `ViewResult.view` follow it, so a view evaluated alone or among all gets the same result."""
     predict = network_predictor(net, cfg, device) if isinstance(net, PerceptionNet) else net
     center, radius = np.asarray(arrays.center), np.asarray(arrays.radius)
     truth = GroundTruthReader(arrays.truth)
+    views = list(views)
+    ids = views if ids is None else list(ids)
+    if len(ids) != len(views):
+        raise ValueError(f"{len(views)} views but {len(ids)} ids")
     out = []
-    for v in tqdm(list(views), desc="evaluate", unit="view", disable=not progress, dynamic_ncols=True):
+    for v, vid in tqdm(list(zip(views, ids, strict=True)), desc="evaluate", unit="view", disable=not progress,
+                       dynamic_ncols=True):
         xyz, rgb = network_input(np.asarray(arrays.xyz[v]), np.asarray(arrays.rgb[v]), center[v],
                                  float(radius[v]))
-        pred = predict(xyz, rgb, int(v))
+        pred = predict(xyz, rgb, int(vid))
         poses = [fit_pose(pred.npcs[m], xyz[m], int(c), center[v], float(radius[v]), cfg,
-                          derive_seed(seed, "evaluate", f"pose/{v}/{k}"))
+                          derive_seed(seed, "evaluate", f"pose/{vid}/{k}"))
                  for k, (m, c) in enumerate(zip(pred.masks, pred.classes, strict=True))]
         sem, gt = truth.view(v)  # ground truth from here on: scoring only
         iou = mask_iou(pred.masks, gt.masks) if len(pred.masks) and len(gt.masks) else np.zeros(
@@ -191,7 +198,7 @@ def evaluate_views(net: PerceptionNet | Predictor, arrays: EvalArrays, views: Se
         for k in np.flatnonzero(match >= 0).tolist():
             for name, value in pose_errors(poses[k], gt, int(match[k]), int(pred.classes[k])).items():
                 errors[name][k] = value
-        out.append(ViewResult(int(v), pred, poses, match, match_iou, errors,
-                              view_record(pred.masks, pred.classes, pred.scores, gt.masks, gt.classes, int(v)),
+        out.append(ViewResult(int(vid), pred, poses, match, match_iou, errors,
+                              view_record(pred.masks, pred.classes, pred.scores, gt.masks, gt.classes, int(vid)),
                               confusion(pred.sem, sem), gt))
     return out

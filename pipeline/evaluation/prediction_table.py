@@ -3,7 +3,7 @@ named as the contract `schemas.stages.EVALUATE` names them (docs/conventions.md 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -20,12 +20,12 @@ _SHAPES = {"pred_R": (3, 3), "pred_bbox": (8, 3), "pred_t": (3,), "pred_size": (
            "pred_joint_origin": (3,)}
 
 
-def prediction_table(results: Sequence[ViewResult], view_split: np.ndarray, view_object: np.ndarray,
-                     n_points: int) -> dict[str, np.ndarray]:
+def prediction_table(results: Sequence[ViewResult], view_split: Mapping[int, str] | np.ndarray,
+                     view_object: Mapping[int, str] | np.ndarray, n_points: int) -> dict[str, np.ndarray]:
     """Per view (V = len(results)): view, view_split, view_object, pred_sem / pred_fg / pred_ins (V,N) (pred_ins:
     the prediction row owning each point, -1 none), pred_npcs (V,N,3); per prediction, `PREDICTION_COLUMNS` (its
     pose, box corners, joint, match (a row of the annotate instance table, -1 none) and pose errors). view_split and
-    view_object are indexed by points-store row (the split and object id of each)."""
+    view_object map a points-store row to its split and object id."""
     cols: dict[str, list[Any]] = {k: [] for k in PREDICTION_COLUMNS}
     pred_ins = np.full((len(results), n_points), -1, np.int32)
     for i, r in enumerate(results):

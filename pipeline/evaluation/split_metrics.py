@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.evaluation.evaluate_views import ViewResult
-from pipeline.evaluation.instance_ap import IOU_THRESHOLDS, ap_from_records
+from pipeline.evaluation.instance_ap import IOU_THRESHOLDS, ViewRecord, ap_from_records
 from pipeline.perception.metrics import class_iou
 
 
@@ -67,15 +67,27 @@ def bootstrap_interval(groups: np.ndarray, statistic: Callable[[np.ndarray], Seq
 
 
 def split_metrics(results: Sequence[ViewResult], objects: np.ndarray, samples: int, seed: int) -> SplitMetrics:
-    """Metrics of the views `results` of one split; objects (V,) the object of each (the bootstrap's groups). A
-    split without views gets NaN metrics."""
-    if not results:
+    """Metrics of the evaluated views `results` of one split; objects (V,) the object of each (the bootstrap's
+    groups): `record_metrics` of their records, confusions and matched pose errors."""
+    rot = np.concatenate([r.errors["rot_err_deg"][r.match >= 0] for r in results]) if results else np.zeros(0)
+    trans = np.concatenate([r.errors["trans_err_cm"][r.match >= 0] for r in results]) if results else np.zeros(0)
+    conf = np.stack([r.confusion for r in results]) if results else np.zeros((0, 10, 10), np.int64)
+    return record_metrics([r.record for r in results], conf, rot, trans, objects, samples, seed)
+
+
+def record_metrics(records: Sequence[ViewRecord], confusions: np.ndarray, rot_deg: np.ndarray, trans_cm: np.ndarray,
+                   objects: np.ndarray, samples: int, seed: int) -> SplitMetrics:
+    """Metrics of one split from its views' AP records (V), semantic confusions (V,10,10) and the pose errors of its
+    matched instances (M,) (degrees, cm; NaN: a failed fit); objects (V,) the object of each view (the bootstrap's
+    groups). A split without views gets NaN metrics."""
+    if not records:
         nan2 = np.full(2, np.nan)
         return SplitMetrics(float("nan"), float("nan"), float("nan"), nan2, nan2, nan2,
                             np.full((len(IOU_THRESHOLDS), 9), np.nan), np.full(10, np.nan), 0, 0, 0, 0, 0,
                             float("nan"), float("nan"))
-    records = [r.record for r in results]
-    conf = np.stack([r.confusion for r in results]) if results else np.zeros((0, 10, 10), np.int64)
+    conf = np.asarray(confusions)
+    if len(conf) != len(records) or len(objects) != len(records):
+        raise ValueError(f"{len(records)} records, {len(conf)} confusions and {len(objects)} objects")
 
     def ap_of(idx: np.ndarray) -> dict[str, object]:
         return ap_from_records([records[i] for i in idx.tolist()])
@@ -84,12 +96,8 @@ def split_metrics(results: Sequence[ViewResult], objects: np.ndarray, samples: i
         iou = class_iou(conf[idx].sum(0))
         return float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan")
 
-    everything = np.arange(len(results))
-    full = ap_of(everything)
-    iou = class_iou(conf.sum(0)) if len(results) else np.full(10, np.nan)
-    rot = np.concatenate([r.errors["rot_err_deg"][r.match >= 0] for r in results]) if results else np.zeros(0)
-    trans = np.concatenate([r.errors["trans_err_cm"][r.match >= 0] for r in results]) if results else np.zeros(0)
-
+    full = ap_of(np.arange(len(records)))
+    iou = class_iou(conf.sum(0))
 
     def stats(idx: np.ndarray) -> tuple[float, float, float]:
         ap = ap_of(idx)
@@ -101,6 +109,6 @@ def split_metrics(results: Sequence[ViewResult], objects: np.ndarray, samples: i
         mIoU=float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan"),
         mAP_ci=ci[0], AP50_ci=ci[1], mIoU_ci=ci[2],
         ap=np.asarray(full["ap"]), class_iou=iou, n_ap_classes=int(full["classes"]),  # type: ignore[call-overload]
-        n_iou_classes=int(np.isfinite(iou).sum()), n_views=len(results), n_objects=len(np.unique(objects)),
-        n_matched=len(rot), acc_5_5=pose_accuracy(rot, trans, 5.0, 5.0),
-        acc_10_10=pose_accuracy(rot, trans, 10.0, 10.0))
+        n_iou_classes=int(np.isfinite(iou).sum()), n_views=len(records), n_objects=len(np.unique(objects)),
+        n_matched=len(rot_deg), acc_5_5=pose_accuracy(rot_deg, trans_cm, 5.0, 5.0),
+        acc_10_10=pose_accuracy(rot_deg, trans_cm, 10.0, 10.0))

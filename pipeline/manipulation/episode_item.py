@@ -1,6 +1,6 @@
 """ManipulationBenchmark's per-item function: one episode (a candidate object, its target part, the task) with one
 method -> the episode's row and, when recorded, its key frames. Runs in a Dask worker like Render's objects; the
-trained network is read once per process and store (`_network`)."""
+trained network is read once per process and store (`stored_weights.cached_network`)."""
 
 from __future__ import annotations
 
@@ -10,34 +10,17 @@ from typing import Any
 
 import numpy as np
 
-from models.perception_net import PerceptionNet
 from pipeline.evaluation.inference import InferenceConfig
 from pipeline.manipulation.episode import Episode, Estimator, run_episode
 from pipeline.manipulation.perception_loop import network_estimator
 from pipeline.manipulation.success import SuccessRule
-from pipeline.perception.forward import ForwardConfig
-from pipeline.perception.stored_weights import perception_network
+from pipeline.perception.stored_weights import cached_network
 
 log = logging.getLogger(__name__)
 RECORD_EVERY = 10
 """control steps between two key frames of a recorded episode"""
 RECORD_SIZE = 192
 """pixels (square) of the report camera"""
-_NETS: dict[str, tuple[PerceptionNet, ForwardConfig]] = {}
-
-
-def _network(perception_path: str, meta: dict[str, Any]) -> tuple[PerceptionNet, ForwardConfig]:
-    """The trained network of the committed perception store at `perception_path` (the stage verified it before
-    the episodes started) and its forward settings (`meta`: the store's stage meta), read once per process."""
-    got = _NETS.get(perception_path)
-    if got is None:
-        import zarr
-
-        got = perception_network(zarr.open_group(perception_path, mode="r"), meta, perception_path)
-        _NETS[perception_path] = got
-    return got
-
-
 def perception_args(perception_path: str, meta: Mapping[str, Any], inlier_threshold: float, extent_quantile: float,
                     ransac_iterations: int) -> dict[str, Any]:
     """The arguments of `run_candidate` that a perception method adds: where its network is, the part of the
@@ -57,7 +40,7 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
     progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`."""
     estimator: Estimator | None = None
     if method != "oracle":
-        net, forward = _network(perception_path, perception_meta or {})
+        net, forward = cached_network(perception_path, perception_meta or {})
         cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations,
                               extent_quantile=extent_quantile)
         estimator = network_estimator(net, cfg, n_points)

@@ -53,3 +53,19 @@ def perception_network(group: zarr.Group, meta: Mapping[str, Any], where: object
     net.load_state_dict(read_state(group, "net", where))
     fields = {k: v for k, v in dict(meta.get("forward") or {}).items() if k in ForwardConfig.__dataclass_fields__}
     return net.to(device).eval(), replace(ForwardConfig(**fields), max_proposals=None)
+
+
+_NETS: dict[tuple[str, str], tuple[PerceptionNet, ForwardConfig]] = {}
+
+
+def cached_network(perception_path: str, meta: Mapping[str, Any], device: str | torch.device = "cpu"
+                   ) -> tuple[PerceptionNet, ForwardConfig]:
+    """`perception_network` of the committed perception store at `perception_path` (its stage verified it before
+    the items started), read once per process, store and device: what a per-item function (an episode, an evaluated
+    object) uses in a worker."""
+    key = (perception_path, str(device))
+    got = _NETS.get(key)
+    if got is None:
+        got = perception_network(zarr.open_group(perception_path, mode="r"), meta, perception_path, device)
+        _NETS[key] = got
+    return got
