@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import luigi
 import numpy as np
 
 from pipeline.report import report_markdown as rm
@@ -45,16 +46,36 @@ class RunBenchmark(StageTask):
 
     STAGE = "report"
     SEEDED = False
+    methods = luigi.Parameter(default=",".join(METHOD_RUNS), description="comma-separated trained rows of the "
+                              f"report, of {', '.join(METHOD_RUNS)} (the oracle always runs)")
+
+    def method_runs(self) -> dict[str, dict[str, Any]]:
+        """The trained rows asked for by `--methods`, in `METHOD_RUNS` order; ValueError before any work for a
+        name that is not one, or none at all."""
+        asked = [m.strip() for m in str(self.methods).split(",") if m.strip()]
+        unknown = sorted(set(asked) - set(METHOD_RUNS))
+        if unknown or not asked:
+            raise ValueError(f"--methods {self.methods!r}: choose one or more of {', '.join(METHOD_RUNS)}"
+                             + (f" (unknown: {', '.join(unknown)})" if unknown else ""))
+        return {n: p for n, p in METHOD_RUNS.items() if n in asked}
+
+    def own_params(self) -> dict[str, Any]:
+        params = super().own_params()
+        params["methods"] = list(self.method_runs())  # "disco,baseline" is the report "baseline,disco" is
+        return params
 
     def upstream(self) -> dict[str, StageTask]:
-        return {"assets": self.assets(), "render": self.clone(Render), "points": self.clone(SamplePoints),
-                "annotate": self.clone(Annotate), "generated": self.clone(GenerateImages),
-                "teacher": self.clone(TrainTeacher2D),
-                **{f"perception_{n}": self.clone(TrainPerception, **params) for n, params in METHOD_RUNS.items()},
-                **{f"evaluate_{n}": self.clone(Evaluate, **params) for n, params in METHOD_RUNS.items()},
-                "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
-                **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params)
-                   for name, params in METHOD_RUNS.items()}}
+        runs = self.method_runs()
+        up: dict[str, StageTask] = {
+            "assets": self.assets(), "render": self.clone(Render), "points": self.clone(SamplePoints),
+            "annotate": self.clone(Annotate), "generated": self.clone(GenerateImages),
+            **{f"perception_{n}": self.clone(TrainPerception, **params) for n, params in runs.items()},
+            **{f"evaluate_{n}": self.clone(Evaluate, **params) for n, params in runs.items()},
+            "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
+            **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()}}
+        if any(up[f"perception_{n}"].distills for n in runs):  # type: ignore[attr-defined]
+            up["teacher"] = self.clone(TrainTeacher2D)
+        return up
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> ReportMeta:
         rows = [{"stage": n, "fingerprint": inputs[n].fingerprint, "objects": inputs[n].meta.n_objects,
@@ -65,11 +86,12 @@ class RunBenchmark(StageTask):
                     for n in sorted(inputs) if n == "teacher" or n.startswith("perception_")}
         writer.attrs["summary"], writer.attrs["training"] = json.dumps(rows), json.dumps(training)
         cols = ("split", "feature_dim", "mAP", "AP50", "mIoU", "mAP_ci", "n_ap_classes")
-        evaluated = {n: {k: np.asarray(inputs[f"evaluate_{n}"].read(k)) for k in cols} for n in METHOD_RUNS}
+        runs = self.method_runs()
+        evaluated = {n: {k: np.asarray(inputs[f"evaluate_{n}"].read(k)) for k in cols} for n in runs}
         table1 = table1_markdown([rm.evaluation_row(rm.METHOD_LABELS[n], c) for n, c in evaluated.items()])
         (writer.path / "table1.md").write_text(table1)
         manip = {rm.METHOD_LABELS[n]: {k: np.asarray(inputs[f"manipulation_{n}"].read(k)) for k in EPISODE_COLUMNS}
-                 for n in ("oracle", *METHOD_RUNS)}
+                 for n in ("oracle", *runs)}
         manip[rm.METHOD_LABELS["oracle"]].update({k: np.asarray(inputs["manipulation_oracle"].read(k))
                                                   for k in FRAME_COLUMNS})
         table2 = table2_markdown(manip)
@@ -82,7 +104,7 @@ class RunBenchmark(StageTask):
             views = np.linspace(0, int(gen["rgb"].shape[0]) - 1, n_views).round().astype(int).tolist()
             samples = ([ren["rgb"][v] for v in views], [gen["rgb"][v] for v in views],
                        [list(gen["prompt"][v]) for v in views], [f"{cats[vo[v]]} {ids[vo[v]]}" for v in views])
-        poses = {rm.METHOD_LABELS[n]: inputs[f"evaluate_{n}"].path / "pose.md" for n in METHOD_RUNS}
+        poses = {rm.METHOD_LABELS[n]: inputs[f"evaluate_{n}"].path / "pose.md" for n in runs}
         seconds = {n: inputs[n].group.attrs.get("build_seconds") for n in inputs}
         report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, manip,
                                  rm.METHOD_LABELS["oracle"], {k: p.read_text() for k, p in poses.items()

@@ -158,10 +158,12 @@ def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: UPath, tmp_path: 
     parallel.reset_client()
     monkeypatch.setenv("DISCO_DASK_MODE", "local")
     try:
-        assert _build(RunBenchmark(profile="smoke", store_root=str(mem_root)))
+        # one trained row (disco: the teacher, training, evaluation and episodes all on the memory root); the
+        # CLI test runs all three on a plain root
+        bench = RunBenchmark(profile="smoke", store_root=str(mem_root), methods="disco")
+        assert _build(bench)
         assert parallel._CLIENT is None
-        assert stores.is_valid("report", RunBenchmark(profile="smoke", store_root=str(mem_root)).fingerprint,
-                               mem_root)
+        assert stores.is_valid("report", bench.fingerprint, mem_root)
         report = stores.open_store("report", root=mem_root).path
         assert {"report.md", "table1.md", "key_frames.png"} <= {p.name for p in report.iterdir()}  # on the root
         assert not Path(str(report)).exists()  # not in a local folder named after the URL ("memory:/...")

@@ -136,8 +136,10 @@ def test_failing_task_exits_nonzero() -> None:
 
 
 def test_run_benchmark_cli(store_root: Path) -> None:
-    """`make benchmark`'s command: two Luigi workers (the training runs side by side, the data stages alone)."""
-    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2")
+    """`make benchmark`'s command: two Luigi workers (the training runs side by side, the data stages alone), with
+    two of the three trained rows (`--methods`; the ablation row is the distilled one's path at w = 0)."""
+    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods",
+               "baseline,disco")
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"stage": "report"' in r.stderr
     report = stores.open("report")
@@ -149,6 +151,7 @@ def test_run_benchmark_cli(store_root: Path) -> None:
                     "## Table 2: manipulation", "DisCo (published)", "### Failure reasons", "build seconds"):
         assert section in text, section
     assert "![generated](generated.png)" in text and (report.path / "generated.png").stat().st_size > 0
+    assert "baseline (GAPartNet)" in text and "no distillation" not in text, "the rows asked for, only"
     oracle = stores.open("manipulation", fingerprint=report.meta.upstream["manipulation_oracle"])
     assert len(oracle.read("task")) == 8  # one candidate per task and split (smoke)
     assert set(oracle.read("failure")[~oracle.read("success")]) <= set(FAILURES) - {""}
@@ -159,7 +162,7 @@ def test_run_benchmark_cli(store_root: Path) -> None:
     if len(oracle.read("frame_episode")):  # recorded episodes: key frames and one video per task
         assert "![key frames](key_frames.png)" in text and (report.path / "key_frames.png").is_file()
         assert list(report.path.glob("episode_*.mp4"))
-    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke")
+    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--methods", "disco,baseline")
     assert r2.returncode == 0 and '"stage": "report"' not in r2.stderr, "a cached DAG re-runs nothing"
 
 
@@ -173,6 +176,27 @@ def test_one_oracle_task_serves_every_method() -> None:
     oracles = {u.task_id for t in ups for u in [t, *t.upstream().values()]
                if isinstance(u, ManipulationBenchmark) and u.method == "oracle"}
     assert len(ups) == 4 and len(oracles) == 1, oracles
+
+
+def test_run_benchmark_leaves_out_the_methods_not_asked_for() -> None:
+    """`RunBenchmark --methods`: only the named trained rows (and the oracle) are upstream, the teacher only when a
+    distilled run is among them, the order of the names does not matter, and a bad name fails before any work."""
+    from tasks.report import RunBenchmark
+
+    def ups(methods: str) -> set[str]:
+        return set(RunBenchmark(profile="smoke", methods=methods).upstream())
+
+    only = ups("baseline")
+    assert {"perception_baseline", "evaluate_baseline", "manipulation_baseline", "manipulation_oracle"} <= only
+    assert "teacher" not in only and not any(n.endswith(("_disco", "_disco_no_distill")) for n in only)
+    assert "teacher" in ups("disco") and "teacher" not in ups("disco_no_distill")
+    assert set(RunBenchmark(profile="smoke").upstream()) == ups("disco,disco_no_distill,baseline")  # the default
+    assert RunBenchmark(profile="smoke", methods="disco,baseline").fingerprint == \
+        RunBenchmark(profile="smoke", methods="baseline,disco").fingerprint
+    assert RunBenchmark(profile="smoke", methods="baseline").fingerprint != RunBenchmark(profile="smoke").fingerprint
+    for bad in ("baseline,dicso", " , "):
+        with pytest.raises(ValueError, match="--methods"):
+            RunBenchmark(profile="smoke", methods=bad).upstream()
 
 
 def test_status_table(store_root: Path) -> None:
