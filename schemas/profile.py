@@ -95,7 +95,8 @@ PROFILES: dict[str, Profile] = {
     ),
     "quick": Profile(
         name="quick",
-        description="the default main job on a 2-core CPU machine, end to end in about 40 minutes",
+        description="the default main job on a 2-core CPU machine (end to end: ~95 min since the heads train on 32 "
+                    "proposals a batch; README)",
         objects_per_category=8,
         intra_test_per_category=1,
         objects_per_unseen_category=2,
