@@ -17,8 +17,9 @@ from typing import Any
 import luigi
 import numpy as np
 
+from pipeline.evaluation.inference import perception_args
 from pipeline.manipulation import candidates as plan
-from pipeline.manipulation.episode_item import perception_args, run_candidate
+from pipeline.manipulation.episode_item import run_candidate
 from pipeline.perception.perception_training import METHODS
 from pipeline.sim.franka import CONTROL_HZ, SIM_HZ
 from schemas import ManipulationMeta, stages

@@ -6,17 +6,14 @@ from __future__ import annotations
 
 import json
 import logging
-import tempfile
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import luigi
 import numpy as np
 
+from pipeline.choices import parse_choices
 from pipeline.report import report_markdown as rm
-from pipeline.report.eval_tables import table1_markdown
-from pipeline.report.manipulation_report import table2_markdown
 from schemas import ReportMeta
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
@@ -28,11 +25,6 @@ from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.train_perception import TrainPerception
 from tasks.train_teacher import TrainTeacher2D
-
-METHOD_RUNS: dict[str, dict[str, Any]] = {"baseline": {"method": "baseline"},
-                                          "disco_no_distill": {"method": "disco", "distill_weight": 0.0},
-                                          "disco": {"method": "disco"}}
-"""the trained rows of Table 1: name -> TrainPerception parameters (feature dimension: its default)"""
 
 log = logging.getLogger(__name__)
 EPISODE_COLUMNS = ("task", "object_id", "split", "success", "failure")
@@ -46,18 +38,12 @@ class RunBenchmark(StageTask):
 
     STAGE = "report"
     SEEDED = False
-    methods = luigi.Parameter(default=",".join(METHOD_RUNS), description="comma-separated trained rows of the "
-                              f"report, of {', '.join(METHOD_RUNS)} (the oracle always runs)")
+    methods = luigi.Parameter(default=",".join(rm.METHOD_RUNS), description="comma-separated trained rows of the "
+                              f"report, of {', '.join(rm.METHOD_RUNS)} (the oracle always runs)")
 
     def method_runs(self) -> dict[str, dict[str, Any]]:
-        """The trained rows asked for by `--methods`, in `METHOD_RUNS` order; ValueError before any work for a
-        name that is not one, or none at all."""
-        asked = [m.strip() for m in str(self.methods).split(",") if m.strip()]
-        unknown = sorted(set(asked) - set(METHOD_RUNS))
-        if unknown or not asked:
-            raise ValueError(f"--methods {self.methods!r}: choose one or more of {', '.join(METHOD_RUNS)}"
-                             + (f" (unknown: {', '.join(unknown)})" if unknown else ""))
-        return {n: p for n, p in METHOD_RUNS.items() if n in asked}
+        """The trained rows asked for by `--methods`, in `rm.METHOD_RUNS` order (`parse_choices`)."""
+        return {n: rm.METHOD_RUNS[n] for n in parse_choices(str(self.methods), list(rm.METHOD_RUNS), "--methods")}
 
     def own_params(self) -> dict[str, Any]:
         params = super().own_params()
@@ -85,34 +71,25 @@ class RunBenchmark(StageTask):
         training = {n: {k: v for k, v in (inputs[n].stage_meta or {}).items() if k in rm.TRAINING_KEYS}
                     for n in sorted(inputs) if n == "teacher" or n.startswith("perception_")}
         writer.attrs["summary"], writer.attrs["training"] = json.dumps(rows), json.dumps(training)
-        cols = ("split", "feature_dim", "mAP", "AP50", "mIoU", "mAP_ci", "n_ap_classes")
         runs = self.method_runs()
-        evaluated = {n: {k: np.asarray(inputs[f"evaluate_{n}"].read(k)) for k in cols} for n in runs}
-        table1 = table1_markdown([rm.evaluation_row(rm.METHOD_LABELS[n], c) for n, c in evaluated.items()])
-        (writer.path / "table1.md").write_text(table1)
-        manip = {rm.METHOD_LABELS[n]: {k: np.asarray(inputs[f"manipulation_{n}"].read(k)) for k in EPISODE_COLUMNS}
+        evaluated = {n: {k: np.asarray(inputs[f"evaluate_{n}"].read(k)) for k in rm.TABLE1_COLUMNS} for n in runs}
+        manip = {n: {k: np.asarray(inputs[f"manipulation_{n}"].read(k)) for k in EPISODE_COLUMNS}
                  for n in ("oracle", *runs)}
-        manip[rm.METHOD_LABELS["oracle"]].update({k: np.asarray(inputs["manipulation_oracle"].read(k))
-                                                  for k in FRAME_COLUMNS})
-        table2 = table2_markdown(manip)
+        manip["oracle"].update({k: np.asarray(inputs["manipulation_oracle"].read(k)) for k in FRAME_COLUMNS})
+        table1, table2, by_label = rm.report_tables(evaluated, manip)
+        (writer.path / "table1.md").write_text(table1)
         writer.attrs["table1"], writer.attrs["table2"] = table1, table2
         log.info("report: Table 1\n%s\nTable 2\n%s\nstages %s; training %s", table1, table2, rows, training)
-        samples = None
         gen, ren = inputs["generated"], inputs["render"]
-        if n_views := min(3, int(gen["rgb"].shape[0])):
-            cats, ids, vo = ren.read("category"), ren.read("object_id"), ren.read("view_object")
-            views = np.linspace(0, int(gen["rgb"].shape[0]) - 1, n_views).round().astype(int).tolist()
-            samples = ([ren["rgb"][v] for v in views], [gen["rgb"][v] for v in views],
-                       [list(gen["prompt"][v]) for v in views], [f"{cats[vo[v]]} {ids[vo[v]]}" for v in views])
+        samples = rm.sample_views(ren["rgb"], gen["rgb"], gen["prompt"], ren.read("category"), ren.read("object_id"),
+                                  ren.read("view_object"))
         poses = {rm.METHOD_LABELS[n]: inputs[f"evaluate_{n}"].path / "pose.md" for n in runs}
         seconds = {n: inputs[n].group.attrs.get("build_seconds") for n in inputs}
-        report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, manip,
+        report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, by_label,
                                  rm.METHOD_LABELS["oracle"], {k: p.read_text() for k, p in poses.items()
                                                               if p.is_file()}, samples)
-        with tempfile.TemporaryDirectory(prefix="report-") as tmp:  # figures and videos are written with Path
-            rm.write_report(Path(tmp), report)
-            for f in sorted(Path(tmp).iterdir()):  # into the store's folder, on whatever filesystem the root is
-                (writer.path / f.name).write_bytes(f.read_bytes())
+        for name, content in rm.report_files(report).items():  # on whatever filesystem the root is
+            (writer.path / name).write_bytes(content)
         return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})
 
     def run(self) -> None:

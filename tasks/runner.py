@@ -56,10 +56,12 @@ class Item:
 
 
 def written(writer: StoreWriter, name: str) -> np.ndarray:
-    """Array `name` as written so far into the store being built (for `finish`)."""
+    """Array `name` as written so far into the store being built (for `finish`); strings as a plain str array
+    (zarr hands them back as numpy's variable-width StringDType, which some numpy casts refuse)."""
     arr = writer.group[name]
     assert isinstance(arr, zarr.Array)
-    return np.asarray(arr[...])
+    out = np.asarray(arr[...])
+    return np.array(out.tolist(), dtype=str) if out.dtype.kind == "T" else out
 
 
 def _read(path: str, name: str, sel: Selection, cache: dict[str, Any]) -> np.ndarray:

@@ -7,6 +7,7 @@ metrics read the table alone, so they are the same whether the objects were eval
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -21,6 +22,7 @@ from pipeline.report.figures import figure_png
 from pipeline.report.segmentation_figure import segmentation_figure
 from pipeline.seeding import derive_seed
 
+log = logging.getLogger(__name__)
 SPLITS = ("intra_test", "outer_test")
 METRIC_INPUTS = ("view", "view_split", "view_object", "view_confusion", "view_gt_count", "pred_view", "pred_class",
                  "pred_score", "pred_tp", "pred_match", "rot_err_deg", "trans_err_cm")
@@ -51,6 +53,50 @@ def prediction_offsets(view_object: np.ndarray, pred_view: np.ndarray, view: np.
     for k, v in enumerate(pred_view.tolist()):
         first.setdefault(str(view_object[row_of[int(v)]]), k)
     return np.array([first.get(str(o), 0) for o in view_object.tolist()], np.int64)
+
+
+def object_items(view_object: np.ndarray, object_ids: np.ndarray, object_split: np.ndarray, center: np.ndarray,
+                 radius: np.ndarray, instances: Mapping[str, np.ndarray]) -> list[tuple[str, dict[str, Any]]]:
+    """Evaluate's items: per object of a split in `SPLITS` (in that order, then object order) with at least one
+    view, its id and the `evaluate_object` arguments that come from the object table: views (rows of the points
+    store), their centre / radius, split, object_id, its instances' `instances` fields and instance_rows.
+    view_object (V,) each view's object, a row of object_ids / object_split; instances["inst_view"] (I,)."""
+    out = []
+    for s in SPLITS:
+        for o in np.flatnonzero(object_split == s).tolist():
+            v = np.flatnonzero(view_object == o)
+            if len(v):
+                rows = np.flatnonzero(np.isin(instances["inst_view"], v))
+                out.append((str(object_ids[o]), {
+                    "views": v.tolist(), "center": center[v], "radius": radius[v], "split": s,
+                    "object_id": str(object_ids[o]), "instances": {k: a[rows] for k, a in instances.items()},
+                    "instance_rows": rows}))
+    if not out:
+        raise ValueError(f"Evaluate: no view of an {' or '.join(SPLITS)} object to evaluate")
+    return out
+
+
+def shift_rows(pred_ins: Any, table: Mapping[str, np.ndarray]) -> None:
+    """Turn an assembled pred_ins (V,N) (array-like, written in place one view at a time) from rows counted per
+    item into rows of `table` (its view, view_object and pred_view): each view's non-negative entries plus its
+    `prediction_offsets`."""
+    offsets = prediction_offsets(table["view_object"], table["pred_view"], table["view"])
+    for i, off in enumerate(offsets.tolist()):
+        own = np.asarray(pred_ins[i])
+        if off and (own >= 0).any():
+            pred_ins[i] = np.where(own >= 0, own + off, -1).astype(np.int32)
+
+
+def metrics_summary(metrics: Mapping[str, SplitMetrics], label: str) -> dict[str, Any]:
+    """Per split, what the evaluate store's meta records: its views and the part classes without ground truth
+    (left out of its mAP / AP50); one log line per split, starting with `label`."""
+    for s, m in metrics.items():
+        log.info("%s %s: mAP %.3f [%.3f, %.3f] AP50 %.3f mIoU %.3f (%d AP classes, %d views of %d objects); 5°5cm "
+                 "%.3f, 10°10cm %.3f over %d matched", label, s, m.mAP, *m.mAP_ci, m.AP50, m.mIoU, m.n_ap_classes,
+                 m.n_views, m.n_objects, m.acc_5_5, m.acc_10_10, m.n_matched)
+    return {"n_views": {s: m.n_views for s, m in metrics.items()},
+            "classes_without_gt": {s: [str(c + 1) for c in np.flatnonzero(np.isnan(m.ap[0]))]
+                                   for s, m in metrics.items()}}
 
 
 def view_records(table: Mapping[str, np.ndarray], rows: np.ndarray) -> list[ViewRecord]:

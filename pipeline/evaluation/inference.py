@@ -13,7 +13,9 @@ centre and radius, the joint from the box by the class recipe (`pipeline.assets.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -156,3 +158,14 @@ def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndar
     t = t0 * radius + center
     jtype, axis, origin = joint_from_box(int(part_class), R, t, size)
     return PartPose(R, t, size, s * radius, inliers, jtype, axis, origin)
+
+
+def perception_args(perception_path: str, meta: Mapping[str, Any], inlier_threshold: float, extent_quantile: float,
+                    ransac_iterations: int) -> dict[str, Any]:
+    """The arguments a per-item function of a trained network takes (`episode_item.run_candidate`,
+    `evaluate_object.evaluate_object`): where its network is, the part of the
+    store's meta that rebuilds it, and the pose fit's settings."""
+    return {"perception_path": perception_path,
+            "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
+            "inlier_threshold": inlier_threshold, "extent_quantile": extent_quantile,
+            "ransac_iterations": ransac_iterations}

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from pipeline.choices import parse_choices
 from pipeline.manipulation.targets import TASK_CLASS, TASKS
 from pipeline.seeding import derive_seed
 
@@ -55,11 +56,8 @@ def success_rates(task: np.ndarray, split: np.ndarray, success: np.ndarray, spli
 
 
 def parse_splits(text: str, choices: Sequence[str] = SPLIT_CHOICES) -> list[str]:
-    """'intra_test,outer_test' -> the splits; ValueError naming the choices for an unknown or empty list."""
-    out = [s.strip() for s in str(text).split(",") if s.strip()]
-    if not out or any(s not in choices for s in out):
-        raise ValueError(f"--splits {text!r}: choose from {', '.join(choices)}")
-    return out
+    """'intra_test,outer_test' -> the splits (`parse_choices`: ValueError for an unknown or empty list)."""
+    return parse_choices(text, choices, "--splits")
 
 
 def episodes(cands: Sequence[Candidate], done: set[tuple[str, str, str]] | None, root_seed: int

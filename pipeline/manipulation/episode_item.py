@@ -5,7 +5,6 @@ trained network is read once per process and store (`stored_weights.cached_netwo
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -21,16 +20,6 @@ RECORD_EVERY = 10
 """control steps between two key frames of a recorded episode"""
 RECORD_SIZE = 192
 """pixels (square) of the report camera"""
-def perception_args(perception_path: str, meta: Mapping[str, Any], inlier_threshold: float, extent_quantile: float,
-                    ransac_iterations: int) -> dict[str, Any]:
-    """The arguments of `run_candidate` that a perception method adds: where its network is, the part of the
-    store's meta that rebuilds it, and the pose fit's settings."""
-    return {"perception_path": perception_path,
-            "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
-            "inlier_threshold": inlier_threshold, "extent_quantile": extent_quantile,
-            "ransac_iterations": ransac_iterations}
-
-
 def run_candidate(folder: str, link: str, task: str, method: str, seed: int, image_size: int, fov_deg: float,
                   n_points: int, max_steps: int, record: bool, perception_path: str = "",
                   perception_meta: dict[str, Any] | None = None, inlier_threshold: float = 0.02,

@@ -4,6 +4,7 @@ oracle's key frames and one MP4 per task. Everything arrives as values; the task
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,11 +12,23 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.report.eval_tables import table1_markdown
 from pipeline.report.figures import save_figure
 from pipeline.report.generated_figure import generated_figure
-from pipeline.report.manipulation_report import episode_videos, failure_table_markdown, key_frames_figure
+from pipeline.report.manipulation_report import (
+    episode_videos,
+    failure_table_markdown,
+    key_frames_figure,
+    table2_markdown,
+)
 
 TRAINING_KEYS = ("val_miou", "majority_miou", "epochs_run", "best_epoch", "seconds_per_epoch")
+METHOD_RUNS: dict[str, dict[str, Any]] = {"baseline": {"method": "baseline"},
+                                          "disco_no_distill": {"method": "disco", "distill_weight": 0.0},
+                                          "disco": {"method": "disco"}}
+"""the trained rows of Table 1: name -> TrainPerception parameters (feature dimension: its default)"""
+TABLE1_COLUMNS = ("split", "feature_dim", "mAP", "AP50", "mIoU", "mAP_ci", "n_ap_classes")
+"""what Table 1 reads of an evaluate store's summary rows"""
 METHOD_LABELS = {"baseline": "baseline (GAPartNet)", "disco_no_distill": "disco, no distillation (w = 0)",
                  "disco": "disco", "oracle": "oracle (annotated poses)"}
 
@@ -49,6 +62,36 @@ class ReportInputs:
     oracle_label: str
     pose: Mapping[str, str] = field(default_factory=dict)
     samples: tuple[list[Any], list[Any], list[list[str]], list[str]] | None = None
+
+
+def sample_views(render_rgb: Any, generated_rgb: Any, prompts: Any, category: np.ndarray, object_id: np.ndarray,
+                 view_object: np.ndarray, n: int = 3) -> tuple[list[Any], list[Any], list[list[str]], list[str]] | None:
+    """The report's sample images: `n` views evenly spaced over the generated store's rows (its rows are the
+    render's views): their renders, generated images, prompts and titles ('category object'); None without any."""
+    n_views = min(n, int(generated_rgb.shape[0]))
+    if not n_views:
+        return None
+    views = np.linspace(0, int(generated_rgb.shape[0]) - 1, n_views).round().astype(int).tolist()
+    return ([render_rgb[v] for v in views], [generated_rgb[v] for v in views], [list(prompts[v]) for v in views],
+            [f"{category[view_object[v]]} {object_id[view_object[v]]}" for v in views])
+
+
+def report_tables(evaluated: Mapping[str, Mapping[str, np.ndarray]], episodes: Mapping[str, Mapping[str, Any]]
+                  ) -> tuple[str, str, dict[str, Mapping[str, Any]]]:
+    """Table 1 from each method's evaluate summary rows (`TABLE1_COLUMNS`) and Table 2 from each method's
+    episodes (the oracle's with its frames), both keyed by `METHOD_RUNS` name or 'oracle'; returns the two markdown
+    tables and the episodes keyed by method label (what `ReportInputs` takes)."""
+    table1 = table1_markdown([evaluation_row(METHOD_LABELS[n], c) for n, c in evaluated.items()])
+    by_label = {METHOD_LABELS[n]: e for n, e in episodes.items()}
+    return table1, table2_markdown(by_label), by_label
+
+
+def report_files(r: ReportInputs) -> dict[str, bytes]:
+    """`write_report` into a temporary local folder (figures and videos are written with Path): every file by
+    name, for the caller to put into the report store on whatever filesystem its root is."""
+    with tempfile.TemporaryDirectory(prefix="report-") as tmp:
+        write_report(Path(tmp), r)
+        return {f.name: f.read_bytes() for f in sorted(Path(tmp).iterdir())}
 
 
 def write_report(folder: Path, r: ReportInputs) -> Path:
