@@ -70,7 +70,8 @@ class ManipulationBenchmark(PerItemStage):
         p = self.prof
         oid, split, path, po, pc, pl = (np.asarray(inputs["assets"].read(k)) for k in (
             "object_id", "split", "path", "part_object", "part_class", "part_link"))
-        cands = plan.candidates(oid, split, path, po, pc, pl, self.split_list(), p.manipulation_candidates)
+        cands = plan.candidates(oid, split, path, po, pc, pl, self.split_list(), p.manipulation_candidates,
+                                self.seed)
         extra: dict[str, Any] = {}
         done = None
         if self.method != "oracle":

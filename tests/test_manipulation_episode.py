@@ -29,7 +29,7 @@ from pipeline.manipulation.placement import (
     swing_scale,
     yaw_towards_arm,
 )
-from pipeline.manipulation.success import judge
+from pipeline.manipulation.success import JointRange, SuccessRule, judge
 
 DRAWER_TABLE_SEED = 1
 """a generated Table whose drawer the oracle opens (seeds 0, 2, 3 fail: the hand meets the table top)"""
@@ -75,7 +75,7 @@ def test_the_oracle_opens_a_generated_drawer(table: Path) -> None:
     assert r.outcome.success, r.outcome
     p = r.progress
     assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9
-    assert judge(p) == r.outcome  # the flag is the rule applied to the recorded trace
+    assert judge(p, r.joint) == r.outcome  # the flag is the rule applied to the recorded trace
     assert np.all(np.abs(np.diff(p[-20:])) < 1e-3)  # at rest at the end
     assert r.estimate is not None and r.estimate.handle is not None  # it pulled by the handle
 
@@ -85,8 +85,10 @@ def test_the_oracle_presses_a_generated_button(tmp_path: Path) -> None:
     r = run_episode(Episode(str(remote), button, "press_button", seed=0))
     assert r.outcome.success, r.outcome
     p = r.progress
-    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p) == r.outcome
+    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p, r.joint) == r.outcome
     assert np.nanargmax(p >= 0.9) > 60  # pressed after the transit, by the press motion, not at once
+    cut = run_episode(Episode(str(remote), button, "press_button", seed=0), rule=SuccessRule(max_steps=40))
+    assert cut.outcome.failure == "too many steps" and len(cut.progress) == 40  # the loop's budget, then judged
 
 
 def test_the_oracle_opens_a_generated_door(tmp_path: Path) -> None:
@@ -94,7 +96,7 @@ def test_the_oracle_opens_a_generated_door(tmp_path: Path) -> None:
     r = run_episode(Episode(str(safe), door, "open_door", seed=0))
     assert r.outcome.success, r.outcome
     p = r.progress
-    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p) == r.outcome
+    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p, r.joint) == r.outcome
     opening = p[np.nanargmax(p > 0.05):np.nanargmax(p >= 0.9)]
     assert len(opening) > 50 and np.all(np.diff(opening) > -0.01)  # swung open along the arc, not knocked open
 
@@ -145,15 +147,22 @@ def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Pat
 
 
 def test_the_final_hold_lasts_while_the_part_moves() -> None:
+    """The hold ends by the judge's own stillness test (`SuccessRule.is_still`), so a part the hold lets go of
+    is one the judge calls at rest."""
+    rule, door = SuccessRule(), JointRange(np.pi / 2, revolute=True)
+
+    def still(trace: list[float]) -> bool:
+        return rule.is_still(np.asarray(trace), door)
+
     poses = np.repeat(np.eye(4)[None], 3, axis=0)
-    progress = [0.5] * 10
+    progress = [0.5] * 30
     n = 0
-    for _ in episode_mod._hold_until_still(poses, progress):
+    for _ in episode_mod._hold_until_still(poses, progress, still):
         n += 1
-        progress.append(progress[-1] + (0.01 if n < 20 else 0.0))  # moving for 20 steps, then still
-    assert 20 < n < 20 + episode_mod.STILL_STEPS + 3
-    progress = [0.5] * 10
-    assert len(list(episode_mod._hold_until_still(poses, progress))) == 3  # still from the start: just the plan
+        progress.append(progress[-1] + (0.02 if n < 20 else 0.0))  # swinging at 1.6 rad/s for 19 steps, then still
+    assert n == 19 + rule.settle_steps and still(progress)  # moved at steps 1-19, then the rule's window
+    progress = [0.5] * 30
+    assert len(list(episode_mod._hold_until_still(poses, progress, still))) == 3  # still from the start: the plan
 
 
 def test_a_line_handle_is_gripped_at_its_bar() -> None:
@@ -216,7 +225,7 @@ def test_the_oracle_turns_a_generated_hinge_handle_in_two_grasps(tmp_path: Path,
     r = run_episode(Episode(str(bucket), handle, "manipulate_handle", seed=0))
     assert r.outcome.success, r.outcome
     p = r.progress
-    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p) == r.outcome
+    assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p, r.joint) == r.outcome
     names = [s.name for s in chosen[-1].segments]
     assert names.count("close") == 2 and "release" in names  # two grasps
     closes = [s for s in chosen[-1].segments if s.name == "close"]

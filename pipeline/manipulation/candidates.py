@@ -18,20 +18,23 @@ Candidate = tuple[str, str, str, str, str]
 
 
 def candidates(object_id: np.ndarray, split: np.ndarray, path: np.ndarray, part_object: np.ndarray,
-               part_class: np.ndarray, part_link: np.ndarray, splits: Sequence[str], per_split: int
-               ) -> list[Candidate]:
-    """Every candidate, in task, split, assets order: per task and split the first `per_split` objects of the
-    split with a part of the task's class, each with its first such part. object_id, split, path (O,) the assets
-    store's object table; part_object, part_class, part_link (P,) its part table."""
+               part_class: np.ndarray, part_link: np.ndarray, splits: Sequence[str], per_split: int,
+               root_seed: int) -> list[Candidate]:
+    """Every candidate, in task, split, draw order: per task and split `per_split` objects drawn by seed from those
+    of the split with a part of the task's class, each with one such part drawn by seed (as the seed selects its
+    episodes at random). An object's rank and part come from (root seed, 'manipulation-candidates', task/object)
+    alone, not from the assets order or the other objects. object_id, split, path (O,) the assets store's object
+    table; part_object, part_class, part_link (P,) its part table."""
     out = []
     for task in TASKS:
         for s in splits:
-            n = 0
+            drawn = []
             for o in np.flatnonzero(np.asarray(split) == s):
                 links = part_link[(part_object == o) & (part_class == TASK_CLASS[task])]
-                if len(links) and n < per_split:
-                    out.append((task, s, str(object_id[o]), str(path[o]), str(links[0])))
-                    n += 1
+                if len(links):
+                    key = derive_seed(root_seed, "manipulation-candidates", f"{task}/{object_id[o]}")
+                    drawn.append((key, str(object_id[o]), str(path[o]), str(sorted(map(str, links))[key % len(links)])))
+            out += [(task, s, oid, folder, link) for _, oid, folder, link in sorted(drawn)[:per_split]]
     return out
 
 

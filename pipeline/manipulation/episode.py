@@ -36,7 +36,7 @@ from pipeline.manipulation.start_state import (
     part_swing_scale,
     start_qpos,
 )
-from pipeline.manipulation.success import Outcome, SuccessRule, judge
+from pipeline.manipulation.success import FLUNG, JointRange, Outcome, SuccessRule, judge
 from pipeline.manipulation.targets import TASK_CLASS, PartEstimate
 from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED, Franka
 from pipeline.sim.sapien_scene import pose_matrix
@@ -48,7 +48,7 @@ DEFAULT_RULE = SuccessRule()
 SLIP_DISTANCE = 0.06
 """metres between the TCP and the held point (moving with the part) at which the part has slipped"""
 TRACKING_LIMIT = 0.08
-"""metres between the TCP and its target at which the arm is blocked (a collision)"""
+"""metres between the TCP and its target at which the arm is blocked ('arm blocked': something stops the hand)"""
 STALL_DISTANCE = 0.04
 """metres the TCP may lag its target while moving the part; beyond it the part has reached the end of its travel
 (or is stuck), the motion stops and the arm holds where it is (replanning from the observed gripper state)"""
@@ -58,7 +58,8 @@ progress changed less than `STILL_PROGRESS` over the last `STILL_STEPS` control 
 (the end of its travel: the fingers slide along it), the motion stops and the arm holds where it is"""
 STILL_STEPS, STILL_PROGRESS = 5, 0.005
 EXTRA_HOLD_STEPS = 100
-"""control steps the final hold may be extended by while the part still moves (`_hold_until_still`)"""
+"""control steps the final hold may be extended by while the part still moves (`_hold_until_still`, by the
+judge's own stillness test `SuccessRule.is_still`)"""
 EMPTY_GRIP = 0.002
 """metres: fingers closer than this after closing hold nothing"""
 
@@ -87,6 +88,8 @@ class EpisodeResult:
     frames: list[np.ndarray] = field(default_factory=list)
     """key frames (H,W,3) uint8 of the report camera, when recorded"""
     observation: Observation | None = None
+    joint: JointRange = JointRange(1.0, False)
+    """the target joint's range (what `judge` reads the trace with)"""
 
 
 def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], float]:
@@ -104,6 +107,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
     est: PartEstimate | None = None
     obs: Observation | None = None
     frames: list[np.ndarray] = []
+    jr = JointRange(1.0, False)
     try:
         info = read_object(Path(ep.folder))
         q0 = start_qpos(info)
@@ -123,6 +127,8 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         joint = joint_of_link(scene, ep.link)
         along = motion_sign(info, ep.link, cls, boxes[ep.link][1])
         read_progress = _progress_fn(scene, joint.name, along)
+        lo, hi = scene.joint_limits(joint.name)
+        jr = JointRange(hi - lo, str(joint.type).startswith("revolute"))
         rng = np.random.default_rng(ep.seed)
         obs = scene.observe(rng, ep.image_size, ep.fov_deg)
         if estimator is None:
@@ -130,32 +136,32 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         else:
             est = estimator(obs, ep)
         if est is None:
-            return _finish(progress, rule, "perception miss", est, frames, obs)
+            return _finish(progress, rule, "perception miss", est, frames, obs, jr)
         robot = scene.add_robot()
         recorder = _Recorder(scene, record_size) if record_every > 0 else None
         p, r = best_plan(robot, plans(ep.task, est))
         if r.ready is None:
-            return _finish(progress, rule, "unreachable", est, frames, obs)
+            return _finish(progress, rule, "unreachable", est, frames, obs, jr)
         ready = r.ready.copy()
         ready[ARM_DOF:] = p.segments[0].gripper
         robot.reset(ready)
-        failure = _execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, rule.max_steps,
-                           r.path)
+        failure = _execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every,
+                           lambda trace: rule.is_still(np.asarray(trace), jr), rule.max_steps, r.path)
         if recorder is not None:
             frames = recorder.frames
-        return _finish(progress, rule, failure, est, frames, obs)
+        return _finish(progress, rule, failure, est, frames, obs, jr)
     except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
         log.warning("episode %s %s %s: %s\n%s", Path(ep.folder).name, ep.link, ep.task, exc, traceback.format_exc())
-        return _finish(progress, rule, "simulation error", est, frames, obs)
+        return _finish(progress, rule, "simulation error", est, frames, obs, jr)
     finally:
         if scene is not None:
             scene.close()
 
 
 def _finish(progress: list[float], rule: SuccessRule, failure: str, est: PartEstimate | None,
-            frames: list[np.ndarray], obs: Observation | None) -> EpisodeResult:
+            frames: list[np.ndarray], obs: Observation | None, joint: JointRange) -> EpisodeResult:
     trace = np.asarray(progress, np.float64)
-    return EpisodeResult(judge(trace, rule, failure), trace, est, frames, obs)
+    return EpisodeResult(judge(trace, joint, rule, failure), trace, est, frames, obs, joint)
 
 
 class _Recorder:
@@ -183,23 +189,26 @@ def _still(progress: list[float], tolerance: float = STILL_PROGRESS) -> bool:
     return len(progress) > STILL_STEPS and abs(progress[-1] - progress[-1 - STILL_STEPS]) < tolerance
 
 
-def _hold_until_still(poses: np.ndarray, progress: list[float]) -> Iterator[np.ndarray]:
-    """The final hold's poses, then its last pose again while the part still moves (its progress changed by
-    `STILL_PROGRESS` or more over the last `STILL_STEPS` steps), for at most `EXTRA_HOLD_STEPS` more steps:
-    replanning from the observed part state, so a door that swings on after the hand stopped settles."""
+def _hold_until_still(poses: np.ndarray, progress: list[float], still: Callable[[list[float]], bool]
+                      ) -> Iterator[np.ndarray]:
+    """The final hold's poses, then its last pose again while the part still moves (`still`, the judge's test,
+    false), for at most `EXTRA_HOLD_STEPS` more steps: replanning from the observed part state, so a door that
+    swings on after the hand stopped settles."""
     yield from poses
     for _ in range(EXTRA_HOLD_STEPS):
-        if _still(progress, STILL_PROGRESS / 2):
+        if still(progress):
             return
         yield poses[-1]
 
 
 def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[], float], progress: list[float],
-             link: str, recorder: _Recorder | None, record_every: int, max_steps: int,
-             path: list[np.ndarray] | None = None) -> str:
+             link: str, recorder: _Recorder | None, record_every: int, still: Callable[[list[float]], bool],
+             max_steps: int, path: list[np.ndarray] | None = None) -> str:
     """Follow the plan step by step, appending the target's progress per control step; returns the failure reason
-    ('' when the plan ran to its end). `link`: the target part's link (slip checks); `path`: the roll-out's
-    joint path (`RollOut.path`), where each step's IK starts (`warm_start`; None: from the previous solution)."""
+    ('' when the plan ran to its end; 'too many steps' when `max_steps` steps ran out before it did; 'simulation
+    error' on a NaN or flung progress). `link`: the target part's link (slip checks); `still`: the judge's
+    stillness test, which ends the final hold; `path`: the roll-out's joint path (`RollOut.path`), where each
+    step's IK starts (`warm_start`; None: from the previous solution)."""
     q = arm.qpos
     held_local: np.ndarray | None = None
     link_entity = next(lk for lk in scene.object.links if lk.name == link)
@@ -212,10 +221,10 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
         poses = seg.poses if stalled is None or seg.name != "hold" else np.repeat(stalled[None], len(seg.poses), 0)
         steps: Iterable[np.ndarray] = poses
         if seg is p.segments[-1] and seg.name == "hold":
-            steps = _hold_until_still(poses, progress)
+            steps = _hold_until_still(poses, progress, still)
         for k, target in enumerate(steps):
             if step >= max_steps:
-                return ""
+                return "too many steps"
             if stalled_q is not None and seg.name == "hold":
                 q = stalled_q  # hold the joints where they stopped (no IK: the pose is where the arm is)
             else:
@@ -229,6 +238,8 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
             arm.control_step()
             step += 1
             progress.append(float(read_progress()))
+            if not FLUNG[0] <= progress[-1] <= FLUNG[1]:  # NaN fails the test too
+                return "simulation error"
             if recorder is not None and step % record_every == 0:
                 recorder.grab()
             tcp = pose_matrix(arm.tcp_pose())
@@ -249,5 +260,5 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
                 stalled, stalled_q = tcp, arm.qpos
                 break
             if lag > TRACKING_LIMIT:
-                return "collision"
+                return "arm blocked"
     return ""
