@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+TOLERANCE_GRID = ("0,0", "0.01,0", "0.02,0", "0.04,0", "0,5", "0,10", "0.02,10")
+"""the default tolerance curve: exact, translation alone, rotation alone, and the issue's 2 cm + 10° together"""
+
 
 class Profile(BaseModel):
     """Sizes and budgets for one scale of the pipeline."""
@@ -63,6 +66,9 @@ class Profile(BaseModel):
     manipulation_candidates: int = Field(default=20, ge=1, description="candidate objects per task and split (the "
                                          "seed: 20 and 20)")
     manipulation_max_steps: int = Field(default=1000, ge=1, description="control steps an episode may take")
+    tolerance_grid: list[str] = Field(default_factory=lambda: list(TOLERANCE_GRID), description="the report's "
+                                      "tolerance curve: 'METRES,DEGREES' of oracle box error per cell, each a "
+                                      "ManipulationBenchmark on the train split's candidates ([]: no curve)")
 
 
 PROFILES: dict[str, Profile] = {
@@ -92,6 +98,7 @@ PROFILES: dict[str, Profile] = {
         ransac_iterations=50,
         bootstrap_samples=50,
         manipulation_candidates=1,
+        tolerance_grid=["0.02,10"],
     ),
     "quick": Profile(
         name="quick",

@@ -127,6 +127,8 @@ class ManipulationMeta(StageMeta):
     sim_hz: int
     control_hz: int
     max_steps: int
+    estimate_noise: list[float] = [0.0, 0.0]
+    """the oracle's box error [metres, degrees] (the tolerance curve); [0, 0] exact"""
 
 
 class ReportMeta(StageMeta):

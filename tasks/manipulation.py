@@ -4,6 +4,7 @@
     luigi --module tasks ManipulationBenchmark --method oracle
     luigi --module tasks ManipulationBenchmark --method baseline
     luigi --module tasks ManipulationBenchmark --method disco --feature-dim 32 --splits outer_test
+    luigi --module tasks ManipulationBenchmark --method oracle --splits train --estimate-noise 0.02,10
 
 Candidates (`pipeline.manipulation.candidates`, docs/conventions.md §11): the oracle (annotated poses) runs each;
 every other method runs those the oracle completed, with the same per-episode seed (the same viewpoint).
@@ -20,6 +21,7 @@ import numpy as np
 from pipeline.evaluation.inference import perception_args
 from pipeline.manipulation import candidates as plan
 from pipeline.manipulation.episode_item import run_candidate
+from pipeline.manipulation.estimate_noise import EstimateNoise, parse_noise
 from pipeline.perception.perception_training import METHODS
 from pipeline.sim.franka import CONTROL_HZ, SIM_HZ
 from schemas import ManipulationMeta, stages
@@ -29,7 +31,7 @@ from tasks.runner import ITEM_INDEX, Item, PerItemStage, written
 from tasks.train_perception import TrainPerception
 
 MANIPULATION_METHODS = ("oracle", *METHODS)
-ORACLE: dict[str, Any] = {"method": "oracle", "feature_dim": 16, "distill_weight": 1.0}
+ORACLE: dict[str, Any] = {"method": "oracle", "feature_dim": 16, "distill_weight": 1.0, "estimate_noise": ""}
 """the oracle's task parameters: the network settings at their defaults, so that every method (the ablation's
 `distill_weight` 0 too) needs the same oracle task, not one per setting (its store is the same either way)"""
 
@@ -46,12 +48,22 @@ class ManipulationBenchmark(PerItemStage):
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")
     distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
     splits = luigi.Parameter(default="intra_test,outer_test", description="comma-separated candidate splits")
+    estimate_noise = luigi.Parameter(default="", description="oracle only: 'METRES,DEGREES' of error put on every "
+                                     "part box it estimates (the tolerance curve; '' exact)")
 
     def split_list(self) -> list[str]:
         return plan.parse_splits(str(self.splits))
 
+    def noise(self) -> EstimateNoise:
+        """The parsed `--estimate-noise` (ValueError for a bad one, or for one given to a network method)."""
+        noise = parse_noise(str(self.estimate_noise))
+        if not noise.exact and self.method != "oracle":
+            raise ValueError(f"--estimate-noise is the oracle's; --method {self.method} estimates its own poses")
+        return noise
+
     def own_params(self) -> dict[str, Any]:
         params = super().own_params()
+        params["estimate_noise"] = [self.noise().shift, self.noise().turn]  # '0.02,10' is '0.020,10.0'
         if self.method == "oracle":  # no network: its settings do not change the oracle's episodes
             return {k: v for k, v in params.items() if k not in ("feature_dim", "distill_weight")}
         if self.method == "baseline":
@@ -59,7 +71,7 @@ class ManipulationBenchmark(PerItemStage):
         return params
 
     def upstream(self) -> dict[str, StageTask]:
-        self.split_list()  # a bad --splits fails here, before anything runs
+        self.split_list(), self.noise()  # a bad --splits or --estimate-noise fails here, before anything runs
         up: dict[str, StageTask] = {"assets": self.assets()}
         if self.method != "oracle":
             up["perception"] = self.clone(TrainPerception, method=self.method)
@@ -73,7 +85,7 @@ class ManipulationBenchmark(PerItemStage):
         cands = plan.candidates(oid, split, path, po, pc, pl, self.split_list(), p.manipulation_candidates,
                                 self.seed)
         extra: dict[str, Any] = {}
-        done = None
+        done, noise = None, self.noise()
         if self.method != "oracle":
             done = plan.completed(*(np.asarray(inputs["oracle"].read(k)) for k in ("task", "object_id", "link",
                                                                                "success")))
@@ -83,7 +95,8 @@ class ManipulationBenchmark(PerItemStage):
         return [Item(key, folders=("folder",), args={
             "folder": folder, "link": link, "task": task, "method": str(self.method), "seed": seed,
             "image_size": p.image_size, "fov_deg": p.fov_deg, "n_points": p.n_points,
-            "max_steps": p.manipulation_max_steps, "record": record, **extra},
+            "max_steps": p.manipulation_max_steps, "record": record and noise.exact,
+            "estimate_noise": str(self.estimate_noise), **extra},
             tags={"task": task, "object_id": oid, "link": link, "split": split, "method": str(self.method),
                   "frame_episode": ITEM_INDEX})
             for key, (task, split, oid, folder, link), seed, record in plan.episodes(cands, done, self.seed)]
@@ -98,4 +111,4 @@ class ManipulationBenchmark(PerItemStage):
             distill_weight=float(self.distill_weight) if self.method == "disco" else 0.0, splits=self.split_list(),
             perception=perception.fingerprint if perception is not None else "", n_episodes=len(done),
             success_rate=rate, n_candidates=count, sim_hz=SIM_HZ, control_hz=CONTROL_HZ,
-            max_steps=self.prof.manipulation_max_steps)
+            max_steps=self.prof.manipulation_max_steps, estimate_noise=[self.noise().shift, self.noise().turn])

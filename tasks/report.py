@@ -14,6 +14,7 @@ import numpy as np
 
 from pipeline.choices import parse_choices
 from pipeline.report import report_markdown as rm
+from pipeline.report.tolerance_report import grid_cells, success_by_cell
 from schemas import ReportMeta
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
@@ -58,7 +59,9 @@ class RunBenchmark(StageTask):
             **{f"perception_{n}": self.clone(TrainPerception, **params) for n, params in runs.items()},
             **{f"evaluate_{n}": self.clone(Evaluate, **params) for n, params in runs.items()},
             "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
-            **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()}}
+            **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()},
+            **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **{**ORACLE, "splits": "train", "estimate_noise": g})
+               for i, g in enumerate(self.prof.tolerance_grid)}}
         if any(up[f"perception_{n}"].distills for n in runs):  # type: ignore[attr-defined]
             up["teacher"] = self.clone(TrainTeacher2D)
         return up
@@ -85,9 +88,11 @@ class RunBenchmark(StageTask):
                                   ren.read("view_object"))
         poses = {rm.METHOD_LABELS[n]: inputs[f"evaluate_{n}"].path / "pose.md" for n in runs}
         seconds = {n: inputs[n].group.attrs.get("build_seconds") for n in inputs}
+        tolerance = success_by_cell({c: {k: inputs[f"tolerance_{i}"].read(k) for k in ("task", "success")}
+                                     for i, c in enumerate(grid_cells(self.prof.tolerance_grid))})
         report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, by_label,
                                  rm.METHOD_LABELS["oracle"], {k: p.read_text() for k, p in poses.items()
-                                                              if p.is_file()}, samples)
+                                                              if p.is_file()}, samples, tolerance)
         for name, content in rm.report_files(report).items():  # on whatever filesystem the root is
             (writer.path / name).write_bytes(content)
         return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})

@@ -320,3 +320,22 @@ def test_the_arm_runs_on_the_roll_outs_joint_path(table: Path, monkeypatch: pyte
     S = roll_out_mod.ROLL_OUT_STRIDE
     for j in range(1, 3):
         np.testing.assert_allclose(starts[j * S][:7], roll.path[0][j][:7], atol=1e-12)
+
+
+@pytest.mark.parametrize("category, part_class, task", [("Remote", "slider_button", "press_button"),
+                                                        ("Safe", "hinge_door", "open_door")])
+def test_an_estimate_2cm_and_10_degrees_off_still_succeeds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                           category: str, part_class: str, task: str) -> None:
+    """The oracle's boxes moved by 2 cm and turned by 10° (`--estimate-noise 0.02,10`): the observed points put the
+    estimate back on the part and the episode succeeds; without the refinement (too few points, by the threshold)
+    the same noisy episode fails."""
+    import pipeline.manipulation.observed as observed
+    from pipeline.manipulation.estimate_noise import EstimateNoise
+
+    folder, _, link = _generated(tmp_path, category, part_class)
+    ep = Episode(str(folder), link, task, seed=0, noise=EstimateNoise(0.02, 10.0))
+    r = run_episode(ep)
+    assert r.outcome.success, r.outcome
+    monkeypatch.setattr(observed, "MIN_POINTS", 10**9)
+    raw = run_episode(ep)
+    assert not raw.outcome.success and raw.outcome.failure in ("not far enough", "unreachable"), raw.outcome

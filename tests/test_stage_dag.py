@@ -178,6 +178,23 @@ def test_one_oracle_task_serves_every_method() -> None:
     assert len(ups) == 4 and len(oracles) == 1, oracles
 
 
+def test_the_tolerance_cells_are_noisy_oracles_on_the_train_split() -> None:
+    """One oracle ManipulationBenchmark per cell of the profile's `tolerance_grid`, on `train` (never a test split),
+    each with its cell's box error; none of them is the exact oracle the other methods read."""
+    from schemas.profile import PROFILES
+    from tasks.manipulation import ManipulationBenchmark
+    from tasks.report import RunBenchmark
+
+    bench = RunBenchmark(profile="quick", methods="baseline")
+    cells = {n: t for n, t in bench.upstream().items() if n.startswith("tolerance_")}
+    assert [cells[f"tolerance_{i}"].estimate_noise for i in range(len(cells))] == PROFILES["quick"].tolerance_grid
+    assert all(isinstance(t, ManipulationBenchmark) and t.method == "oracle" and t.split_list() == ["train"]
+               for t in cells.values())
+    assert len({t.fingerprint for t in cells.values()}) == len(cells)  # each cell its own store
+    exact = bench.upstream()["manipulation_baseline"].upstream()["oracle"]
+    assert exact.fingerprint not in {t.fingerprint for t in cells.values()} and exact.noise().exact
+
+
 def test_run_benchmark_leaves_out_the_methods_not_asked_for() -> None:
     """`RunBenchmark --methods`: only the named trained rows (and the oracle) are upstream, the teacher only when a
     distilled run is among them, the order of the names does not matter, and a bad name fails before any work."""

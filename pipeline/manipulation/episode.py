@@ -24,6 +24,8 @@ import numpy as np
 from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
+from pipeline.manipulation.estimate_noise import EstimateNoise, noise_rng, noisy_estimate
+from pipeline.manipulation.observed import link_points
 from pipeline.manipulation.placement import object_scale, reach_point
 from pipeline.manipulation.policies import Plan, plans
 from pipeline.manipulation.roll_out import IK_TOLERANCE, best_plan, choose_placement, warm_start
@@ -77,6 +79,8 @@ class Episode:
     seed: int
     image_size: int = 128
     fov_deg: float = 35.0
+    noise: EstimateNoise = EstimateNoise()
+    """the oracle's estimate error (the tolerance curve; `estimate_noise`); ignored with an estimator"""
 
 
 @dataclass
@@ -100,7 +104,7 @@ def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], f
 
 def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRule = DEFAULT_RULE,
                 record_every: int = 0, record_size: int = 256) -> EpisodeResult:
-    """Run one episode. `estimator` None is the oracle. `record_every` > 0 keeps a report-camera frame every so many
+    """Run one episode. `estimator` None is the oracle (with `ep.noise`, a noisy one). `record_every` > 0 keeps a report-camera frame every so many
     control steps. Never raises for a failure inside the episode."""
     progress: list[float] = []
     scene: EpisodeScene | None = None
@@ -131,8 +135,11 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         jr = JointRange(hi - lo, str(joint.type).startswith("revolute"))
         rng = np.random.default_rng(ep.seed)
         obs = scene.observe(rng, ep.image_size, ep.fov_deg)
-        if estimator is None:
-            est = oracle_estimate(boxes, ep.link, ep.task, T, scale)
+        if estimator is None and ep.noise.exact:
+            est = oracle_estimate(boxes, ep.link, ep.task, T, scale, link_points(obs, info.links))
+        elif estimator is None:
+            est = noisy_estimate(boxes, ep.link, ep.task, T, scale, ep.noise, noise_rng(ep.seed),
+                                 link_points(obs, info.links))
         else:
             est = estimator(obs, ep)
         if est is None:

@@ -11,6 +11,7 @@ import numpy as np
 
 from pipeline.evaluation.inference import InferenceConfig
 from pipeline.manipulation.episode import Episode, Estimator, run_episode
+from pipeline.manipulation.estimate_noise import parse_noise
 from pipeline.manipulation.perception_loop import network_estimator
 from pipeline.manipulation.success import SuccessRule
 from pipeline.perception.stored_weights import cached_network
@@ -20,20 +21,23 @@ RECORD_EVERY = 10
 """control steps between two key frames of a recorded episode"""
 RECORD_SIZE = 192
 """pixels (square) of the report camera"""
+
+
 def run_candidate(folder: str, link: str, task: str, method: str, seed: int, image_size: int, fov_deg: float,
                   n_points: int, max_steps: int, record: bool, perception_path: str = "",
                   perception_meta: dict[str, Any] | None = None, inlier_threshold: float = 0.02,
-                  ransac_iterations: int = 100, extent_quantile: float = 1.0
+                  ransac_iterations: int = 100, extent_quantile: float = 1.0, estimate_noise: str = ""
                   ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
-    progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`."""
+    progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`. `estimate_noise`: the oracle's
+    box error 'METRES,DEGREES' ('' exact)."""
     estimator: Estimator | None = None
     if method != "oracle":
         net, forward = cached_network(perception_path, perception_meta or {})
         cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations,
                               extent_quantile=extent_quantile)
         estimator = network_estimator(net, cfg, n_points)
-    ep = Episode(folder, link, task, seed, image_size, fov_deg)
+    ep = Episode(folder, link, task, seed, image_size, fov_deg, parse_noise(estimate_noise))
     result = run_episode(ep, estimator, SuccessRule(max_steps=max_steps), record_every=RECORD_EVERY if record else 0,
                          record_size=RECORD_SIZE)
     o = result.outcome

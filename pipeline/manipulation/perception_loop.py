@@ -44,7 +44,8 @@ def world_boxes(obs: Observation, net: PerceptionNet, cfg: InferenceConfig, n_po
         pose = fit_pose(pred.npcs[mask], xyz[mask], int(cls), s["center"], float(s["radius"]), cfg,
                         derive_seed(seed, "manipulation", f"pose/{k}"))
         if pose.ok:
-            out.append((int(cls), float(pred.scores[k]), Box(R_c @ pose.R, R_c @ pose.t + t_c, pose.size)))
+            seen = np.asarray(s["xyz"], np.float64)[mask] @ R_c.T + t_c  # the instance's observed points
+            out.append((int(cls), float(pred.scores[k]), Box(R_c @ pose.R, R_c @ pose.t + t_c, pose.size, seen)))
     return out
 
 

@@ -4,6 +4,8 @@ puts within the arm's reach."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from pipeline.annotate.view_labels import posed_boxes
@@ -32,11 +34,13 @@ def object_boxes(info: ObjectInfo, qpos: dict[str, float]) -> dict[str, tuple[in
 
 
 def oracle_estimate(boxes: dict[str, tuple[int, Box]], link: str, task: str, T: np.ndarray,
-                    scale: float) -> PartEstimate:
-    """The ground-truth estimate: the annotated box of `link` and the handles, carried into the world."""
-    cls, box = boxes[link]
-    handles = [b.transformed(T, scale) for c, b in boxes.values() if c in HANDLE_CLASSES]
-    return estimate(cls, box.transformed(T, scale), handles, task)
+                    scale: float, seen: dict[str, np.ndarray] | None = None) -> PartEstimate:
+    """The ground-truth estimate: the annotated box of `link` and the handles, carried into the world; `seen`:
+    link -> observed world points (N,3), which the boxes carry (`observed.refine`)."""
+    seen = seen or {}
+    world = {lk: (c, replace(b.transformed(T, scale), points=seen.get(lk))) for lk, (c, b) in boxes.items()}
+    cls, box = world[link]
+    return estimate(cls, box, [b for c, b in world.values() if c in HANDLE_CLASSES], task)
 
 
 def part_swing_scale(boxes: dict[str, tuple[int, Box]], link: str, task: str) -> float:

@@ -28,15 +28,18 @@ box's outward axis (and 1 cm along the others)"""
 
 @dataclass
 class Box:
-    """An oriented box: R (3,3) part axes as columns, t (3,) centre, size (3,) edge lengths, metres."""
+    """An oriented box: R (3,3) part axes as columns, t (3,) centre, size (3,) edge lengths, metres; `points`
+    (N,3) the observed points of the part in the same frame, when known (`pipeline.manipulation.observed`)."""
 
     R: np.ndarray
     t: np.ndarray
     size: np.ndarray
+    points: np.ndarray | None = None
 
     def transformed(self, T: np.ndarray, scale: float = 1.0) -> Box:
-        """The box scaled by `scale` about the origin, then moved by the rigid T (4,4)."""
-        return Box(T[:3, :3] @ self.R, T[:3, :3] @ (scale * self.t) + T[:3, 3], scale * self.size)
+        """The box (and its points) scaled by `scale` about the origin, then moved by the rigid T (4,4)."""
+        pts = None if self.points is None else (scale * self.points) @ T[:3, :3].T + T[:3, 3]
+        return Box(T[:3, :3] @ self.R, T[:3, :3] @ (scale * self.t) + T[:3, 3], scale * self.size, pts)
 
 
 @dataclass
@@ -75,7 +78,15 @@ def attach_handle(part: Box, handles: Sequence[Box], task: str) -> Box | None:
 
 
 def estimate(part_class: int, box: Box, handles: Sequence[Box], task: str) -> PartEstimate:
-    """A PartEstimate from a box of the task's class and the candidate handle boxes (same frame)."""
+    """A PartEstimate from a box of the task's class and the candidate handle boxes (same frame). Boxes that carry
+    their observed points are first corrected by them (`observed.refine`; not a hinge handle's, whose bar and
+    legs are no face), so the joint and the handle attachment follow what the camera saw."""
+    from pipeline.manipulation.observed import refine
+
+    if task != "manipulate_handle":
+        facing = box.R[:, outward_axis(task)]
+        box = refine(box, facing)
+        handles = [refine(h, facing, turn_to_face=False) for h in handles]
     jtype, axis, origin = joint_from_box(int(part_class), box.R, box.t, box.size)
     if axis is None or origin is None:
         raise ValueError(f"part class {part_class} has no joint to act on")

@@ -1,6 +1,6 @@
 """`report.md` of `RunBenchmark` (docs/architecture.md): the dataset summary with per-stage build times, the
 generated-image grid, the training table, Table 1 with the pose tables, Table 2 with the failure reasons, the
-oracle's key frames and one MP4 per task. Everything arrives as values; the task reads the stores."""
+tolerance curve, the oracle's key frames and one MP4 per task. Everything arrives as values; the task reads the stores."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from pipeline.report.manipulation_report import (
     key_frames_figure,
     table2_markdown,
 )
+from pipeline.report.tolerance_report import tolerance_figure, tolerance_markdown
 
 TRAINING_KEYS = ("val_miou", "majority_miou", "epochs_run", "best_epoch", "seconds_per_epoch")
 METHOD_RUNS: dict[str, dict[str, Any]] = {"baseline": {"method": "baseline"},
@@ -62,6 +63,8 @@ class ReportInputs:
     oracle_label: str
     pose: Mapping[str, str] = field(default_factory=dict)
     samples: tuple[list[Any], list[Any], list[list[str]], list[str]] | None = None
+    tolerance: Mapping[tuple[float, float], Mapping[str, tuple[int, int]]] = field(default_factory=dict)
+    """the tolerance curve: (metres, degrees) -> task -> (successes, episodes) (`tolerance_report`)"""
 
 
 def sample_views(render_rgb: Any, generated_rgb: Any, prompts: Any, category: np.ndarray, object_id: np.ndarray,
@@ -117,6 +120,13 @@ def write_report(folder: Path, r: ReportInputs) -> Path:
     for label, text in r.pose.items():
         out += [f"### Pose errors: {label}", "", text, ""]
     out += ["## Table 2: manipulation", "", r.table2, "", "### Failure reasons", "", failure_table_markdown(r.manip)]
+    if r.tolerance:
+        save_figure(tolerance_figure(r.tolerance), folder / "tolerance.png")
+        out += ["### Tolerance of the policies to pose error (oracle, train split)", "",
+                "The oracle's part boxes (target and handles) each moved by the error of the column (a random "
+                "direction and axis per episode, the same for every column), its joint and handle derived from the "
+                "moved boxes; successes / episodes.", "", tolerance_markdown(r.tolerance),
+                "![tolerance](tolerance.png)", ""]
     oracle = r.manip[r.oracle_label]
     if key_frames_figure(oracle, folder / "key_frames.png") is not None:
         out += ["### Key frames (oracle, first candidate of each task)", "", "![key frames](key_frames.png)", ""]

@@ -1,0 +1,120 @@
+"""Estimates refined by what the camera sees (docs/conventions.md §11): the observed points of a part correct its
+estimated box before a policy plans on it, so a pose a few centimetres or degrees off still puts the fingers on
+the part.
+
+A `Box` may carry `points` (N,3), world metres: the observed points of that part (the oracle: the observation's
+pixels of the part's link; a network: its predicted instance's points). `refine` then, with enough points:
+1. turns the box so its outward axis (the face the arm meets) is the observed face's normal (the least-variance
+   direction of the points, when they are planar, refitted on the points near the outer face), signed as the
+   estimate's;
+2. turns it about that axis so the in-face axis nearest the vertical is vertical, when it is within
+   `VERTICAL_SNAP` of it (objects stand upright on the ground: the robot knows gravity);
+3. moves it along the outward axis so its outer face is at the observed surface (`FACE_QUANTILE` of the points'
+   heights), and, for small parts (at most `SMALL_PART` across), across the face to the points' centroid.
+Corrections below `MIN_TURN` / `MIN_MOVE` are not made.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from pipeline.geometry.camera import backproject
+from pipeline.manipulation.episode_scene import Observation
+from pipeline.manipulation.targets import Box
+
+MIN_POINTS = 8
+PLANAR = 0.15
+"""the points are a face when the least spread is below this fraction of the middle one (standard deviations)"""
+VERTICAL_SNAP = np.radians(20.0)
+FACE_QUANTILE = 0.9
+FACE_BAND = 0.01
+"""metres: the points this close to the outer face are the face (`face_normal`'s second fit)"""
+MIN_TURN, MIN_MOVE = np.radians(1.0), 0.003
+"""corrections smaller than these (radians, metres) are not made: an estimate that is already right stays as it is"""
+SMALL_PART = 0.15
+"""metres: parts no wider than this across their face are centred on their observed points (a handle, a button);
+larger ones (doors, drawer fronts) keep their estimated centre across, which occlusion would bias"""
+
+
+def link_points(obs: Observation, links: Sequence[str]) -> dict[str, np.ndarray]:
+    """link name -> (N,3) world points of the observation's pixels of that link (`obs.link_seg` indexes `links`)."""
+    cam = backproject(obs.depth, obs.K)
+    R, t = obs.cam2world[:3, :3], obs.cam2world[:3, 3]
+    out = {}
+    for i in np.unique(obs.link_seg[(obs.link_seg >= 0) & (obs.depth > 0)]):
+        sel = (obs.link_seg == i) & (obs.depth > 0)
+        out[links[int(i)]] = cam[sel] @ R.T + t
+    return out
+
+
+def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3,3) the smallest rotation taking unit vector a to unit vector b."""
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis), float(np.clip(a @ b, -1.0, 1.0))
+    if s < 1e-12:
+        return np.eye(3)
+    return Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_matrix()
+
+
+def _least_spread(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(3,) the direction of least spread of points (N,3) and (3,) the singular values."""
+    _, s, vt = np.linalg.svd(points - points.mean(0), full_matrices=False)
+    return vt[2], s
+
+
+def face_normal(points: np.ndarray, toward: np.ndarray) -> np.ndarray | None:
+    """(3,) unit normal, signed along `toward` (3,), of the outer face of points (N,3) that lie on a face
+    (`PLANAR`), else None. The fit is repeated on the points within `FACE_BAND` of the outer face, so the part's
+    visible sides (a thick door's edge) do not tilt it."""
+    if len(points) < MIN_POINTS:
+        return None
+    n, s = _least_spread(points)
+    if not (s[1] > 0 and s[2] / s[1] < PLANAR):
+        return None
+    for _ in range(2):
+        n = n if n @ toward >= 0 else -n
+        h = points @ n
+        front = points[h >= np.quantile(h, FACE_QUANTILE) - FACE_BAND]
+        if len(front) < MIN_POINTS:
+            break
+        n, _ = _least_spread(front)
+    return n if n @ toward >= 0 else -n
+
+
+def refine(box: Box, direction: np.ndarray, turn_to_face: bool = True) -> Box:
+    """`box` (world) corrected by its observed `points` (the module's steps 1-3; step 1 only with `turn_to_face`:
+    not for a handle, whose points are a bar, not a face); `direction` (3,): roughly where the face the arm meets
+    looks (the box column most aligned with it, signed, is the outward axis; the box's own axes keep their
+    meaning, which the joint recipes read). Unchanged without enough points."""
+    pts = box.points
+    if pts is None or len(pts) < MIN_POINTS:
+        return box
+    R = box.R.copy()
+    k_out = int(np.argmax(np.abs(R.T @ direction)))
+    sign = 1.0 if R[:, k_out] @ direction >= 0 else -1.0
+    n = face_normal(pts, sign * R[:, k_out]) if turn_to_face else None
+    if n is not None and np.arccos(np.clip(n @ (sign * R[:, k_out]), -1.0, 1.0)) > MIN_TURN:
+        R = _turn(sign * R[:, k_out], n) @ R
+    up = np.array([0.0, 0.0, 1.0])
+    a = sign * R[:, k_out]
+    others = [k for k in range(3) if k != k_out]
+    k = max(others, key=lambda j: abs(R[:, j] @ up))
+    in_face_up = up - (up @ a) * a
+    if np.linalg.norm(in_face_up) > 0.5:  # a face that stands up: its vertical lies in it
+        target = in_face_up / np.linalg.norm(in_face_up) * np.sign(R[:, k] @ up)
+        if MIN_TURN < np.arccos(np.clip(R[:, k] @ target, -1.0, 1.0)) <= VERTICAL_SNAP:
+            R = _turn(R[:, k], target) @ R
+    a = sign * R[:, k_out]
+    t = box.t.copy()
+    face = np.quantile(pts @ a, FACE_QUANTILE) - box.size[k_out] / 2 - box.t @ a
+    if abs(face) > MIN_MOVE:
+        t = t + a * face
+    if max(box.size[j] for j in others) <= SMALL_PART:
+        across = pts.mean(0) - t
+        across = across - (across @ a) * a
+        if np.linalg.norm(across) > MIN_MOVE:
+            t = t + across
+    return Box(R, t, box.size.copy(), pts)

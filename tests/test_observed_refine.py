@@ -1,0 +1,74 @@
+"""Estimates refined by the observed points (`pipeline.manipulation.observed`): a box turned and shifted off its
+part comes back onto the face the camera saw, and the observation's pixels become each link's world points."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pipeline.geometry.camera import intrinsics
+from pipeline.manipulation.episode_scene import Observation
+from pipeline.manipulation.estimate_noise import EstimateNoise, perturb_box
+from pipeline.manipulation.observed import link_points, refine
+from pipeline.manipulation.targets import Box
+
+
+def _face_points(box: Box, axis: int, n: int = 400, seed: int = 0) -> np.ndarray:
+    """n points on the box's outer face along +axis (world metres)."""
+    rng = np.random.default_rng(seed)
+    local = (rng.random((n, 3)) - 0.5) * box.size
+    local[:, axis] = box.size[axis] / 2
+    return local @ box.R.T + box.t
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(a @ b, -1, 1))))
+
+
+@pytest.mark.parametrize("size, small", [((0.4, 0.6, 0.02), False), ((0.03, 0.03, 0.008), True)])
+def test_a_noisy_box_comes_back_onto_the_observed_face(size: tuple[float, float, float], small: bool) -> None:
+    """A door (40 × 60 cm, standing, facing −x towards the arm) and a 3 cm button: moved 2 cm and turned 10°, then
+    refined by the points of the true face: its outward axis is the face normal, its upright axis vertical, its
+    outer face on the points, and the small part (only) centred on them."""
+    R = Rotation.from_euler("y", -90, degrees=True).as_matrix() @ Rotation.from_euler("z", 90, degrees=True).as_matrix()
+    true = Box(R, np.array([0.6, 0.1, 0.5]), np.array(size))
+    assert abs(true.R[:, 2] @ [-1, 0, 0]) > 0.99  # +z faces the arm
+    pts = _face_points(true, 2)
+    for seed in range(5):
+        noisy = perturb_box(Box(true.R, true.t, true.size, pts), EstimateNoise(0.02, 10.0), np.random.default_rng(seed))
+        fixed = refine(noisy, noisy.R[:, 2])
+        assert _angle(fixed.R[:, 2], true.R[:, 2]) < 0.5  # the face normal
+        up = max(range(3), key=lambda k: abs(fixed.R[:, k] @ [0, 0, 1]))
+        assert abs(fixed.R[:, up] @ [0, 0, 1]) > 0.9999  # snapped upright
+        face = (fixed.t + fixed.R[:, 2] * size[2] / 2 - true.t) @ true.R[:, 2] - size[2] / 2
+        assert abs(face) < 2e-3  # its outer face on the observed surface
+        across = fixed.t - true.t - ((fixed.t - true.t) @ true.R[:, 2]) * true.R[:, 2]
+        assert (np.linalg.norm(across) < 3e-3) == small or np.linalg.norm(noisy.t - true.t) < 3e-3
+    assert refine(Box(true.R, true.t, true.size, pts[:3]), true.R[:, 2]).t is true.t  # too few points: as it was
+    assert refine(Box(true.R, true.t, true.size), true.R[:, 2]).t is true.t
+
+
+def test_the_box_axes_keep_their_meaning() -> None:
+    """Refining turns the box; it never flips or swaps its axes (the joint recipes read them)."""
+    true = Box(np.eye(3), np.zeros(3), np.array([0.3, 0.5, 0.02]))
+    pts = _face_points(true, 2)
+    fixed = refine(perturb_box(Box(true.R, true.t, true.size, pts), EstimateNoise(0.0, 10.0),
+                               np.random.default_rng(1)), np.array([0.0, 0.0, -1.0]))  # asked from the other side
+    assert np.all(np.diag(fixed.R) > 0.95) and np.isclose(np.linalg.det(fixed.R), 1.0)
+
+
+def test_link_points_are_the_pixels_of_each_link_in_the_world() -> None:
+    K = intrinsics(8, 8, 60.0)
+    depth = np.zeros((8, 8), np.float32)
+    seg = np.full((8, 8), -1, np.int16)
+    depth[2:4, 2:4], seg[2:4, 2:4] = 1.0, 1
+    depth[5, 5], seg[5, 5] = 2.0, 0
+    seg[0, 0] = 0  # no depth: not a point
+    cam2world = np.eye(4)
+    cam2world[:3, 3] = [0.0, 0.0, 1.0]
+    obs = Observation(np.zeros((8, 8, 3), np.uint8), depth, seg, K, cam2world)
+    pts = link_points(obs, ["base", "link_1"])
+    assert pts["link_1"].shape == (4, 3) and pts["base"].shape == (1, 3)
+    np.testing.assert_allclose(pts["link_1"][:, 2], 2.0)  # depth 1 in front of a camera at z = 1
+    np.testing.assert_allclose(pts["base"][0], [(5.5 - 4) / K[0, 0] * 2, (5.5 - 4) / K[1, 1] * 2, 3.0])
