@@ -56,10 +56,7 @@ class ManipulationBenchmark(PerItemStage):
 
     def noise(self) -> EstimateNoise:
         """The parsed `--estimate-noise` (ValueError for a bad one, or for one given to a network method)."""
-        noise = parse_noise(str(self.estimate_noise))
-        if not noise.exact and self.method != "oracle":
-            raise ValueError(f"--estimate-noise is the oracle's; --method {self.method} estimates its own poses")
-        return noise
+        return parse_noise(str(self.estimate_noise), str(self.method))
 
     def own_params(self) -> dict[str, Any]:
         params = super().own_params()

@@ -34,10 +34,13 @@ class EstimateNoise:
         return f"{self.shift * 100:g} cm, {self.turn:g}°"
 
 
-def parse_noise(text: str) -> EstimateNoise:
-    """'0.02,10' (metres, degrees) -> EstimateNoise; '' is no noise. ValueError for anything else."""
+def parse_noise(text: str, method: str = "oracle") -> EstimateNoise:
+    """'0.02,10' (metres, degrees) -> EstimateNoise; '' is no noise. ValueError for anything else, and for noise
+    given to a `method` other than the oracle (a network estimates its own poses)."""
     if not str(text).strip():
         return EstimateNoise()
+    if method != "oracle":
+        raise ValueError(f"--estimate-noise is the oracle's; --method {method} estimates its own poses")
     parts = str(text).split(",")
     try:
         shift, turn = (float(p) for p in parts)
