@@ -288,6 +288,10 @@ MANIPULATION = register(StageContract(
         A("success", "bool", EPISODE), A("steps", "int32", EPISODE, doc="control steps run"),
         A("failure", "str", EPISODE, doc="'' on success, else one of pipeline.manipulation.success.FAILURES"),
         A("final_progress", "float64", EPISODE),
+        A("placement", "float64", ("episode", "row", "col"), fill_value=float("nan"),
+          doc="the object root's world pose (4×4) the episode ran with: the oracle's placement search, reused by "
+              "the other methods; NaN when it failed before one"),
+        A("scale", "float64", EPISODE, fill_value=float("nan"), doc="the object's scale in the episode"),
         A("progress", "float32", ("episode", "step"), fill_value=float("nan"),
           doc="fraction of the part's motion range per control step; NaN after the episode ended"),
         A("frame_rgb", "uint8", ("frame", "row", "col", "channel"), chunk_lead=1,

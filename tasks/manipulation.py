@@ -84,8 +84,8 @@ class ManipulationBenchmark(PerItemStage):
         extra: dict[str, Any] = {}
         done, noise = None, self.noise()
         if self.method != "oracle":
-            done = plan.completed(*(np.asarray(inputs["oracle"].read(k)) for k in ("task", "object_id", "link",
-                                                                               "success")))
+            done = plan.completed(*(np.asarray(inputs["oracle"].read(k)) for k in (
+                "task", "object_id", "link", "success", "placement")))
             perception = inputs["perception"]
             extra = perception_args(str(perception.path), perception.stage_meta or {}, p.pose_inlier_threshold,
                                     p.pose_extent_quantile, p.ransac_iterations)
@@ -93,7 +93,8 @@ class ManipulationBenchmark(PerItemStage):
             "folder": folder, "link": link, "task": task, "method": str(self.method), "seed": seed,
             "image_size": p.image_size, "fov_deg": p.fov_deg, "n_points": p.n_points,
             "max_steps": p.manipulation_max_steps, "record": record and noise.exact,
-            "estimate_noise": str(self.estimate_noise), **extra},
+            "estimate_noise": str(self.estimate_noise), **extra,
+            **({} if done is None else {"placement": done[(task, oid, link)]})},
             tags={"task": task, "object_id": oid, "link": link, "split": split, "method": str(self.method),
                   "frame_episode": ITEM_INDEX})
             for key, (task, split, oid, folder, link), seed, record in plan.episodes(cands, done, self.seed)]

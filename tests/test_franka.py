@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import sapien
 
-from pipeline.sim.franka import CONTROL_HZ, GRIPPER_OPEN, SIM_HZ, Franka, panda_urdf
+from pipeline.sim.franka import ARM_DOF, CONTROL_HZ, GRIPPER_OPEN, REST_QPOS, SIM_HZ, Franka, panda_urdf
 from pipeline.sim.sapien_scene import new_scene
 
 
@@ -96,3 +96,17 @@ def test_ik_keeps_the_joint_limits_where_pinocchio_does_not(arm: Franka) -> None
     low = target.copy()
     low[2, 3] = 0.35
     assert arm.within_limits(arm.ik(low, initial=np.asarray(q)).qpos)  # from Pinocchio's answer: back inside
+
+
+def test_the_exact_jacobian_matches_central_differences(arm: Franka) -> None:
+    """`Franka.jacobian` (Pinocchio's body Jacobian carried into the world) against its slow reference at poses
+    across the workspace: the linear rows are the TCP's velocity, the angular rows unit joint axes."""
+    rng = np.random.default_rng(0)
+    lim = arm.arm_limits
+    for _ in range(5):
+        q = REST_QPOS.copy()
+        q[:ARM_DOF] = lim[:, 0] + (lim[:, 1] - lim[:, 0]) * rng.uniform(0.2, 0.8, ARM_DOF)
+        J, ref = arm.jacobian(q), arm.jacobian_reference(q)
+        assert J.shape == (6, ARM_DOF)
+        np.testing.assert_allclose(J, ref, atol=2e-4)
+        np.testing.assert_allclose(np.linalg.norm(J[3:], axis=0), 1.0, atol=1e-6)  # revolute joints

@@ -80,6 +80,19 @@ def test_the_oracle_opens_a_generated_drawer(table: Path) -> None:
     assert r.estimate is not None and r.estimate.handle is not None  # it pulled by the handle
 
 
+def test_a_recorded_placement_is_reused_not_searched_again(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The oracle's episode records its placement; an episode given it runs in that scene without calling the
+    placement search (what the other methods do with the oracle's store)."""
+    first = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
+    assert first.placement is not None and first.placement.shape == (4, 4) and first.scale > 0
+    calls: list[int] = []
+    monkeypatch.setattr(episode_mod, "choose_placement", lambda *a, **k: calls.append(1) or np.eye(4))
+    again = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, placement=first.placement))
+    assert calls == [] and np.array_equal(again.placement, first.placement) and again.outcome == first.outcome
+    run_episode(Episode(str(table), "link_1", "open_drawer", seed=3), rule=SuccessRule(max_steps=5))
+    assert calls == [1]  # without one, the search runs (the spy is what it would call)
+
+
 def test_the_oracle_presses_a_generated_button(tmp_path: Path) -> None:
     remote, _, button = _generated(tmp_path, "Remote", "slider_button")
     r = run_episode(Episode(str(remote), button, "press_button", seed=0))

@@ -136,10 +136,10 @@ def test_failing_task_exits_nonzero() -> None:
 
 
 def test_run_benchmark_cli(store_root: Path) -> None:
-    """`make benchmark`'s command: two Luigi workers (the training runs side by side, the data stages alone), with
-    two of the three trained rows (`--methods`; the ablation row is the distilled one's path at w = 0)."""
-    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods",
-               "baseline,disco")
+    """`make benchmark`'s command: two Luigi workers, with one of the three trained rows (`--methods baseline`: the
+    memory-root DAG test in test_fsspec_root runs the distilled row, teacher included, so the two whole-DAG tests
+    share no trained work; the ablation row is the distilled one's path at w = 0)."""
+    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods", "baseline")
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"stage": "report"' in r.stderr
     report = stores.open("report")
@@ -148,21 +148,31 @@ def test_run_benchmark_cli(store_root: Path) -> None:
     assert f"report: {md}" in r.stdout  # the path it prints at the end is the committed report's
     text = md.read_text()
     for section in ("## Dataset", "## Generated images", "## Training", "## Table 1", "### Pose errors",
-                    "## Table 2: manipulation", "DisCo (published)", "### Failure reasons", "build seconds"):
+                    "## Table 2: manipulation", "DisCo (published)", "### Failure reasons", "build seconds",
+                    "### Tolerance of the policies to pose error", "| task | 2 cm + 10° |"):
         assert section in text, section
+    assert "![tolerance](tolerance.png)" in text and (report.path / "tolerance.png").stat().st_size > 0
     assert "![generated](generated.png)" in text and (report.path / "generated.png").stat().st_size > 0
-    assert "baseline (GAPartNet)" in text and "no distillation" not in text, "the rows asked for, only"
+    assert "baseline (GAPartNet)" in text and "no distillation" not in text and "| disco |" not in text, \
+        "the rows asked for, only"
+    assert "teacher" not in report.meta.upstream  # no distilled row: no teacher
     oracle = stores.open("manipulation", fingerprint=report.meta.upstream["manipulation_oracle"])
     assert len(oracle.read("task")) == 8  # one candidate per task and split (smoke)
     assert set(oracle.read("failure")[~oracle.read("success")]) <= set(FAILURES) - {""}
     done = int(oracle.read("success").sum())
-    for name in ("baseline", "disco"):  # the other methods run the oracle's completed candidates only
+    cell = stores.open("manipulation", fingerprint=report.meta.upstream["tolerance_0"])
+    assert set(cell.read("split")) <= {"train"} and (cell.stage_meta or {})["estimate_noise"] == [0.02, 10.0]
+    for name in ("baseline",):  # the other methods run the oracle's completed candidates only
         other = stores.open("manipulation", fingerprint=report.meta.upstream[f"manipulation_{name}"])
         assert len(other.read("task")) == done and set(other.read("method")) <= {name}
+        where = {(t, o, lk): T for t, o, lk, T in zip(*(oracle.read(k) for k in ("task", "object_id", "link",
+                                                                             "placement")), strict=True)}
+        for t, o, lk, T in zip(*(other.read(k) for k in ("task", "object_id", "link", "placement")), strict=True):
+            assert np.array_equal(T, where[(t, o, lk)])  # in the oracle's scene, not a placement of its own
     if len(oracle.read("frame_episode")):  # recorded episodes: key frames and one video per task
         assert "![key frames](key_frames.png)" in text and (report.path / "key_frames.png").is_file()
         assert list(report.path.glob("episode_*.mp4"))
-    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--methods", "disco,baseline")
+    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--methods", "baseline")
     assert r2.returncode == 0 and '"stage": "report"' not in r2.stderr, "a cached DAG re-runs nothing"
 
 

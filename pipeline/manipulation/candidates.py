@@ -3,7 +3,7 @@ task and split, the ones the oracle completed (every other method runs only thos
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -38,10 +38,12 @@ def candidates(object_id: np.ndarray, split: np.ndarray, path: np.ndarray, part_
     return out
 
 
-def completed(task: np.ndarray, object_id: np.ndarray, link: np.ndarray, success: np.ndarray
-              ) -> set[tuple[str, str, str]]:
-    """(task, object_id, link) of the successful episodes of a run (the oracle's: the other methods' candidates)."""
-    return {(str(t), str(o), str(lk)) for t, o, lk, s in zip(task, object_id, link, success, strict=True) if bool(s)}
+def completed(task: np.ndarray, object_id: np.ndarray, link: np.ndarray, success: np.ndarray,
+              placement: np.ndarray) -> dict[tuple[str, str, str], list[float]]:
+    """(task, object_id, link) -> placement (16 floats, the 4×4 row-major object pose) of the successful episodes
+    of a run (the oracle's: the other methods' candidates, each in the oracle's scene)."""
+    return {(str(t), str(o), str(lk)): [float(v) for v in np.asarray(T).ravel()]
+            for t, o, lk, s, T in zip(task, object_id, link, success, placement, strict=True) if bool(s)}
 
 
 def success_rates(task: np.ndarray, split: np.ndarray, success: np.ndarray, splits: Sequence[str]
@@ -63,7 +65,7 @@ def parse_splits(text: str, choices: Sequence[str] = SPLIT_CHOICES) -> list[str]
     return parse_choices(text, choices, "--splits")
 
 
-def episodes(cands: Sequence[Candidate], done: set[tuple[str, str, str]] | None, root_seed: int
+def episodes(cands: Sequence[Candidate], done: Mapping[tuple[str, str, str], object] | None, root_seed: int
              ) -> list[tuple[str, Candidate, int, bool]]:
     """(key 'task/object/link', candidate, episode seed, recorded) of each episode to run: every candidate, or with
     `done` (the oracle's `completed`) only those; the first episode of each task is recorded. The seed comes from

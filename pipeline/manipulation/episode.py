@@ -81,6 +81,9 @@ class Episode:
     fov_deg: float = 35.0
     noise: EstimateNoise = EstimateNoise()
     """the oracle's estimate error (the tolerance curve; `estimate_noise`); ignored with an estimator"""
+    placement: np.ndarray | None = None
+    """(4,4) the object root's world pose to use instead of searching for one (the oracle's, recorded in its
+    store: every method then runs in the oracle's scene without repeating the search)"""
 
 
 @dataclass
@@ -94,6 +97,9 @@ class EpisodeResult:
     observation: Observation | None = None
     joint: JointRange = JointRange(1.0, False)
     """the target joint's range (what `judge` reads the trace with)"""
+    placement: np.ndarray | None = None
+    """(4,4) the object root's world pose the episode ran with (None: it failed before a placement)"""
+    scale: float = float("nan")
 
 
 def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], float]:
@@ -112,6 +118,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
     obs: Observation | None = None
     frames: list[np.ndarray] = []
     jr = JointRange(1.0, False)
+    placed: tuple[np.ndarray | None, float] = (None, float("nan"))
     try:
         info = read_object(Path(ep.folder))
         q0 = start_qpos(info)
@@ -124,8 +131,12 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         points = object_points(info, q0, boxes)
         scale = min(object_scale(np.ptp(points, axis=0)), part_swing_scale(boxes, ep.link, ep.task))
         anchor, approach, outward = anchor_point(boxes, ep.link, ep.task, scale)
-        T = choose_placement(anchor, outward, points * scale, reach_point(ep.task, approach),
-                             lambda T: plans(ep.task, oracle_estimate(boxes, ep.link, ep.task, T, scale)))
+        if ep.placement is not None:
+            T = np.asarray(ep.placement, np.float64).reshape(4, 4)
+        else:
+            T = choose_placement(anchor, outward, points * scale, reach_point(ep.task, approach),
+                                 lambda T: plans(ep.task, oracle_estimate(boxes, ep.link, ep.task, T, scale)))
+        placed = (T, scale)
         springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
         scene = EpisodeScene(info, T, scale, q0, springs)
         joint = joint_of_link(scene, ep.link)
@@ -143,12 +154,12 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         else:
             est = estimator(obs, ep)
         if est is None:
-            return _finish(progress, rule, "perception miss", est, frames, obs, jr)
+            return _finish(progress, rule, "perception miss", est, frames, obs, jr, placed)
         robot = scene.add_robot()
         recorder = _Recorder(scene, record_size) if record_every > 0 else None
         p, r = best_plan(robot, plans(ep.task, est))
         if r.ready is None:
-            return _finish(progress, rule, "unreachable", est, frames, obs, jr)
+            return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed)
         ready = r.ready.copy()
         ready[ARM_DOF:] = p.segments[0].gripper
         robot.reset(ready)
@@ -156,19 +167,20 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
                            lambda trace: rule.is_still(np.asarray(trace), jr), rule.max_steps, r.path)
         if recorder is not None:
             frames = recorder.frames
-        return _finish(progress, rule, failure, est, frames, obs, jr)
+        return _finish(progress, rule, failure, est, frames, obs, jr, placed)
     except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
         log.warning("episode %s %s %s: %s\n%s", Path(ep.folder).name, ep.link, ep.task, exc, traceback.format_exc())
-        return _finish(progress, rule, "simulation error", est, frames, obs, jr)
+        return _finish(progress, rule, "simulation error", est, frames, obs, jr, placed)
     finally:
         if scene is not None:
             scene.close()
 
 
 def _finish(progress: list[float], rule: SuccessRule, failure: str, est: PartEstimate | None,
-            frames: list[np.ndarray], obs: Observation | None, joint: JointRange) -> EpisodeResult:
+            frames: list[np.ndarray], obs: Observation | None, joint: JointRange,
+            placed: tuple[np.ndarray | None, float]) -> EpisodeResult:
     trace = np.asarray(progress, np.float64)
-    return EpisodeResult(judge(trace, joint, rule, failure), trace, est, frames, obs, joint)
+    return EpisodeResult(judge(trace, joint, rule, failure), trace, est, frames, obs, joint, *placed)
 
 
 class _Recorder:

@@ -26,18 +26,20 @@ RECORD_SIZE = 192
 def run_candidate(folder: str, link: str, task: str, method: str, seed: int, image_size: int, fov_deg: float,
                   n_points: int, max_steps: int, record: bool, perception_path: str = "",
                   perception_meta: dict[str, Any] | None = None, inlier_threshold: float = 0.02,
-                  ransac_iterations: int = 100, extent_quantile: float = 1.0, estimate_noise: str = ""
-                  ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+                  ransac_iterations: int = 100, extent_quantile: float = 1.0, estimate_noise: str = "",
+                  placement: list[float] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
     progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`. `estimate_noise`: the oracle's
-    box error 'METRES,DEGREES' ('' exact)."""
+    box error 'METRES,DEGREES' ('' exact). `placement`: the oracle's object pose (16 floats, row-major 4×4) to
+    reuse instead of the placement search. Also returns placement (1,4,4) (NaN: none) and scale (1,)."""
     estimator: Estimator | None = None
     if method != "oracle":
         net, forward = cached_network(perception_path, perception_meta or {})
         cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations,
                               extent_quantile=extent_quantile)
         estimator = network_estimator(net, cfg, n_points)
-    ep = Episode(folder, link, task, seed, image_size, fov_deg, parse_noise(estimate_noise))
+    ep = Episode(folder, link, task, seed, image_size, fov_deg, parse_noise(estimate_noise),
+                 None if placement is None else np.asarray(placement, np.float64).reshape(4, 4))
     result = run_episode(ep, estimator, SuccessRule(max_steps=max_steps), record_every=RECORD_EVERY if record else 0,
                          record_size=RECORD_SIZE)
     o = result.outcome
@@ -45,7 +47,9 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
     arrays: dict[str, np.ndarray] = {
         "success": np.array([o.success]), "steps": np.array([o.steps], np.int32), "failure": np.array([o.failure]),
         "final_progress": np.array([o.final_progress]),
-        "progress": trace[None] if len(trace) else np.full((1, 1), np.nan, np.float32)}
+        "progress": trace[None] if len(trace) else np.full((1, 1), np.nan, np.float32),
+        "placement": (np.full((1, 4, 4), np.nan) if result.placement is None else result.placement[None]),
+        "scale": np.array([result.scale])}
     if record and result.frames:
         arrays["frame_rgb"] = np.stack(result.frames).astype(np.uint8)
         arrays["frame_step"] = (np.arange(1, len(result.frames) + 1) * RECORD_EVERY).astype(np.int32)

@@ -35,9 +35,8 @@ GRIPPER_SQUEEZE = -0.01
 squeezed with the drive's stiffness times the remaining distance (about 20 N on a 1.5 cm bar)"""
 REST_QPOS = np.array([0.0, -0.9, 0.0, -2.9, 0.0, 2.0, 0.785, GRIPPER_OPEN, GRIPPER_OPEN])
 """a folded pose close to the base (TCP at about (0.28, 0, 0.30) m, pointing down), gripper open"""
-IK_ITERATIONS, IK_DAMPING, IK_MAX_STEP, IK_EPS = 200, 0.02, 0.2, 1e-6
-"""inverse kinematics: iterations, damping of the least squares, largest joint step (radians), finite-difference
-step (radians)"""
+IK_ITERATIONS, IK_DAMPING, IK_MAX_STEP = 200, 0.02, 0.2
+"""inverse kinematics: iterations, damping of the least squares, largest joint step (radians)"""
 FREE_AXIS_WEIGHT = 0.03
 """weight of the rotation about a free axis in the IK's least squares"""
 IK_STALL, IK_PROGRESS = 10, 0.01
@@ -184,13 +183,37 @@ class Franka:
         """True when the seven arm joints of `qpos` (9,) are inside their limits."""
         return self.limit_margin(qpos) >= -1e-9
 
+    def jacobian(self, qpos: np.ndarray, tcp: np.ndarray | None = None) -> np.ndarray:
+        """(6,7) the TCP's world Jacobian at `qpos` (9,): rows linear velocity (m/rad) then angular velocity
+        (rad/rad) in the world frame, per arm joint. Pinocchio's body-frame Jacobian of the TCP link, rotated by
+        the TCP's world orientation (`tcp` (4,4): its pose at qpos, when already known). Exact, where a forward
+        difference of the float32 forward kinematics at 1e-6 rad is off by about 2 % (`jacobian_reference`)."""
+        q = np.asarray(qpos, np.float64)
+        C = self.tcp_at(q) if tcp is None else tcp
+        body = np.asarray(self.model.compute_single_link_local_jacobian(q, self.tcp), np.float64)[:, :ARM_DOF]
+        R = C[:3, :3]
+        return np.vstack([R @ body[:3], R @ body[3:]])
+
+    def jacobian_reference(self, qpos: np.ndarray, eps: float = 1e-3) -> np.ndarray:
+        """(6,7) the slow reference of `jacobian`: central differences of `tcp_at`, 14 forward-kinematics calls."""
+        q = np.asarray(qpos, np.float64)
+        J = np.empty((6, ARM_DOF))
+        for k in range(ARM_DOF):
+            up, down = q.copy(), q.copy()
+            up[k] += eps
+            down[k] -= eps
+            Cu, Cd = self.tcp_at(up), self.tcp_at(down)
+            J[:3, k] = (Cu[:3, 3] - Cd[:3, 3]) / (2 * eps)
+            J[3:, k] = rotation_error(Cu[:3, :3], Cd[:3, :3]) / (2 * eps)
+        return J
+
     def ik(self, target: Any, initial: np.ndarray | None = None, iterations: int = IK_ITERATIONS,
            free_axis: np.ndarray | None = None) -> IKResult:
         """Joint positions within the joint limits that put the TCP at `target` (a world sapien.Pose or (4,4)
         matrix), from `initial` (default: now); the fingers keep their positions.
 
         Damped least squares on the 6-d pose error (position metres, rotation vector radians, world frame) with
-        a finite-difference Jacobian of the forward kinematics, each step clamped to the joint limits and to
+        the exact Jacobian of Pinocchio's model (`jacobian`), each step clamped to the joint limits and to
         `IK_MAX_STEP` radians; a joint at a limit that the step would push beyond it is left out of that step.
         `free_axis` (3,) world: the rotation about it is weighted by `FREE_AXIS_WEIGHT` (followed where the limits
         allow, given up where they do not) and left out of the error reported. (SAPIEN's Pinocchio
@@ -221,14 +244,7 @@ class Franka:
                 since += 1
                 if since >= IK_STALL:  # stuck (at the joint limits, or out of reach)
                     break
-            J = np.empty((6, ARM_DOF))
-            for k in range(ARM_DOF):
-                d = q.copy()
-                d[k] += IK_EPS
-                Ck = self.tcp_at(d)
-                M = Ck[:3, :3] @ C[:3, :3].T
-                J[:3, k] = (Ck[:3, 3] - C[:3, 3]) / IK_EPS
-                J[3:, k] = np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]]) / (2 * IK_EPS)
+            J = self.jacobian(q, C)
             J = W @ J
             active = np.ones(ARM_DOF, bool)
             for _ in range(ARM_DOF):  # joints at a limit that the step would push beyond it are left out
