@@ -1,12 +1,14 @@
 """The manipulation benchmark's cost on this machine: physics steps per second with the arm against the object
 alone, and episodes per minute of the oracle with and without the observation picture, and of a (randomly
-initialised) network with the observation, sampling and perception, all on one generated Table (the drawer the
-tests open) in the same run."""
+initialised) network with the observation, sampling and perception, and of the oracle with the placement it
+recorded reused instead of searched for (what every other method does), all on one generated Table (the drawer
+the tests open) in the same run."""
 
 from __future__ import annotations
 
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -60,9 +62,10 @@ def run() -> list[dict[str, Any]]:
         arm = _steps_per_second(folder, with_arm=True)
         small = Episode(str(folder), "link_1", "open_drawer", seed=3, image_size=16)
         full = Episode(str(folder), "link_1", "open_drawer", seed=3, image_size=800)
-        run_episode(small)  # warm: the first picture of a process compiles shaders
+        placed = run_episode(small).placement  # also warms: the first picture of a process compiles shaders
         bare = _episodes_per_minute(small, 3)
         observed = _episodes_per_minute(full, 3)
+        reused = _episodes_per_minute(replace(full, placement=placed), 3)
         torch.manual_seed(0)
         net = PerceptionNet(16, 5).eval()
         est = network_estimator(net, InferenceConfig(forward=ForwardConfig(voxel_size=0.03)), 20000)
@@ -71,4 +74,6 @@ def run() -> list[dict[str, Any]]:
     ref_eps = f"oracle, 16 px observation {bare:.1f} /min"
     return [report("manipulation: physics steps/s, arm + object", arm, "steps/s", ref_steps, arm / alone),
             report("manipulation: oracle episodes/min, 800 px observation", observed, "/min", ref_eps, observed / bare),
-            report("manipulation: network episodes/min (random weights)", perceived, "/min", ref_eps, perceived / bare)]
+            report("manipulation: network episodes/min (random weights)", perceived, "/min", ref_eps, perceived / bare),
+            report("manipulation: oracle episodes/min, 800 px, the oracle's placement reused", reused, "/min",
+                   f"the same with the placement search {observed:.1f} /min", reused / observed)]

@@ -90,9 +90,10 @@ class RunBenchmark(StageTask):
         seconds = {n: inputs[n].group.attrs.get("build_seconds") for n in inputs}
         tolerance = success_by_cell({c: {k: inputs[f"tolerance_{i}"].read(k) for k in ("task", "success")}
                                      for i, c in enumerate(grid_cells(self.prof.tolerance_grid))})
+        figures = rm.method_figures({n: (inputs[f"perception_{n}"].path, inputs[f"evaluate_{n}"].path) for n in runs})
         report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, by_label,
                                  rm.METHOD_LABELS["oracle"], {k: p.read_text() for k, p in poses.items()
-                                                              if p.is_file()}, samples, tolerance)
+                                                              if p.is_file()}, samples, tolerance, figures)
         for name, content in rm.report_files(report).items():  # on whatever filesystem the root is
             (writer.path / name).write_bytes(content)
         return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})

@@ -352,3 +352,34 @@ def test_an_estimate_2cm_and_10_degrees_off_still_succeeds(tmp_path: Path, monke
     monkeypatch.setattr(observed, "MIN_POINTS", 10**9)
     raw = run_episode(ep)
     assert not raw.outcome.success and raw.outcome.failure in ("not far enough", "unreachable"), raw.outcome
+
+
+def test_an_episode_runs_through_the_perception_path(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A perception episode in smoke: the observation through SamplePoints' sampling, a (randomly initialised)
+    network with every point foreground and every proposal kept, and the pose fit; the boxes reach the target
+    choice with their observed points, and the episode ends in a recorded outcome, not a crash."""
+    import torch
+
+    import pipeline.manipulation.perception_loop as loop
+    from models.perception_net import PerceptionNet
+    from pipeline.evaluation.inference import InferenceConfig
+    from pipeline.perception.forward import ForwardConfig
+
+    torch.manual_seed(0)
+    net = PerceptionNet(16, 4).eval()
+    cfg = InferenceConfig(forward=ForwardConfig(voxel_size=0.05, fg_threshold=0.0, radius=0.1),
+                          score_threshold=0.0, ransac_iterations=10)
+    seen: list[list] = []
+    real = loop.choose_target
+
+    def spy(boxes: list, task: str) -> object:
+        seen.append(boxes)
+        return real(boxes, task)
+
+    monkeypatch.setattr(loop, "choose_target", spy)
+    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3), loop.network_estimator(net, cfg, 2000))
+    assert len(seen) == 1 and len(seen[0]) > 0, "the network's instances reached the target choice"
+    assert all(b.points is not None and len(b.points) >= 1 for _, _, b in seen[0])  # each with its points
+    assert r.outcome.failure != "simulation error" and r.observation is not None
+    if r.estimate is None:
+        assert r.outcome.failure == "perception miss" and len(r.progress) == 0

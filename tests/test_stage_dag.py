@@ -152,6 +152,9 @@ def test_run_benchmark_cli(store_root: Path) -> None:
                     "### Tolerance of the policies to pose error", "| task | 2 cm + 10° |"):
         assert section in text, section
     assert "![tolerance](tolerance.png)" in text and (report.path / "tolerance.png").stat().st_size > 0
+    assert "![training curves: baseline (GAPartNet)](curves_baseline.png)" in text  # the seed's Figures 3 and 4
+    assert "### Segmentation: baseline (GAPartNet)" in text and (report.path / "curves_baseline.png").is_file()
+    assert list(report.path.glob("segmentation_baseline_*.png"))
     assert "![generated](generated.png)" in text and (report.path / "generated.png").stat().st_size > 0
     assert "baseline (GAPartNet)" in text and "no distillation" not in text and "| disco |" not in text, \
         "the rows asked for, only"

@@ -1,4 +1,5 @@
-"""Scripted policies from the target part's estimated pose alone (the GAPartNet heuristics; docs/conventions.md §11).
+"""Scripted policies from the target part's estimated pose alone (docs/conventions.md §11). They are this project's
+own: GAPartNet's paper describes pose-driven heuristics of this kind but released no manipulation code.
 
 A policy turns a `PartEstimate` into a `Plan`: segments of tool-centre-point (TCP) poses, one per control step, each
 with a gripper command. TCP axes: z = approach direction (from the hand towards the fingertips), y = the direction

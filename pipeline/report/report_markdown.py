@@ -1,5 +1,6 @@
 """`report.md` of `RunBenchmark` (docs/architecture.md): the dataset summary with per-stage build times, the
-generated-image grid, the training table, Table 1 with the pose tables, Table 2 with the failure reasons, the
+generated-image grid, the training table and each method's curves, Table 1 with each method's segmentation figures
+and pose tables, Table 2 with the failure reasons, the
 tolerance curve, the oracle's key frames and one MP4 per task. Everything arrives as values; the task reads the stores."""
 
 from __future__ import annotations
@@ -65,6 +66,9 @@ class ReportInputs:
     samples: tuple[list[Any], list[Any], list[list[str]], list[str]] | None = None
     tolerance: Mapping[tuple[float, float], Mapping[str, tuple[int, int]]] = field(default_factory=dict)
     """the tolerance curve: (metres, degrees) -> task -> (successes, episodes) (`tolerance_report`)"""
+    figures: Mapping[str, Mapping[str, bytes]] = field(default_factory=dict)
+    """method label -> file name -> PNG bytes of its training curves (`curves_*.png`) and segmentation figures
+    (`segmentation_*.png`), from `method_figures`"""
 
 
 def sample_views(render_rgb: Any, generated_rgb: Any, prompts: Any, category: np.ndarray, object_id: np.ndarray,
@@ -87,6 +91,18 @@ def report_tables(evaluated: Mapping[str, Mapping[str, np.ndarray]], episodes: M
     table1 = table1_markdown([evaluation_row(METHOD_LABELS[n], c) for n, c in evaluated.items()])
     by_label = {METHOD_LABELS[n]: e for n, e in episodes.items()}
     return table1, table2_markdown(by_label), by_label
+
+
+def method_figures(folders: Mapping[str, tuple[Any, Any]]) -> dict[str, dict[str, bytes]]:
+    """method name -> (perception store folder, evaluate store folder) (Paths or UPaths) -> label -> the report's
+    file name -> bytes of the run's `curves.png` and the evaluation's `segmentation_<split>.png` that exist."""
+    out: dict[str, dict[str, bytes]] = {}
+    for n, (train, evaluate) in folders.items():
+        files = {f"curves_{n}.png": train / "curves.png"}
+        files.update({f"segmentation_{n}_{p.name.removeprefix('segmentation_')}": p
+                      for p in sorted(evaluate.glob("segmentation_*.png"), key=lambda p: p.name)})
+        out[METHOD_LABELS[n]] = {name: p.read_bytes() for name, p in files.items() if p.exists()}
+    return out
 
 
 def report_files(r: ReportInputs) -> dict[str, bytes]:
@@ -116,7 +132,14 @@ def write_report(folder: Path, r: ReportInputs) -> Path:
     for n, t in r.training.items():
         out.append(f"| {n} | " + " | ".join(str(round(t[k], 3)) if isinstance(t.get(k), float) else
                                             str(t.get(k, "–")) for k in TRAINING_KEYS) + " |")
+    for label, files in r.figures.items():
+        for name in (n for n in files if n.startswith("curves_")):
+            out += [f"![training curves: {label}]({name})", ""]
     out += ["", "## Table 1: part segmentation", "", r.table1, ""]
+    for label, files in r.figures.items():
+        segs = [n for n in files if n.startswith("segmentation_")]
+        if segs:
+            out += [f"### Segmentation: {label}", "", *(f"![{n.removesuffix('.png')}]({n})" for n in segs), ""]
     for label, text in r.pose.items():
         out += [f"### Pose errors: {label}", "", text, ""]
     out += ["## Table 2: manipulation", "", r.table2, "", "### Failure reasons", "", failure_table_markdown(r.manip)]
@@ -133,6 +156,9 @@ def write_report(folder: Path, r: ReportInputs) -> Path:
     videos = episode_videos(oracle, folder, "episode")
     if videos:
         out += ["Videos: " + ", ".join(f"[{v.stem}]({v.name})" for v in videos), ""]
+    for files in r.figures.values():
+        for name, data in files.items():
+            (folder / name).write_bytes(data)
     path = folder / "report.md"
     path.write_text("\n".join(out))
     return path
