@@ -23,6 +23,7 @@ import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.taxonomy import PART_BY_NAME
+from pipeline.manipulation.compliance import REFIT_ANGLE, Feed, rest_of_arc
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.estimate_noise import EstimateNoise, noise_rng, noisy_estimate
 from pipeline.manipulation.observed import link_points
@@ -241,13 +242,17 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
         steps: Iterable[np.ndarray] = poses
         if seg is p.segments[-1] and seg.name == "hold":
             steps = _hold_until_still(poses, progress, still)
-        for k, target in enumerate(steps):
+        feed = Feed(steps)
+        held_path: list[np.ndarray] = []
+        replanned, left = False, len(seg.poses)
+        for k, target in enumerate(feed):
+            left -= 1
             if step >= max_steps:
                 return "too many steps"
             if stalled_q is not None and seg.name == "hold":
                 q = stalled_q  # hold the joints where they stopped (no IK: the pose is where the arm is)
             else:
-                start = q if path is None or stalled is not None else warm_start(path, s, k, q)
+                start = q if path is None or stalled is not None or replanned else warm_start(path, s, k, q)
                 res = arm.ik(target, initial=start, free_axis=seg.free_axis)
                 if (not res.ok and res.error > IK_TOLERANCE) or not arm.within_limits(res.qpos):
                     return "ik failure"
@@ -273,6 +278,15 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
                 drift = float(np.linalg.norm(held[:3, 3] - tcp[:3, 3]))
                 if drift > SLIP_DISTANCE:
                     return "slipped"
+            if seg.arc is not None and held_local is not None and not replanned:
+                held_path.append(tcp[:3, 3])
+                axis, total = seg.arc
+                if len(held_path) >= 5 and total * len(held_path) / len(seg.poses) >= REFIT_ANGLE:
+                    rest = rest_of_arc(tcp, np.asarray(held_path), axis, total, left)
+                    replanned = True  # once: from here the hand follows the hinge its path showed
+                    if rest is not None:
+                        feed.swap(rest)
+                        left = len(rest)
             lag = float(np.linalg.norm(tcp[:3, 3] - target[:3, 3]))
             if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or
                                                           (drift > FOLLOW_DISTANCE and _still(progress))):

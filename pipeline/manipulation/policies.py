@@ -64,6 +64,9 @@ class Segment:
     gripper: float
     grasping: bool = False
     free_axis: np.ndarray | None = None
+    arc: tuple[np.ndarray, float] | None = None
+    """(axis (3,), radians) when the motion turns a part about a hinge along `axis`: the control loop may re-plan
+    the rest about the hinge its own path shows (`pipeline.manipulation.compliance`)"""
 
 
 @dataclass
@@ -133,7 +136,8 @@ def _back(T: np.ndarray, distance: float, direction: np.ndarray | None = None) -
 
 
 def _grasp_and_move(grasp: np.ndarray, motion: np.ndarray, name: str, free_axis: np.ndarray | None = None,
-                    then: tuple[np.ndarray, np.ndarray] | None = None) -> Plan:
+                    then: tuple[np.ndarray, np.ndarray] | None = None,
+                    hinge: tuple[np.ndarray, float] | None = None) -> Plan:
     """From the ready pose: transit to the pre-grasp pose, approach, close, follow `motion` (n,4,4) holding, hold
     still; `free_axis`: see `Segment`. `then` (a second grasp pose (4,4), its motion (m,4,4)): after `motion`,
     release, back off `REGRASP_BACK` along the approach, move to the second pre-grasp pose and grasp and move
@@ -142,7 +146,7 @@ def _grasp_and_move(grasp: np.ndarray, motion: np.ndarray, name: str, free_axis:
     ready = _back(pre, READY_BACK)
     segs = [Segment("transit", line(ready, pre, steps_for(READY_BACK, LINEAR_SPEED)), GRIPPER_OPEN),
             *_grip(pre, grasp),
-            Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis)]
+            Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis, arc=hinge)]
     end = motion[-1]
     if then is not None:
         grasp2, motion2 = then
@@ -209,8 +213,8 @@ def open_door(est: PartEstimate) -> list[Plan]:
     bar = est.handle.R[:, int(np.argmax(est.handle.size))] if est.handle is not None else est.joint_axis
     free = est.joint_axis if abs(float(bar @ _unit(est.joint_axis))) > 0.7 else None
     n = steps_for(DOOR_ANGLE, ANGULAR_SPEED)
-    return [_grasp_and_move(g, arc(g, est.joint_axis, est.joint_origin, DOOR_ANGLE, n), "open", free)
-            for g in grasps]
+    return [_grasp_and_move(g, arc(g, est.joint_axis, est.joint_origin, DOOR_ANGLE, n), "open", free,
+                            hinge=(est.joint_axis, DOOR_ANGLE)) for g in grasps]
 
 
 def upright_angle(box: Box, axis: np.ndarray) -> float:
