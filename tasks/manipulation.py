@@ -7,7 +7,8 @@
     luigi --module tasks ManipulationBenchmark --method oracle --splits train --estimate-noise 0.02,10
 
 Candidates (`pipeline.manipulation.candidates`, docs/conventions.md §11): the oracle (annotated poses) runs each;
-every other method runs those the oracle completed, with the same per-episode seed (the same viewpoint).
+every other method, and the oracle with `--estimate-noise`, runs those the exact oracle completed, in the oracle's
+placement and with the same per-episode seed (the same viewpoint).
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ class ManipulationBenchmark(PerItemStage):
         up: dict[str, StageTask] = {"assets": self.assets()}
         if self.method != "oracle":
             up["perception"] = self.clone(TrainPerception, method=self.method)
+        if self.method != "oracle" or not self.noise().exact:  # the exact oracle's completed episodes, its scenes
             up["oracle"] = self.clone(ManipulationBenchmark, **ORACLE)
         return up
 
@@ -83,9 +85,10 @@ class ManipulationBenchmark(PerItemStage):
                                 self.seed)
         extra: dict[str, Any] = {}
         done, noise = None, self.noise()
-        if self.method != "oracle":
+        if "oracle" in inputs:
             done = plan.completed(*(np.asarray(inputs["oracle"].read(k)) for k in (
                 "task", "object_id", "link", "success", "placement")))
+        if self.method != "oracle":
             perception = inputs["perception"]
             extra = perception_args(str(perception.path), perception.stage_meta or {}, p.pose_inlier_threshold,
                                     p.pose_extent_quantile, p.ransac_iterations)

@@ -13,6 +13,7 @@ import luigi
 import numpy as np
 
 from pipeline.choices import parse_choices
+from pipeline.manipulation.estimate_noise import parse_noise
 from pipeline.report import report_markdown as rm
 from pipeline.report.tolerance_report import grid_cells, success_by_cell
 from schemas import ReportMeta
@@ -60,7 +61,8 @@ class RunBenchmark(StageTask):
             **{f"evaluate_{n}": self.clone(Evaluate, **params) for n, params in runs.items()},
             "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
             **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()},
-            **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **{**ORACLE, "splits": "train", "estimate_noise": g})
+            **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **{**ORACLE, "splits": "train", "estimate_noise":
+                                                                      "" if parse_noise(g).exact else g})
                for i, g in enumerate(self.prof.tolerance_grid)}}
         if any(up[f"perception_{n}"].distills for n in runs):  # type: ignore[attr-defined]
             up["teacher"] = self.clone(TrainTeacher2D)

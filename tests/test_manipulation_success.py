@@ -71,6 +71,8 @@ def test_a_nan_or_a_flung_part_is_a_simulation_error() -> None:
     # reported by the scene: never a success, even with a trace that would pass
     assert judge(_ramp(0.95), DRAWER, failure="simulation error").failure == "simulation error"
     assert judge(_ramp(0.95), DRAWER, failure="arm blocked").success  # other reasons yield to the rule
+    moving = np.linspace(0, 0.95, 300)
+    assert judge(moving, DRAWER, failure="ik failure").failure == "ik failure"  # why it stopped, not "still moving"
 
 
 def test_padding_and_given_failures() -> None:

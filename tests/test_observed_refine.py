@@ -72,3 +72,27 @@ def test_link_points_are_the_pixels_of_each_link_in_the_world() -> None:
     assert pts["link_1"].shape == (4, 3) and pts["base"].shape == (1, 3)
     np.testing.assert_allclose(pts["link_1"][:, 2], 2.0)  # depth 1 in front of a camera at z = 1
     np.testing.assert_allclose(pts["base"][0], [(5.5 - 4) / K[0, 0] * 2, (5.5 - 4) / K[1, 1] * 2, 3.0])
+
+
+def test_a_hinge_handles_bar_is_found_in_its_points() -> None:
+    """A U-shaped hinge handle (a 20 cm bar on two 8 cm legs, in the box's x-z plane; bar along x at the +z face):
+    the box turned by 10° and shifted 2 cm comes back with x along the bar, y normal to the handle's plane, and the
+    bar's top at the box's +z face."""
+    from pipeline.manipulation.observed import refine_bar
+
+    rng = np.random.default_rng(0)
+    true = Box(np.eye(3), np.array([0.5, 0.0, 0.3]), np.array([0.2, 0.012, 0.08]))
+    bar = np.column_stack([rng.uniform(-0.1, 0.1, 300), rng.uniform(-0.003, 0.003, 300), np.full(300, 0.034)])
+    legs = np.column_stack([rng.choice([-0.1, 0.1], 200), rng.uniform(-0.003, 0.003, 200), rng.uniform(-0.04, 0.03,
+                                                                                                          200)])
+    pts = np.vstack([bar, legs]) + true.t
+    for seed in range(4):
+        noisy = perturb_box(Box(true.R, true.t, true.size, pts), EstimateNoise(0.02, 10.0), np.random.default_rng(seed))
+        fixed = refine_bar(noisy)
+        assert abs(fixed.R[:, 0] @ true.R[:, 0]) > np.cos(np.radians(1.5))  # along the bar
+        assert abs(fixed.R[:, 1] @ true.R[:, 1]) > np.cos(np.radians(1.5))  # normal to the plane
+        top = fixed.t + fixed.R[:, 2] * fixed.size[2] / 2
+        assert abs((top - true.t) @ true.R[:, 2] - 0.034) < 0.004  # its +z face at the bar's observed top
+        grip = fixed.t + fixed.R[:, 2] * (fixed.size[2] / 2 - 0.005)
+        off = grip - (true.t + np.array([0.0, 0.0, 0.029]))
+        assert np.linalg.norm(off - (off @ true.R[:, 0]) * true.R[:, 0]) < 0.012  # over the bar, within BAR_ACROSS

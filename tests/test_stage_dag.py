@@ -165,6 +165,11 @@ def test_run_benchmark_cli(store_root: Path) -> None:
     done = int(oracle.read("success").sum())
     cell = stores.open("manipulation", fingerprint=report.meta.upstream["tolerance_0"])
     assert set(cell.read("split")) <= {"train"} and (cell.stage_meta or {})["estimate_noise"] == [0.02, 10.0]
+    train = stores.open("manipulation", fingerprint=cell.meta.upstream["oracle"])  # the exact oracle on train
+    won = {(t, o, lk): T for t, o, lk, T, ok in zip(*(train.read(k) for k in (
+        "task", "object_id", "link", "placement", "success")), strict=True) if ok}
+    for t, o, lk, T in zip(*(cell.read(k) for k in ("task", "object_id", "link", "placement")), strict=True):
+        assert np.array_equal(T, won[(t, o, lk)])  # its completed episodes only, in its scenes
     for name in ("baseline",):  # the other methods run the oracle's completed candidates only
         other = stores.open("manipulation", fingerprint=report.meta.upstream[f"manipulation_{name}"])
         assert len(other.read("task")) == done and set(other.read("method")) <= {name}
@@ -200,12 +205,19 @@ def test_the_tolerance_cells_are_noisy_oracles_on_the_train_split() -> None:
 
     bench = RunBenchmark(profile="quick", methods="baseline")
     cells = {n: t for n, t in bench.upstream().items() if n.startswith("tolerance_")}
-    assert [cells[f"tolerance_{i}"].estimate_noise for i in range(len(cells))] == PROFILES["quick"].tolerance_grid
+    from pipeline.manipulation.estimate_noise import parse_noise
+
+    grid = [parse_noise(g) for g in PROFILES["quick"].tolerance_grid]
+    assert [cells[f"tolerance_{i}"].noise() for i in range(len(cells))] == grid
     assert all(isinstance(t, ManipulationBenchmark) and t.method == "oracle" and t.split_list() == ["train"]
                for t in cells.values())
     assert len({t.fingerprint for t in cells.values()}) == len(cells)  # each cell its own store
     exact = bench.upstream()["manipulation_baseline"].upstream()["oracle"]
     assert exact.fingerprint not in {t.fingerprint for t in cells.values()} and exact.noise().exact
+    exact_train = next(t for t in cells.values() if t.noise().exact)
+    for t in cells.values():  # a noisy cell runs the exact train oracle's completed episodes, in its scenes
+        if not t.noise().exact:
+            assert t.upstream()["oracle"].task_id == exact_train.task_id
 
 
 def test_run_benchmark_leaves_out_the_methods_not_asked_for() -> None:

@@ -255,6 +255,9 @@ def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[
                 start = q if path is None or stalled is not None or replanned else warm_start(path, s, k, q)
                 res = arm.ik(target, initial=start, free_axis=seg.free_axis)
                 if (not res.ok and res.error > IK_TOLERANCE) or not arm.within_limits(res.qpos):
+                    if seg.grasping and seg.name != "hold" and held_local is not None:
+                        stalled, stalled_q = pose_matrix(arm.tcp_pose()), arm.qpos  # the arm's end of the motion:
+                        break  # hold the part where it got to, as at a stall; the judge decides
                     return "ik failure"
                 q = res.qpos
             arm.set_targets(np.concatenate([q[:ARM_DOF], [seg.gripper, seg.gripper]]))

@@ -118,3 +118,52 @@ def refine(box: Box, direction: np.ndarray, turn_to_face: bool = True) -> Box:
         if np.linalg.norm(across) > MIN_MOVE:
             t = t + across
     return Box(R, t, box.size.copy(), pts)
+
+
+BAR_BAND = 0.015
+"""metres: the points this close to the top of a hinge handle (along its legs, +z) are its bar"""
+BAR_ACROSS = 0.01
+"""metres: a hinge handle's grip is moved across to its bar's observed points only when they are farther off than
+this (the points are the bar's visible side, a few millimetres off its centre)"""
+
+
+def _aligned(v: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    return v if v @ ref >= 0 else -v
+
+
+def refine_bar(box: Box) -> Box:
+    """A hinge handle's box (world; bar along x at the +z face, legs along z) corrected by its observed `points`:
+    the handle's plane from all of them (its normal is y), the bar's direction from the points at its top
+    (`BAR_BAND` along z: x), and the box moved so its +z face is at the bar's observed top and, when farther off
+    than `BAR_ACROSS`, its grip point (5 mm inside the +z face, as the policy grasps it) over the bar's points. Unchanged without enough points or a planar handle."""
+    pts = box.points
+    if pts is None or len(pts) < MIN_POINTS:
+        return box
+    normal, s = _least_spread(pts)
+    if not (s[1] > 0 and s[2] / s[1] < PLANAR):
+        return box
+    y = _aligned(normal, box.R[:, 1])
+    z = box.R[:, 2] - (box.R[:, 2] @ y) * y
+    z /= np.linalg.norm(z)
+    for _ in range(3):  # the bar's points by the current z, the bar's direction from them, z again from that
+        h = pts @ z
+        top = pts[h >= np.quantile(h, FACE_QUANTILE) - BAR_BAND]
+        if len(top) < MIN_POINTS:
+            return box
+        _, _, vt = np.linalg.svd(top - top.mean(0), full_matrices=False)
+        x = vt[0] - (vt[0] @ y) * y
+        x = _aligned(x / np.linalg.norm(x), box.R[:, 0])
+        z = np.cross(x, y)
+    R = np.stack([x, y, z], axis=1)
+    if np.arccos(np.clip((np.trace(box.R.T @ R) - 1) / 2, -1.0, 1.0)) <= MIN_TURN:
+        R = box.R
+    z = R[:, 2]
+    t = box.t.copy()
+    face = np.quantile(pts @ z, FACE_QUANTILE) - (t @ z + box.size[2] / 2)  # the bar's top against the box's
+    if abs(face) > MIN_MOVE:
+        t = t + face * z
+    across = top.mean(0) - (t + z * (box.size[2] / 2 - 0.005))
+    across = across - (across @ z) * z
+    if np.linalg.norm(across) > BAR_ACROSS:  # the visible side of a bar is not its centre: only a gross miss
+        t = t + across
+    return Box(R, t, box.size.copy(), pts)

@@ -245,12 +245,12 @@ def manipulate_handle(est: PartEstimate) -> list[Plan]:
         turn1 = arc(g1, axis, origin, first, steps_for(first, ANGULAR_SPEED))
         g2 = arc(pose(tcp_frame(-z, y), grip), axis, origin, first, 1)[0]
         rest = HANDLE_ANGLE - first
-        out.append(_grasp_and_move(g1, turn1, "turn", axis, then=(g2, arc(g2, axis, origin, rest,
-                                                                             steps_for(rest, ANGULAR_SPEED)))))
+        turn2 = arc(g2, axis, origin, rest, steps_for(rest, ANGULAR_SPEED))
+        out.append(_grasp_and_move(g1, turn1, "turn", axis, then=(g2, turn2), hinge=(axis, first)))
     for approach, close in sorted(((-z, y), *across), key=lambda ac: float(ac[0][2])):
         g = pose(tcp_frame(approach, close), grip)
         out.append(_grasp_and_move(g, arc(g, axis, origin, HANDLE_ANGLE, steps_for(HANDLE_ANGLE, ANGULAR_SPEED)),
-                                   "turn", axis))  # the bar runs along the axis: it turns in the grip
+                                   "turn", axis, hinge=(axis, HANDLE_ANGLE)))  # the bar turns in the grip
     return out
 
 

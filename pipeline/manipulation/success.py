@@ -93,7 +93,8 @@ def broken(progress: np.ndarray) -> bool:
 def judge(progress: np.ndarray, joint: JointRange, rule: SuccessRule = SuccessRule(), failure: str = "") -> Outcome:
     """The outcome of an episode from its recorded progress trace (T,) of the target `joint`. `failure`: a reason
     the episode already has (set by the policy or the scene, e.g. 'ik failure'); it is kept when the part did not
-    get far enough, and an episode that nevertheless succeeded by the rule succeeds, unless the simulation failed
+    get far enough or is not at rest (the episode stopped for that reason), and an episode that nevertheless
+    succeeded by the rule succeeds, unless the simulation failed
     (`failure` 'simulation error', or `broken`)."""
     if failure not in FAILURES:
         raise ValueError(f"unknown failure reason {failure!r}; choose one of {FAILURES}")
@@ -109,7 +110,7 @@ def judge(progress: np.ndarray, joint: JointRange, rule: SuccessRule = SuccessRu
     if final < rule.min_progress:
         return Outcome(False, steps, final, failure or "not far enough")
     if not rule.is_still(p, joint):
-        return Outcome(False, steps, final, "still moving")
+        return Outcome(False, steps, final, failure or "still moving")
     return Outcome(True, steps, final, "")
 
 

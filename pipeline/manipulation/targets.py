@@ -79,11 +79,13 @@ def attach_handle(part: Box, handles: Sequence[Box], task: str) -> Box | None:
 
 def estimate(part_class: int, box: Box, handles: Sequence[Box], task: str) -> PartEstimate:
     """A PartEstimate from a box of the task's class and the candidate handle boxes (same frame). Boxes that carry
-    their observed points are first corrected by them (`observed.refine`; not a hinge handle's, whose bar and
-    legs are no face), so the joint and the handle attachment follow what the camera saw."""
-    from pipeline.manipulation.observed import refine
+    their observed points are first corrected by them (`observed.refine`; a hinge handle's by its plane and bar,
+    `observed.refine_bar`), so the joint and the handle attachment follow what the camera saw."""
+    from pipeline.manipulation.observed import refine, refine_bar
 
-    if task != "manipulate_handle":
+    if task == "manipulate_handle":
+        box = refine_bar(box)
+    else:
         facing = box.R[:, outward_axis(task)]
         box = refine(box, facing)
         handles = [refine(h, facing, turn_to_face=False) for h in handles]

@@ -148,7 +148,8 @@ def write_report(folder: Path, r: ReportInputs) -> Path:
         out += ["### Tolerance of the policies to pose error (oracle, train split)", "",
                 "The oracle's part boxes (target and handles) each moved by the error of the column (a random "
                 "direction and axis per episode, the same for every column), its joint and handle derived from the "
-                "moved boxes; successes / episodes.", "", tolerance_markdown(r.tolerance),
+                "moved boxes; successes / episodes. The exact column runs every candidate, the others the "
+                "candidates the exact oracle completed (in its scenes).", "", tolerance_markdown(r.tolerance),
                 "![tolerance](tolerance.png)", ""]
     oracle = r.manip[r.oracle_label]
     if key_frames_figure(oracle, folder / "key_frames.png") is not None:

@@ -1,6 +1,8 @@
-"""The report's tolerance curve (docs/conventions.md §11): the oracle's success per task on the `train` split's
-candidates with its part boxes moved by a known error (`pipeline.manipulation.estimate_noise`), one cell of the
-profile's `tolerance_grid` per ManipulationBenchmark run. A figure (success against error, per task) and a table."""
+"""The report's tolerance curve (docs/conventions.md §11): the oracle's success per task on the `train` split with
+its part boxes moved by a known error (`pipeline.manipulation.estimate_noise`), one cell of the profile's
+`tolerance_grid` per ManipulationBenchmark run. The exact cell runs every candidate; a noisy cell runs the
+candidates the exact oracle completed (as every other method does), so its rate is the share of the heuristics'
+own successes that survive the error. A figure (that share against error, per task) and a table."""
 
 from __future__ import annotations
 
@@ -42,6 +44,11 @@ def tolerance_markdown(counts: Mapping[Cell, Mapping[str, tuple[int, int]]]) -> 
     return "\n".join(lines) + "\n"
 
 
+def _rate(cell: Cell, k: int, n: int) -> float:
+    """The share of the exact oracle's successes a cell keeps: the exact cell 1 by definition (when it has any)."""
+    return 1.0 if cell == (0.0, 0.0) else k / n
+
+
 def _axis(counts: Mapping[Cell, Mapping[str, tuple[int, int]]], along: int) -> list[Cell]:
     """The cells with no error on the other axis, by error on this one (translation 0, rotation 1)."""
     return sorted((c for c in counts if c[1 - along] == 0), key=lambda c: c[along])
@@ -61,7 +68,8 @@ def tolerance_figure(counts: Mapping[Cell, Mapping[str, tuple[int, int]]]) -> An
                                                                                       1.0)):
         cells = _axis(counts, along)
         for t in TASKS:
-            pts = [(c[along] * scale, counts[c][t][0] / counts[c][t][1]) for c in cells if counts[c][t][1]]
+            pts = [(c[along] * scale, _rate(c, *counts[c][t])) for c in cells
+                   if counts[c][t][1] and (c != (0.0, 0.0) or counts[c][t][0])]
             if pts:
                 ax.plot(*zip(*pts, strict=True), marker="o", label=TASK_TITLES[t])
         ax.set_xlabel(unit)
@@ -73,9 +81,10 @@ def tolerance_figure(counts: Mapping[Cell, Mapping[str, tuple[int, int]]]) -> An
             if n:
                 axes[1].scatter([c[1]], [k / n], marker="x", color=f"C{i}")
         axes[1].annotate(cell_label(c), (c[1], 0.0), fontsize=7, ha="center")
-    axes[0].set_ylabel("success rate (train split)")
+    axes[0].set_ylabel("share of the exact oracle's successes")
     axes[0].legend(fontsize=8, loc="lower left")
-    fig.suptitle("Oracle with its part boxes moved by a known error (x: both errors at once)", fontsize=9)
+    fig.suptitle("Oracle with its part boxes moved by a known error, train split (x: both errors at once)",
+                 fontsize=9)
     fig.tight_layout()
     return fig
 
