@@ -42,10 +42,16 @@ class RunBenchmark(StageTask):
     SEEDED = False
     methods = luigi.Parameter(default=",".join(rm.METHOD_RUNS), description="comma-separated trained rows of the "
                               f"report, of {', '.join(rm.METHOD_RUNS)} (the oracle always runs)")
+    tolerance = luigi.BoolParameter(default=True, parsing=luigi.BoolParameter.EXPLICIT_PARSING,
+                                    description="run the profile's tolerance grid (noisy oracles on train)")
 
     def method_runs(self) -> dict[str, dict[str, Any]]:
         """The trained rows asked for by `--methods`, in `rm.METHOD_RUNS` order (`parse_choices`)."""
         return {n: rm.METHOD_RUNS[n] for n in parse_choices(str(self.methods), list(rm.METHOD_RUNS), "--methods")}
+
+    def grid(self) -> list[str]:
+        """The tolerance cells this report runs: the profile's grid, or none (`--tolerance false`)."""
+        return list(self.prof.tolerance_grid) if self.tolerance else []
 
     def own_params(self) -> dict[str, Any]:
         params = super().own_params()
@@ -63,7 +69,7 @@ class RunBenchmark(StageTask):
             **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()},
             **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **{**ORACLE, "splits": "train", "estimate_noise":
                                                                       "" if parse_noise(g).exact else g})
-               for i, g in enumerate(self.prof.tolerance_grid)}}
+               for i, g in enumerate(self.grid())}}
         if any(up[f"perception_{n}"].distills for n in runs):  # type: ignore[attr-defined]
             up["teacher"] = self.clone(TrainTeacher2D)
         return up
@@ -91,7 +97,7 @@ class RunBenchmark(StageTask):
         poses = {rm.METHOD_LABELS[n]: inputs[f"evaluate_{n}"].path / "pose.md" for n in runs}
         seconds = {n: inputs[n].group.attrs.get("build_seconds") for n in inputs}
         tolerance = success_by_cell({c: {k: inputs[f"tolerance_{i}"].read(k) for k in ("task", "success")}
-                                     for i, c in enumerate(grid_cells(self.prof.tolerance_grid))})
+                                     for i, c in enumerate(grid_cells(self.grid()))})
         figures = rm.method_figures({n: (inputs[f"perception_{n}"].path, inputs[f"evaluate_{n}"].path) for n in runs})
         report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, by_label,
                                  rm.METHOD_LABELS["oracle"], {k: p.read_text() for k, p in poses.items()

@@ -159,13 +159,14 @@ def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: UPath, tmp_path: 
     monkeypatch.setenv("DISCO_DASK_MODE", "local")
     try:
         # one trained row (disco: the teacher, training, evaluation and episodes all on the memory root); the
-        # CLI test runs the baseline row on a plain root: the two share no trained work
-        bench = RunBenchmark(profile="smoke", store_root=str(mem_root), methods="disco")
+        # CLI test runs the baseline row and the tolerance cells on a plain root: the two share no work but the
+        # data half and the oracle
+        bench = RunBenchmark(profile="smoke", store_root=str(mem_root), methods="disco", tolerance=False)
         assert _build(bench)
         assert parallel._CLIENT is None
         assert stores.is_valid("report", bench.fingerprint, mem_root)
         report = stores.open_store("report", root=mem_root).path
-        assert {"report.md", "table1.md", "key_frames.png", "tolerance.png"} <= {p.name for p in report.iterdir()}
+        assert {"report.md", "table1.md", "key_frames.png"} <= {p.name for p in report.iterdir()}  # on the root
         assert not Path(str(report)).exists()  # not in a local folder named after the URL ("memory:/...")
     finally:
         parallel.reset_client()

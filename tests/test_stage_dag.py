@@ -236,6 +236,8 @@ def test_run_benchmark_leaves_out_the_methods_not_asked_for() -> None:
     assert RunBenchmark(profile="smoke", methods="disco,baseline").fingerprint == \
         RunBenchmark(profile="smoke", methods="baseline,disco").fingerprint
     assert RunBenchmark(profile="smoke", methods="baseline").fingerprint != RunBenchmark(profile="smoke").fingerprint
+    assert not any(n.startswith("tolerance_") for n in RunBenchmark(profile="smoke", tolerance=False).upstream())
+    assert any(n.startswith("tolerance_") for n in RunBenchmark(profile="smoke").upstream())
     for bad in ("baseline,dicso", " , "):
         with pytest.raises(ValueError, match="--methods"):
             RunBenchmark(profile="smoke", methods=bad).upstream()
