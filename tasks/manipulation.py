@@ -17,7 +17,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import luigi
-import numpy as np
 
 from pipeline.evaluation.inference import perception_args
 from pipeline.manipulation import candidates as plan
@@ -60,13 +59,7 @@ class ManipulationBenchmark(PerItemStage):
         return parse_noise(str(self.estimate_noise), str(self.method))
 
     def own_params(self) -> dict[str, Any]:
-        params = super().own_params()
-        params["estimate_noise"] = [self.noise().shift, self.noise().turn]  # '0.02,10' is '0.020,10.0'
-        if self.method == "oracle":  # no network: its settings do not change the oracle's episodes
-            return {k: v for k, v in params.items() if k not in ("feature_dim", "distill_weight")}
-        if self.method == "baseline":
-            params.pop("distill_weight", None)
-        return params
+        return plan.method_params(super().own_params(), str(self.method), self.noise())
 
     def upstream(self) -> dict[str, StageTask]:
         self.split_list(), self.noise()  # a bad --splits or --estimate-noise fails here, before anything runs
@@ -78,29 +71,19 @@ class ManipulationBenchmark(PerItemStage):
         return up
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
-        p = self.prof
-        oid, split, path, po, pc, pl = (np.asarray(inputs["assets"].read(k)) for k in (
-            "object_id", "split", "path", "part_object", "part_class", "part_link"))
-        cands = plan.candidates(oid, split, path, po, pc, pl, self.split_list(), p.manipulation_candidates,
-                                self.seed)
-        extra: dict[str, Any] = {}
-        done, noise = None, self.noise()
-        if "oracle" in inputs:
-            done = plan.completed(*(np.asarray(inputs["oracle"].read(k)) for k in (
-                "task", "object_id", "link", "success", "placement")))
-        if self.method != "oracle":
-            perception = inputs["perception"]
-            extra = perception_args(str(perception.path), perception.stage_meta or {}, p.pose_inlier_threshold,
-                                    p.pose_extent_quantile, p.ransac_iterations)
-        return [Item(key, folders=("folder",), args={
-            "folder": folder, "link": link, "task": task, "method": str(self.method), "seed": seed,
-            "image_size": p.image_size, "fov_deg": p.fov_deg, "n_points": p.n_points,
-            "max_steps": p.manipulation_max_steps, "record": record and noise.exact,
-            "estimate_noise": str(self.estimate_noise), **extra,
-            **({} if done is None else {"placement": done[(task, oid, link)]})},
-            tags={"task": task, "object_id": oid, "link": link, "split": split, "method": str(self.method),
+        p, method = self.prof, str(self.method)
+        cands = plan.store_candidates(inputs["assets"].read, self.split_list(), p.manipulation_candidates, self.seed)
+        done = plan.store_completed(inputs["oracle"].read) if "oracle" in inputs else None
+        extra = {} if method == "oracle" else perception_args(
+            str(inputs["perception"].path), inputs["perception"].stage_meta or {}, p.pose_inlier_threshold,
+            p.pose_extent_quantile, p.ransac_iterations)
+        settings = {"image_size": p.image_size, "fov_deg": p.fov_deg, "n_points": p.n_points,
+                    "max_steps": p.manipulation_max_steps}
+        return [Item(key, folders=("folder",), args=plan.episode_args(
+            c, seed, record, method, settings, str(self.estimate_noise), extra, done),
+            tags={"task": c[0], "object_id": c[2], "link": c[4], "split": c[1], "method": method,
                   "frame_episode": ITEM_INDEX})
-            for key, (task, split, oid, folder, link), seed, record in plan.episodes(cands, done, self.seed)]
+            for key, c, seed, record in plan.episodes(cands, done, self.seed)]
 
     def finish(self, writer: StoreWriter, inputs: Mapping[str, Store], done: Sequence[Item],
                infos: Sequence[dict[str, Any]]) -> ManipulationMeta:

@@ -1,6 +1,5 @@
-"""RunBenchmark: the root of the DAG (a whole-store stage, contract `schemas.stages.REPORT`): every stage is upstream
-of it; it reads what the report shows from their stores and writes `report.md` with its figures into the report
-store's folder (`pipeline.report.report_markdown`), and prints the path."""
+"""RunBenchmark: the root of the DAG (whole-store stage, contract `schemas.stages.REPORT`): reads what the report shows
+from every upstream store, writes `report.md` and its figures (`pipeline.report.report_markdown`), prints the path."""
 
 from __future__ import annotations
 
@@ -13,9 +12,8 @@ import luigi
 import numpy as np
 
 from pipeline.choices import parse_choices
-from pipeline.manipulation.estimate_noise import parse_noise
 from pipeline.report import report_markdown as rm
-from pipeline.report.tolerance_report import grid_cells, success_by_cell
+from pipeline.report.tolerance_report import cell_params, grid_cells, success_by_cell
 from schemas import ReportMeta
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
@@ -29,9 +27,6 @@ from tasks.train_perception import TrainPerception
 from tasks.train_teacher import TrainTeacher2D
 
 log = logging.getLogger(__name__)
-EPISODE_COLUMNS = ("task", "object_id", "split", "success", "failure")
-FRAME_COLUMNS = ("frame_rgb", "frame_episode")
-"""read from the oracle's store only: its recorded episodes are the report's key frames and videos"""
 
 
 class RunBenchmark(StageTask):
@@ -49,14 +44,8 @@ class RunBenchmark(StageTask):
         """The trained rows asked for by `--methods`, in `rm.METHOD_RUNS` order (`parse_choices`)."""
         return {n: rm.METHOD_RUNS[n] for n in parse_choices(str(self.methods), list(rm.METHOD_RUNS), "--methods")}
 
-    def grid(self) -> list[str]:
-        """The tolerance cells this report runs: the profile's grid, or none (`--tolerance false`)."""
-        return list(self.prof.tolerance_grid) if self.tolerance else []
-
-    def own_params(self) -> dict[str, Any]:
-        params = super().own_params()
-        params["methods"] = list(self.method_runs())  # "disco,baseline" is the report "baseline,disco" is
-        return params
+    def own_params(self) -> dict[str, Any]:  # "disco,baseline" is the report "baseline,disco" is
+        return {**super().own_params(), "methods": list(self.method_runs())}
 
     def upstream(self) -> dict[str, StageTask]:
         runs = self.method_runs()
@@ -67,26 +56,22 @@ class RunBenchmark(StageTask):
             **{f"evaluate_{n}": self.clone(Evaluate, **params) for n, params in runs.items()},
             "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
             **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()},
-            **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **{**ORACLE, "splits": "train", "estimate_noise":
-                                                                      "" if parse_noise(g).exact else g})
-               for i, g in enumerate(self.grid())}}
+            **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **ORACLE, **cell_params(g))
+               for i, g in enumerate(self.prof.tolerance_grid if self.tolerance else [])}}
         if any(up[f"perception_{n}"].distills for n in runs):  # type: ignore[attr-defined]
             up["teacher"] = self.clone(TrainTeacher2D)
         return up
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> ReportMeta:
-        rows = [{"stage": n, "fingerprint": inputs[n].fingerprint, "objects": inputs[n].meta.n_objects,
-                 "skipped": len(inputs[n].meta.skipped)} for n in sorted(inputs)]
+        rows, training = rm.stage_summary({n: (s.fingerprint, s.meta.n_objects, len(s.meta.skipped), s.stage_meta)
+                                           for n, s in inputs.items()})
         for name in ("stage", "fingerprint", "objects", "skipped"):
             writer.write(name, [r[name] for r in rows], dims=("stage",))
-        training = {n: {k: v for k, v in (inputs[n].stage_meta or {}).items() if k in rm.TRAINING_KEYS}
-                    for n in sorted(inputs) if n == "teacher" or n.startswith("perception_")}
         writer.attrs["summary"], writer.attrs["training"] = json.dumps(rows), json.dumps(training)
         runs = self.method_runs()
         evaluated = {n: {k: np.asarray(inputs[f"evaluate_{n}"].read(k)) for k in rm.TABLE1_COLUMNS} for n in runs}
-        manip = {n: {k: np.asarray(inputs[f"manipulation_{n}"].read(k)) for k in EPISODE_COLUMNS}
-                 for n in ("oracle", *runs)}
-        manip["oracle"].update({k: np.asarray(inputs["manipulation_oracle"].read(k)) for k in FRAME_COLUMNS})
+        manip = {n: {k: np.asarray(inputs[f"manipulation_{n}"].read(k)) for k in rm.EPISODE_COLUMNS +
+                     (rm.FRAME_COLUMNS if n == "oracle" else ())} for n in ("oracle", *runs)}
         table1, table2, by_label = rm.report_tables(evaluated, manip)
         (writer.path / "table1.md").write_text(table1)
         writer.attrs["table1"], writer.attrs["table2"] = table1, table2
@@ -94,14 +79,13 @@ class RunBenchmark(StageTask):
         gen, ren = inputs["generated"], inputs["render"]
         samples = rm.sample_views(ren["rgb"], gen["rgb"], gen["prompt"], ren.read("category"), ren.read("object_id"),
                                   ren.read("view_object"))
-        poses = {rm.METHOD_LABELS[n]: inputs[f"evaluate_{n}"].path / "pose.md" for n in runs}
+        poses = {rm.METHOD_LABELS[n]: p.read_text() for n in runs if (p := inputs[f"evaluate_{n}"].path / "pose.md").is_file()}
         seconds = {n: inputs[n].group.attrs.get("build_seconds") for n in inputs}
         tolerance = success_by_cell({c: {k: inputs[f"tolerance_{i}"].read(k) for k in ("task", "success")}
-                                     for i, c in enumerate(grid_cells(self.grid()))})
+                                     for i, c in enumerate(grid_cells(self.prof.tolerance_grid if self.tolerance else []))})
         figures = rm.method_figures({n: (inputs[f"perception_{n}"].path, inputs[f"evaluate_{n}"].path) for n in runs})
         report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, by_label,
-                                 rm.METHOD_LABELS["oracle"], {k: p.read_text() for k, p in poses.items()
-                                                              if p.is_file()}, samples, tolerance, figures)
+                                 rm.METHOD_LABELS["oracle"], poses, samples, tolerance, figures)
         for name, content in rm.report_files(report).items():  # on whatever filesystem the root is
             (writer.path / name).write_bytes(content)
         return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})

@@ -3,15 +3,18 @@ task and split, the ones the oracle completed (every other method runs only thos
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from pipeline.choices import parse_choices
+from pipeline.manipulation.estimate_noise import EstimateNoise, parse_noise
 from pipeline.manipulation.targets import TASK_CLASS, TASKS
 from pipeline.seeding import derive_seed
 
 SPLIT_CHOICES = ("train", "intra_test", "outer_test")
+
 Candidate = tuple[str, str, str, str, str]
 """(task, split, object_id, folder, link)"""
 
@@ -79,3 +82,41 @@ def episodes(cands: Sequence[Candidate], done: Mapping[tuple[str, str, str], obj
         out.append((key, c, derive_seed(root_seed, "manipulation", key), task not in first))
         first.add(task)
     return out
+
+
+def episode_args(cand: Candidate, seed: int, record: bool, method: str, settings: Mapping[str, Any],
+                 estimate_noise: str, extra: Mapping[str, Any],
+                 done: Mapping[tuple[str, str, str], list[float]] | None) -> dict[str, Any]:
+    """The keyword arguments of `episode_item.run_candidate` for one episode: the candidate, its seed, whether it
+    is recorded (never with box noise), the profile's `settings` (image_size, fov_deg, n_points, max_steps), the
+    method's `extra` (`perception_args`) and, with `done` (the exact oracle's `completed`), its placement."""
+    task, _, oid, folder, link = cand
+    args = {"folder": folder, "link": link, "task": task, "method": method, "seed": seed, **settings,
+            "record": record and parse_noise(estimate_noise).exact, "estimate_noise": estimate_noise, **extra}
+    if done is not None:
+        args["placement"] = done[(task, oid, link)]
+    return args
+
+
+def store_candidates(read: Callable[[str], Any], splits: Sequence[str], per_split: int, root_seed: int
+                     ) -> list[Candidate]:
+    """`candidates` from the assets store's arrays, `read(name)` each."""
+    oid, split, path, po, pc, pl = (np.asarray(read(k)) for k in ("object_id", "split", "path", "part_object",
+                                                                  "part_class", "part_link"))
+    return candidates(oid, split, path, po, pc, pl, splits, per_split, root_seed)
+
+
+def store_completed(read: Callable[[str], Any]) -> dict[tuple[str, str, str], list[float]]:
+    """`completed` from the exact oracle's store arrays, `read(name)` each."""
+    task, oid, link, success, placement = (np.asarray(read(k)) for k in ("task", "object_id", "link", "success",
+                                                                         "placement"))
+    return completed(task, oid, link, success, placement)
+
+
+def method_params(params: dict[str, Any], method: str, noise: EstimateNoise) -> dict[str, Any]:
+    """A ManipulationBenchmark's parameters as its fingerprint reads them: the noise as numbers ('0.02,10' is
+    '0.020,10.0'); no network settings for the oracle (they do not change its episodes), no distillation weight
+    for the baseline."""
+    params = {**params, "estimate_noise": [noise.shift, noise.turn]}
+    drop = {"oracle": ("feature_dim", "distill_weight"), "baseline": ("distill_weight",)}.get(method, ())
+    return {k: v for k, v in params.items() if k not in drop}

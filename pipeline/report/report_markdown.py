@@ -31,6 +31,10 @@ METHOD_RUNS: dict[str, dict[str, Any]] = {"baseline": {"method": "baseline"},
 """the trained rows of Table 1: name -> TrainPerception parameters (feature dimension: its default)"""
 TABLE1_COLUMNS = ("split", "feature_dim", "mAP", "AP50", "mIoU", "mAP_ci", "n_ap_classes")
 """what Table 1 reads of an evaluate store's summary rows"""
+EPISODE_COLUMNS = ("task", "object_id", "split", "success", "failure")
+"""what Table 2 and the failure table read of each manipulation store"""
+FRAME_COLUMNS = ("frame_rgb", "frame_episode")
+"""read from the oracle's store only: its recorded episodes are the report's key frames and videos"""
 METHOD_LABELS = {"baseline": "baseline (GAPartNet)", "disco_no_distill": "disco, no distillation (w = 0)",
                  "disco": "disco", "oracle": "oracle (annotated poses)"}
 
@@ -91,6 +95,16 @@ def report_tables(evaluated: Mapping[str, Mapping[str, np.ndarray]], episodes: M
     table1 = table1_markdown([evaluation_row(METHOD_LABELS[n], c) for n, c in evaluated.items()])
     by_label = {METHOD_LABELS[n]: e for n, e in episodes.items()}
     return table1, table2_markdown(by_label), by_label
+
+
+def stage_summary(stores: Mapping[str, tuple[str, int, int, Mapping[str, Any] | None]]
+                  ) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]]]:
+    """Upstream name -> (fingerprint, objects, skipped, stage meta) -> the summary rows (stage, fingerprint,
+    objects, skipped; by name) and each training store's `TRAINING_KEYS` (the teacher's and perception_*)."""
+    rows = [{"stage": n, "fingerprint": f, "objects": o, "skipped": k} for n, (f, o, k, _) in sorted(stores.items())]
+    training = {n: {k: v for k, v in (m or {}).items() if k in TRAINING_KEYS} for n, (_, _, _, m) in
+                sorted(stores.items()) if n == "teacher" or n.startswith("perception_")}
+    return rows, training
 
 
 def method_figures(folders: Mapping[str, tuple[Any, Any]]) -> dict[str, dict[str, bytes]]:

@@ -94,3 +94,11 @@ def grid_cells(grid: Sequence[str]) -> list[Cell]:
     from pipeline.manipulation.estimate_noise import parse_noise
 
     return [(parse_noise(g).shift, parse_noise(g).turn) for g in grid]
+
+
+def cell_params(cell: str) -> dict[str, str]:
+    """A cell's ManipulationBenchmark parameters beyond the oracle's: the train split and the noise ('' for the
+    exact cell, so that it is the one exact train oracle every noisy cell reads)."""
+    from pipeline.manipulation.estimate_noise import parse_noise
+
+    return {"splits": "train", "estimate_noise": "" if parse_noise(cell).exact else cell}
