@@ -56,7 +56,7 @@ class RunBenchmark(StageTask):
             **{f"evaluate_{n}": self.clone(Evaluate, **params) for n, params in runs.items()},
             "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
             **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()},
-            **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **ORACLE, **cell_params(g))
+            **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **{**ORACLE, **cell_params(g)})
                for i, g in enumerate(self.prof.tolerance_grid if self.tolerance else [])}}
         if any(up[f"perception_{n}"].distills for n in runs):  # type: ignore[attr-defined]
             up["teacher"] = self.clone(TrainTeacher2D)
