@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.manipulation.candidates import candidates
-from pipeline.manipulation.targets import TASK_CLASS
+from pipeline.manipulation.task_spec import task_spec
 
 
 def _table(order: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -15,7 +15,8 @@ def _table(order: np.ndarray) -> tuple[np.ndarray, ...]:
     split = np.array(["intra_test"] * 8 + ["outer_test"] * 4)[order]
     path = np.array([f"/assets/{o}" for o in oid])
     po = np.repeat(np.arange(12), 3)
-    pc = np.tile([TASK_CLASS["open_drawer"], TASK_CLASS["open_drawer"], TASK_CLASS["open_door"]], 12)
+    drawer, door = task_spec("open_drawer").part_class, task_spec("open_door").part_class
+    pc = np.tile([drawer, drawer, door], 12)
     pl = np.array([f"{o}/link_{k}" for o in oid for k in range(3)])
     return oid, split, path, po, pc, pl
 

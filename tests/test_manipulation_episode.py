@@ -4,20 +4,21 @@ a crash) recorded as the episode's failure reason instead of raised."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+import pipeline.manipulation.control as control
 import pipeline.manipulation.episode as episode_mod
-import pipeline.manipulation.placement as placement_mod
 import pipeline.manipulation.roll_out as roll_out_mod
 import pipeline.manipulation.start_state as start_state_mod
 from pipeline.assets.gapartnet_io import ObjectInfo, read_object
 from pipeline.assets.generate import write_generated
 from pipeline.assets.taxonomy import PART_BY_NAME
-from pipeline.manipulation.episode import Episode, run_episode, start_qpos
+from pipeline.manipulation.episode import REAL, Episode, Seams, run_episode, start_qpos
 from pipeline.manipulation.placement import (
     CLEARANCE_X,
     FRONT_HEIGHT,
@@ -30,6 +31,7 @@ from pipeline.manipulation.placement import (
     yaw_towards_arm,
 )
 from pipeline.manipulation.success import JointRange, SuccessRule, judge
+from pipeline.manipulation.task_spec import TASK_SPECS, task_spec
 
 DRAWER_TABLE_SEED = 1
 """a generated Table whose drawer the oracle opens (seeds 0, 2, 3 fail: the hand meets the table top)"""
@@ -40,9 +42,9 @@ def table(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_generated("Table", "Table-m", DRAWER_TABLE_SEED, tmp_path_factory.mktemp("objects") / "Table-m")
 
 
-def _generated(tmp_path: Path, category: str, part_class: str) -> tuple[Path, ObjectInfo, str]:
-    """A generated object (seed 0) written under tmp_path, its parsed info and its first part of `part_class`."""
-    folder = write_generated(category, f"{category}-m", 0, tmp_path / f"{category}-m")
+def _generated(tmp_path: Path, category: str, part_class: str, seed: int = 0) -> tuple[Path, ObjectInfo, str]:
+    """A generated object written under tmp_path, its parsed info and its first part of `part_class`."""
+    folder = write_generated(category, f"{category}-m", seed, tmp_path / f"{category}-m")
     info = read_object(folder)
     return folder, info, next(p.link for p in info.parts if p.cls == part_class)
 
@@ -57,10 +59,10 @@ def test_placement_turns_the_part_to_the_arm_and_keeps_the_object_clear() -> Non
     turn = yaw_towards_arm(np.array([0.0, 0.1, 1.0]), np.array([0.3, 0.2, 0.0]))  # ...unless its side is known
     np.testing.assert_allclose(rot_z(turn) @ [0.3, 0.2, 0.0], [-np.hypot(0.3, 0.2), 0.0, 0.0], atol=1e-12)
     level, down = reach_point("open_drawer", np.array([1.0, 0.0, 0.1])), reach_point("open_drawer", [0, 0, -1.0])
-    assert level[2] == FRONT_HEIGHT and down[2] == placement_mod.REACH_POINT["open_drawer"][2]
+    assert level[2] == FRONT_HEIGHT and down[2] == task_spec("open_drawer").reach_point[2]
     assert object_scale(np.array([0.5, 0.5, 0.5])) == 1.0 and object_scale(np.array([3.0, 0.0, 4.0])) == 0.4
     corners = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 2.0], [0.6, 0.8, -1.0]])  # 1 m from the z axis at most
-    limit = placement_mod.MAX_SWING_RADIUS["open_door"]
+    limit = task_spec("open_door").max_swing_radius
     assert np.isclose(swing_scale("open_door", corners, np.array([0.0, 0.0, 2.0]), np.zeros(3)), limit)
     assert swing_scale("open_door", corners * limit / 2, np.array([0, 0, 1.0]), np.zeros(3)) == 1.0  # within
     assert swing_scale("open_drawer", corners, np.array([0, 0, 1.0]), np.zeros(3)) == 1.0  # no limit: slides
@@ -86,10 +88,11 @@ def test_a_recorded_placement_is_reused_not_searched_again(table: Path, monkeypa
     first = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
     assert first.placement is not None and first.placement.shape == (4, 4) and first.scale > 0
     calls: list[int] = []
-    monkeypatch.setattr(episode_mod, "choose_placement", lambda *a, **k: calls.append(1) or np.eye(4))
-    again = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, placement=first.placement))
+    seams = Seams(search=lambda *a, **k: calls.append(1) or np.eye(4))
+    again = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, placement=first.placement),
+                        seams=seams)
     assert calls == [] and np.array_equal(again.placement, first.placement) and again.outcome == first.outcome
-    run_episode(Episode(str(table), "link_1", "open_drawer", seed=3), rule=SuccessRule(max_steps=5))
+    run_episode(Episode(str(table), "link_1", "open_drawer", seed=3), rule=SuccessRule(max_steps=5), seams=seams)
     assert calls == [1]  # without one, the search runs (the spy is what it would call)
 
 
@@ -104,6 +107,24 @@ def test_the_oracle_presses_a_generated_button(tmp_path: Path) -> None:
     assert cut.outcome.failure == "too many steps" and len(cut.progress) == 40  # the loop's budget, then judged
 
 
+def test_the_hand_presses_a_laptop_key_clear_of_the_open_screen(tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """A back-row key of a generated laptop: the hand turned along the key's longer side would meet the open
+    screen behind it; the press is turned across (`hand_clearance` on the observed points) and succeeds. With
+    the clearance test off (an empty hand box), the same episode fails."""
+    import pipeline.manipulation.policies as policies
+
+    laptop, info, _ = _generated(tmp_path, "Laptop", "slider_button")
+    key = [p.link for p in info.parts if p.cls == "slider_button"][-1]
+    ep = Episode(str(laptop), key, "press_button", seed=0)
+    r = run_episode(ep)
+    assert r.outcome.success, r.outcome
+    assert r.estimate is not None and r.estimate.scene is not None and len(r.estimate.scene) > 1000
+    monkeypatch.setattr(policies, "HAND_MARGIN", -1.0)  # a box inside out: no point is ever inside the hand
+    blind = run_episode(ep)
+    assert not blind.outcome.success, blind.outcome
+
+
 def test_the_oracle_opens_a_generated_door(tmp_path: Path) -> None:
     safe, _, door = _generated(tmp_path, "Safe", "hinge_door")
     r = run_episode(Episode(str(safe), door, "open_door", seed=0))
@@ -116,7 +137,7 @@ def test_the_oracle_opens_a_generated_door(tmp_path: Path) -> None:
 
 def test_a_room_door_is_scaled_to_the_swing_radius(tmp_path: Path) -> None:
     """A generated room door (about 0.9 m from hinge to free edge) is scaled so that its box's farthest corner
-    from the hinge is `MAX_SWING_RADIUS` away; a safe's door (within it) keeps the object's size."""
+    from the hinge is the spec's `max_swing_radius` away; a safe's door (within it) keeps the object's size."""
     from pipeline.geometry.boxes import box_corners
 
     for category, expect_scaled in (("Door", True), ("Safe", False)):
@@ -127,8 +148,24 @@ def test_a_room_door_is_scaled_to_the_swing_radius(tmp_path: Path) -> None:
         box = est.box
         d = box_corners(box.R, box.t, box.size) - est.joint_origin
         radius = np.linalg.norm(d - np.outer(d @ est.joint_axis, est.joint_axis), axis=1).max()
-        limit = placement_mod.MAX_SWING_RADIUS["open_door"]
+        limit = task_spec("open_door").max_swing_radius
         assert (s < 1.0) == expect_scaled and (np.isclose(radius, limit) if expect_scaled else radius < limit)
+
+
+def test_a_room_doors_scale_reaches_the_scene(tmp_path: Path) -> None:
+    """The swing scale is applied, not only computed: the door's observed points in the episode's scene span
+    the scaled door box, not the object's own size."""
+    from pipeline.manipulation.observed import link_points
+
+    folder, info, door = _generated(tmp_path, "Door", "hinge_door")
+    r = run_episode(Episode(str(folder), door, "open_door", seed=0), rule=SuccessRule(max_steps=1))
+    assert r.observation is not None and r.placement is not None and r.scale < 0.8, r
+    box = episode_mod.object_boxes(info, start_qpos(info))[door][1]
+    seen = link_points(r.observation, info.links)[door]
+    local = (seen - r.placement[:3, 3]) @ r.placement[:3, :3] @ box.R  # object frame (scaled), box axes
+    spread = np.ptp(local, axis=0)
+    assert len(seen) > 100 and np.all(spread <= r.scale * box.size + 0.01), (spread, r.scale * box.size)
+    assert spread.max() >= 0.8 * r.scale * box.size.max()  # the whole door seen, at its scaled size
 
 
 def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Path,
@@ -153,10 +190,47 @@ def test_the_placement_search_moves_an_object_out_of_reach_into_it(tmp_path: Pat
     unmoved = keep_clear(placement(anchor, outward, 1.0, far, centre), points)
     assert not any(roll_out_mod.roll_out(arm, p).complete for p in plans_at(unmoved))
     tried.clear()
-    chosen = roll_out_mod.choose_placement(anchor, outward, points, far, plans_at)
+    chosen = roll_out_mod.choose_placement(anchor, outward, points, far, plans_at, arm)
     assert len(tried) >= 2 and chosen[0, 3] < unmoved[0, 3] - 0.2  # it searched, and moved the object nearer
     _, roll = episode_mod.best_plan(arm, plans_at(chosen))
     assert roll.complete and roll.ready is not None and arm.within_limits(roll.ready)
+
+
+def test_a_placement_is_kept_only_with_slack_for_a_perturbed_estimate(tmp_path: Path) -> None:
+    """Where the exact plans roll out but a perturbed estimate's would not (here: one 0.4 m further out, at the
+    first placement only), the search goes on to the next offset; without a placement that has slack it keeps
+    the first good one; and an episode's own perturbed estimates (`slack_estimates`) are seeded by the episode
+    alone, 2 cm and 10° off."""
+    _, info, button = _generated(tmp_path, "Remote", "slider_button")
+    q0 = start_qpos(info)
+    boxes = episode_mod.object_boxes(info, q0)
+    points = start_state_mod.object_points(info, q0, boxes)
+    anchor, approach, outward = episode_mod.anchor_point(boxes, button, "press_button", 1.0)
+    reach = reach_point("press_button", approach)
+    arm = roll_out_mod.kinematic_arm()
+
+    def plans_at(T: np.ndarray) -> list:  # noqa: ANN401 - list of Plan
+        return episode_mod.plans("press_button", episode_mod.oracle_estimate(boxes, button, "press_button", T, 1.0))
+
+    first = roll_out_mod.choose_placement(anchor, outward, points, reach, plans_at, arm)
+    far = np.eye(4)
+    far[0, 3] = 0.4
+
+    def slack_at(T: np.ndarray) -> list:  # noqa: ANN401 - perturbed plans per draw
+        return [plans_at(far @ T if np.allclose(T, first) else T)]
+
+    slacked = roll_out_mod.choose_placement(anchor, outward, points, reach, plans_at, arm, slack_at)
+    assert not np.allclose(slacked, first)  # the first placement lacked slack: another offset was taken
+    never = roll_out_mod.choose_placement(anchor, outward, points, reach, plans_at, arm,
+                                          lambda T: [plans_at(far @ far @ T)])
+    np.testing.assert_array_equal(never, first)  # no placement has slack: the first good one
+    a, b = (start_state_mod.slack_estimates(boxes, button, "press_button", np.eye(4), 1.0, 7) for _ in range(2))
+    exact = episode_mod.oracle_estimate(boxes, button, "press_button", np.eye(4), 1.0)
+    assert len(a) == roll_out_mod.SLACK_DRAWS and all(np.array_equal(x.box.t, y.box.t) for x, y in zip(a, b))
+    for e in a:
+        assert np.isclose(np.linalg.norm(e.box.t - exact.box.t), roll_out_mod.SLACK_SHIFT)
+        turn = np.degrees(Rotation.from_matrix(e.box.R @ exact.box.R.T).magnitude())
+        assert np.isclose(turn, roll_out_mod.SLACK_TURN)
 
 
 def test_the_final_hold_lasts_while_the_part_moves() -> None:
@@ -170,12 +244,12 @@ def test_the_final_hold_lasts_while_the_part_moves() -> None:
     poses = np.repeat(np.eye(4)[None], 3, axis=0)
     progress = [0.5] * 30
     n = 0
-    for _ in episode_mod._hold_until_still(poses, progress, still):
+    for _ in control.hold_until_still(poses, progress, still):
         n += 1
         progress.append(progress[-1] + (0.02 if n < 20 else 0.0))  # swinging at 1.6 rad/s for 19 steps, then still
     assert n == 19 + rule.settle_steps and still(progress)  # moved at steps 1-19, then the rule's window
     progress = [0.5] * 30
-    assert len(list(episode_mod._hold_until_still(poses, progress, still))) == 3  # still from the start: the plan
+    assert len(list(control.hold_until_still(poses, progress, still))) == 3  # still from the start: the plan
 
 
 def test_a_line_handle_is_gripped_at_its_bar() -> None:
@@ -227,15 +301,14 @@ def test_the_oracle_turns_a_generated_hinge_handle_in_two_grasps(tmp_path: Path,
     """A bucket's handle, lying on one side at the start, is turned over to the other side: gripped from above
     across its plane up to upright, released, and re-gripped along its legs for the rest of the turn."""
     bucket, _, handle = _generated(tmp_path, "Bucket", "hinge_handle")
-    real, chosen = episode_mod.best_plan, []  # the last call picks the plan the arm runs
+    chosen = []  # the last call picks the plan the arm runs
 
     def spy(arm, candidates):  # noqa: ANN001, ANN202
-        p, r = real(arm, candidates)
+        p, r = REAL.choose_plan(arm, candidates)
         chosen.append(p)
         return p, r
 
-    monkeypatch.setattr(episode_mod, "best_plan", spy)
-    r = run_episode(Episode(str(bucket), handle, "manipulate_handle", seed=0))
+    r = run_episode(Episode(str(bucket), handle, "manipulate_handle", seed=0), seams=Seams(choose_plan=spy))
     assert r.outcome.success, r.outcome
     p = r.progress
     assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p, r.joint) == r.outcome
@@ -248,7 +321,8 @@ def test_the_oracle_turns_a_generated_hinge_handle_in_two_grasps(tmp_path: Path,
 
 
 def test_an_object_out_of_reach_is_a_failure_reason(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(placement_mod.REACH_POINT, "open_drawer", (2.5, 0.0, 0.35))
+    far = replace(task_spec("open_drawer"), reach_point=(2.5, 0.0, 0.35))
+    monkeypatch.setitem(TASK_SPECS, "open_drawer", far)  # a task whose reach point the arm cannot reach
     r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
     assert not r.outcome.success and r.outcome.failure == "unreachable" and r.outcome.steps == 0
 
@@ -265,17 +339,18 @@ def test_a_perception_miss_is_a_failure_reason(table: Path) -> None:
     assert r.outcome.failure == "perception miss" and not r.outcome.success and len(r.progress) == 0
 
 
-def test_a_crash_inside_an_episode_is_that_episodes_failure(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    real = episode_mod.EpisodeScene.add_robot
+def test_a_crash_inside_an_episode_is_that_episodes_failure(table: Path) -> None:
+    from pipeline.manipulation.episode_scene import EpisodeScene
+
     calls = []
 
-    def physx_error(self):  # noqa: ANN001, ANN202
-        calls.append(1)
-        real(self)
-        raise RuntimeError("PxArticulation: simulated PhysX failure")
+    class Failing(EpisodeScene):
+        def add_robot(self):  # noqa: ANN202
+            calls.append(1)
+            super().add_robot()
+            raise RuntimeError("PxArticulation: simulated PhysX failure")
 
-    monkeypatch.setattr(episode_mod.EpisodeScene, "add_robot", physx_error)
-    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
+    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3), seams=Seams(scene=Failing))
     assert calls == [1] and r.outcome.failure == "simulation error" and not r.outcome.success
     r2 = run_episode(Episode(str(table / "missing"), "link_1", "open_drawer", seed=3))
     assert r2.outcome.failure == "simulation error"  # an unreadable object too: recorded, not raised
@@ -297,7 +372,7 @@ def test_warm_starts_follow_the_roll_out_path() -> None:
     S = roll_out_mod.ROLL_OUT_STRIDE
     qs = np.stack([np.full(9, v) for v in (0.0, 1.0, 3.0)])
     prev = np.arange(9, dtype=float) / 10
-    ws = episode_mod.warm_start
+    ws = roll_out_mod.warm_start
     np.testing.assert_allclose(ws([qs], 0, S + 2, prev)[:7], 1.0 + 2 / S * 2.0)  # between poses S and 2S
     np.testing.assert_allclose(ws([qs], 0, 2 * S + 1, prev)[:7], 3.0)  # past the last: the last
     np.testing.assert_allclose(ws([qs], 0, 2 * S + 1, prev)[7:], prev[7:])  # the fingers are not the arm's
@@ -307,11 +382,10 @@ def test_warm_starts_follow_the_roll_out_path() -> None:
 def test_the_arm_runs_on_the_roll_outs_joint_path(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Each control step's IK starts at the roll-out's joint positions for that pose (interpolated), not at the
     previous step's solution: at every `ROLL_OUT_STRIDE`-th pose of the transit exactly the roll-out's."""
-    real_best, real_execute = episode_mod.best_plan, episode_mod._execute
     chosen, starts = [], []
 
     def spy_best(arm, candidates):  # noqa: ANN001, ANN202
-        chosen.append(real_best(arm, candidates))
+        chosen.append(REAL.choose_plan(arm, candidates))
         return chosen[-1]
 
     def spy_execute(scene, arm, *args, **kw):  # noqa: ANN001, ANN202
@@ -322,11 +396,10 @@ def test_the_arm_runs_on_the_roll_outs_joint_path(table: Path, monkeypatch: pyte
             return real_ik(target, initial=initial, **k)
 
         monkeypatch.setattr(arm, "ik", ik)
-        return real_execute(scene, arm, *args, **kw)
+        return REAL.execute(scene, arm, *args, **kw)
 
-    monkeypatch.setattr(episode_mod, "best_plan", spy_best)
-    monkeypatch.setattr(episode_mod, "_execute", spy_execute)
-    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
+    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3),
+                    seams=Seams(choose_plan=spy_best, execute=spy_execute))
     assert r.outcome.success, r.outcome
     plan, roll = chosen[-1]
     assert plan.segments[0].name == "transit" and len(roll.path[0]) >= 3
@@ -335,23 +408,50 @@ def test_the_arm_runs_on_the_roll_outs_joint_path(table: Path, monkeypatch: pyte
         np.testing.assert_allclose(starts[j * S][:7], roll.path[0][j][:7], atol=1e-12)
 
 
-@pytest.mark.parametrize("category, part_class, task", [("Remote", "slider_button", "press_button"),
-                                                        ("Safe", "hinge_door", "open_door")])
+@pytest.mark.parametrize("category, seed, part_class, task", [
+    ("Remote", 0, "slider_button", "press_button"), ("Safe", 0, "hinge_door", "open_door"),
+    ("Table", DRAWER_TABLE_SEED, "slider_drawer", "open_drawer"), ("Bucket", 0, "hinge_handle", "manipulate_handle")])
 def test_an_estimate_2cm_and_10_degrees_off_still_succeeds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                           category: str, part_class: str, task: str) -> None:
+                                                           category: str, seed: int, part_class: str, task: str
+                                                           ) -> None:
     """The oracle's boxes moved by 2 cm and turned by 10° (`--estimate-noise 0.02,10`): the observed points put the
     estimate back on the part and the episode succeeds; without the refinement (too few points, by the threshold)
-    the same noisy episode fails."""
+    and without a second grasp, the same noisy episode fails."""
     import pipeline.manipulation.observed as observed
     from pipeline.manipulation.estimate_noise import EstimateNoise
 
-    folder, _, link = _generated(tmp_path, category, part_class)
+    folder, _, link = _generated(tmp_path, category, part_class, seed)
     ep = Episode(str(folder), link, task, seed=0, noise=EstimateNoise(0.02, 10.0))
     r = run_episode(ep)
     assert r.outcome.success, r.outcome
     monkeypatch.setattr(observed, "MIN_POINTS", 10**9)
-    raw = run_episode(ep)
-    assert not raw.outcome.success and raw.outcome.failure in ("not far enough", "unreachable"), raw.outcome
+    raw = run_episode(ep, seams=Seams(grasp_retries=()))  # no second grasp either: the refinement alone
+    assert not raw.outcome.success and raw.outcome.failure in ("not far enough", "unreachable", "no grasp",
+                                                               "arm blocked"), raw.outcome
+
+
+def test_a_missed_grasp_is_tried_again_nearer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A bucket handle's box 2 cm and 10° off, unrefined (too few points, by the threshold): the first grasp
+    closes on nothing; the hand opens, backs off and grasps 1.5 cm deeper, and the turn succeeds. Without
+    retries the same episode ends in "no grasp"."""
+    import pipeline.manipulation.observed as observed
+    from pipeline.manipulation.estimate_noise import EstimateNoise
+
+    folder, _, link = _generated(tmp_path, "Bucket", "hinge_handle")
+    monkeypatch.setattr(observed, "MIN_POINTS", 10**9)
+    ep = Episode(str(folder), link, "manipulate_handle", seed=0, noise=EstimateNoise(0.02, 10.0))
+    ran: list[tuple[list[str], str]] = []
+
+    def spy(*args, **kw):  # noqa: ANN002, ANN003, ANN202
+        ran.append(([s.name for s in args[2].segments], REAL.execute(*args, **kw)))
+        return ran[-1][1]
+
+    r = run_episode(ep, seams=Seams(execute=spy))
+    assert r.outcome.success, r.outcome
+    assert [why for _, why in ran][:1] == ["no grasp"] and ran[-1][1] == "" and len(ran) >= 2
+    assert ran[1][0][:3] == ["release", "back off", "transit"]  # opened and backed off, then the new approach
+    once = run_episode(ep, seams=Seams(grasp_retries=()))
+    assert once.outcome.failure == "no grasp", once.outcome
 
 
 def test_an_episode_runs_through_the_perception_path(table: Path, monkeypatch: pytest.MonkeyPatch) -> None:

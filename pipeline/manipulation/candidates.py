@@ -10,7 +10,7 @@ import numpy as np
 
 from pipeline.choices import parse_choices
 from pipeline.manipulation.estimate_noise import EstimateNoise, parse_noise
-from pipeline.manipulation.targets import TASK_CLASS, TASKS
+from pipeline.manipulation.task_spec import TASK_SPECS
 from pipeline.seeding import derive_seed
 
 SPLIT_CHOICES = ("train", "intra_test", "outer_test")
@@ -29,11 +29,11 @@ def candidates(object_id: np.ndarray, split: np.ndarray, path: np.ndarray, part_
     alone, not from the assets order or the other objects. object_id, split, path (O,) the assets store's object
     table; part_object, part_class, part_link (P,) its part table."""
     out = []
-    for task in TASKS:
+    for task, spec in TASK_SPECS.items():
         for s in splits:
             drawn = []
             for o in np.flatnonzero(np.asarray(split) == s):
-                links = part_link[(part_object == o) & (part_class == TASK_CLASS[task])]
+                links = part_link[(part_object == o) & (part_class == spec.part_class)]
                 if len(links):
                     key = derive_seed(root_seed, "manipulation-candidates", f"{task}/{object_id[o]}")
                     drawn.append((key, str(object_id[o]), str(path[o]), str(sorted(map(str, links))[key % len(links)])))
@@ -54,7 +54,7 @@ def success_rates(task: np.ndarray, split: np.ndarray, success: np.ndarray, spli
     """Per task and split the success rate (NaN without episodes) and the number of episodes."""
     rate: dict[str, dict[str, float]] = {}
     count: dict[str, dict[str, int]] = {}
-    for t in TASKS:
+    for t in TASK_SPECS:
         rate[t], count[t] = {}, {}
         for s in splits:
             sel = (task == t) & (split == s)

@@ -7,29 +7,31 @@ with the progress recorded up to that point. The judge (progress, slip and grasp
 policy sees only its `PartEstimate`.
 
 The object's start state and the oracle's estimate are `pipeline.manipulation.start_state`; the placement search
-and the kinematic roll-outs `pipeline.manipulation.roll_out`; the control loop (`_execute`) and the recording are
-here.
+and the kinematic roll-outs `pipeline.manipulation.roll_out`; the control loop and the recording
+`pipeline.manipulation.control`; another grasp after a missed one `pipeline.manipulation.grasp_retry`. `Seams`
+names the steps an episode calls, so a test can watch or replace one without patching a module.
 """
 
 from __future__ import annotations
 
 import logging
 import traceback
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.taxonomy import PART_BY_NAME
-from pipeline.manipulation.compliance import REFIT_ANGLE, Feed, rest_of_arc
+from pipeline.manipulation.control import Recorder, execute
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.estimate_noise import EstimateNoise, noise_rng, noisy_estimate
-from pipeline.manipulation.observed import link_points
+from pipeline.manipulation.grasp_retry import GRASP_RETRIES, retry_plan
+from pipeline.manipulation.observed import link_points, scene_points
 from pipeline.manipulation.placement import object_scale, reach_point
-from pipeline.manipulation.policies import Plan, plans
-from pipeline.manipulation.roll_out import IK_TOLERANCE, best_plan, choose_placement, warm_start
+from pipeline.manipulation.policies import Plan
+from pipeline.manipulation.roll_out import RollOut, best_plan, choose_placement, kinematic_arm
 from pipeline.manipulation.start_state import (
     anchor_point,
     motion_sign,
@@ -37,34 +39,34 @@ from pipeline.manipulation.start_state import (
     object_points,
     oracle_estimate,
     part_swing_scale,
+    slack_estimates,
     start_qpos,
 )
-from pipeline.manipulation.success import FLUNG, JointRange, Outcome, SuccessRule, judge
-from pipeline.manipulation.targets import TASK_CLASS, PartEstimate
-from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED, Franka
+from pipeline.manipulation.success import JointRange, Outcome, SuccessRule, judge
+from pipeline.manipulation.targets import PartEstimate
+from pipeline.manipulation.task_spec import plans, task_spec
+from pipeline.sim.franka import ARM_DOF
 from pipeline.sim.sapien_scene import pose_matrix
 
 log = logging.getLogger(__name__)
 BUTTON_CLASS = PART_BY_NAME["slider_button"].id
 DEFAULT_RULE = SuccessRule()
 
-SLIP_DISTANCE = 0.06
-"""metres between the TCP and the held point (moving with the part) at which the part has slipped"""
-TRACKING_LIMIT = 0.08
-"""metres between the TCP and its target at which the arm is blocked ('arm blocked': something stops the hand)"""
-STALL_DISTANCE = 0.04
-"""metres the TCP may lag its target while moving the part; beyond it the part has reached the end of its travel
-(or is stuck), the motion stops and the arm holds where it is (replanning from the observed gripper state)"""
-FOLLOW_DISTANCE = 0.01
-"""metres the held point may fall behind the TCP while moving the part; beyond it, with the part still (its
-progress changed less than `STILL_PROGRESS` over the last `STILL_STEPS` control steps), the part no longer follows
-(the end of its travel: the fingers slide along it), the motion stops and the arm holds where it is"""
-STILL_STEPS, STILL_PROGRESS = 5, 0.005
-EXTRA_HOLD_STEPS = 100
-"""control steps the final hold may be extended by while the part still moves (`_hold_until_still`, by the
-judge's own stillness test `SuccessRule.is_still`)"""
-EMPTY_GRIP = 0.002
-"""metres: fingers closer than this after closing hold nothing"""
+@dataclass(frozen=True)
+class Seams:
+    """The steps `run_episode` calls, the real ones by default; a test passes its own (a spy around the real one)
+    to see how an episode was reached. `search`: `roll_out.choose_placement`; `choose_plan`: `roll_out.best_plan`;
+    `execute`: `control.execute`; `scene`: the `EpisodeScene` class (or a factory with its signature);
+    `grasp_retries`: the offsets of the tries after a missed grasp (`grasp_retry.GRASP_RETRIES`)."""
+
+    search: Callable[..., np.ndarray] = choose_placement
+    choose_plan: Callable[..., tuple[Plan, RollOut]] = best_plan
+    execute: Callable[..., str] = execute
+    scene: Callable[..., EpisodeScene] = EpisodeScene
+    grasp_retries: tuple[tuple[float, float, float], ...] = GRASP_RETRIES
+
+
+REAL = Seams()
 
 Estimator = Callable[[Observation, "Episode"], PartEstimate | None]
 """observation, episode -> the target part's estimate (world), or None (a perception miss)"""
@@ -110,9 +112,10 @@ def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], f
 
 
 def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRule = DEFAULT_RULE,
-                record_every: int = 0, record_size: int = 256) -> EpisodeResult:
-    """Run one episode. `estimator` None is the oracle (with `ep.noise`, a noisy one). `record_every` > 0 keeps a report-camera frame every so many
-    control steps. Never raises for a failure inside the episode."""
+                record_every: int = 0, record_size: int = 256, seams: Seams = REAL) -> EpisodeResult:
+    """Run one episode. `estimator` None is the oracle (with `ep.noise`, a noisy one). `record_every` > 0 keeps a
+    report-camera frame every so many control steps. A missed grasp is tried again with the plan moved by each of
+    `seams.grasp_retries` in turn. Never raises for a failure inside the episode."""
     progress: list[float] = []
     scene: EpisodeScene | None = None
     est: PartEstimate | None = None
@@ -127,19 +130,23 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         if ep.link not in boxes:
             raise ValueError(f"link {ep.link!r} is not an annotated part")
         cls = boxes[ep.link][0]
-        if cls != TASK_CLASS[ep.task]:
-            raise ValueError(f"link {ep.link!r} is class {cls}, not the {ep.task} class {TASK_CLASS[ep.task]}")
+        spec = task_spec(ep.task)
+        if cls != spec.part_class:
+            raise ValueError(f"link {ep.link!r} is class {cls}, not the {ep.task} class {spec.part_class}")
         points = object_points(info, q0, boxes)
         scale = min(object_scale(np.ptp(points, axis=0)), part_swing_scale(boxes, ep.link, ep.task))
         anchor, approach, outward = anchor_point(boxes, ep.link, ep.task, scale)
         if ep.placement is not None:
             T = np.asarray(ep.placement, np.float64).reshape(4, 4)
         else:
-            T = choose_placement(anchor, outward, points * scale, reach_point(ep.task, approach),
-                                 lambda T: plans(ep.task, oracle_estimate(boxes, ep.link, ep.task, T, scale)))
+            T = seams.search(anchor, outward, points * scale, reach_point(ep.task, approach),
+                             lambda T: plans(ep.task, oracle_estimate(boxes, ep.link, ep.task, T, scale)),
+                             kinematic_arm(),
+                             lambda T: [plans(ep.task, e) for e in slack_estimates(boxes, ep.link, ep.task, T,
+                                                                                    scale, ep.seed)])
         placed = (T, scale)
         springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
-        scene = EpisodeScene(info, T, scale, q0, springs)
+        scene = seams.scene(info, T, scale, q0, springs)
         joint = joint_of_link(scene, ep.link)
         along = motion_sign(info, ep.link, cls, boxes[ep.link][1])
         read_progress = _progress_fn(scene, joint.name, along)
@@ -156,16 +163,26 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             est = estimator(obs, ep)
         if est is None:
             return _finish(progress, rule, "perception miss", est, frames, obs, jr, placed)
+        est = replace(est, scene=scene_points(obs))  # every method plans around what the camera saw
         robot = scene.add_robot()
-        recorder = _Recorder(scene, record_size) if record_every > 0 else None
-        p, r = best_plan(robot, plans(ep.task, est))
+        recorder = Recorder(scene, record_size) if record_every > 0 else None
+        p, r = seams.choose_plan(robot, plans(ep.task, est))
         if r.ready is None:
             return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed)
         ready = r.ready.copy()
         ready[ARM_DOF:] = p.segments[0].gripper
         robot.reset(ready)
-        failure = _execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every,
-                           lambda trace: rule.is_still(np.asarray(trace), jr), rule.max_steps, r.path)
+        def still(trace: list[float]) -> bool:
+            return rule.is_still(np.asarray(trace), jr)
+
+        failure = seams.execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, still,
+                                rule.max_steps, r.path)
+        for offset in seams.grasp_retries:
+            if failure != "no grasp":
+                break
+            again = retry_plan(p, pose_matrix(robot.tcp_pose()), offset)
+            failure = seams.execute(scene, robot, again, read_progress, progress, ep.link, recorder, record_every,
+                                    still, rule.max_steps - len(progress))
         if recorder is not None:
             frames = recorder.frames
         return _finish(progress, rule, failure, est, frames, obs, jr, placed)
@@ -184,117 +201,3 @@ def _finish(progress: list[float], rule: SuccessRule, failure: str, est: PartEst
     return EpisodeResult(judge(trace, joint, rule, failure), trace, est, frames, obs, joint, *placed)
 
 
-class _Recorder:
-    """A fixed report camera beside the arm, looking at the reach area."""
-
-    def __init__(self, scene: EpisodeScene, size: int) -> None:
-        from pipeline.geometry.camera import look_at
-
-        self.scene = scene
-        self.frames: list[np.ndarray] = []
-        self.cam = scene.scene.add_camera("report", size, size, float(np.radians(50.0)), 0.01, 100.0)
-        self.T = look_at(np.array([0.35, -1.7, 1.2]), np.array([0.5, 0.0, 0.45]))
-        self.grab()  # the first picture of a new camera in a worker process can come back empty: discard it
-        self.frames.clear()
-
-    def grab(self) -> None:
-        from pipeline.render.views import capture
-
-        cap = capture(self.cam, self.T, {})
-        self.frames.append(cap.rgb.copy())
-
-
-def _still(progress: list[float], tolerance: float = STILL_PROGRESS) -> bool:
-    """True when the progress changed by less than `tolerance` over the last `STILL_STEPS` control steps."""
-    return len(progress) > STILL_STEPS and abs(progress[-1] - progress[-1 - STILL_STEPS]) < tolerance
-
-
-def _hold_until_still(poses: np.ndarray, progress: list[float], still: Callable[[list[float]], bool]
-                      ) -> Iterator[np.ndarray]:
-    """The final hold's poses, then its last pose again while the part still moves (`still`, the judge's test,
-    false), for at most `EXTRA_HOLD_STEPS` more steps: replanning from the observed part state, so a door that
-    swings on after the hand stopped settles."""
-    yield from poses
-    for _ in range(EXTRA_HOLD_STEPS):
-        if still(progress):
-            return
-        yield poses[-1]
-
-
-def _execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[], float], progress: list[float],
-             link: str, recorder: _Recorder | None, record_every: int, still: Callable[[list[float]], bool],
-             max_steps: int, path: list[np.ndarray] | None = None) -> str:
-    """Follow the plan step by step, appending the target's progress per control step; returns the failure reason
-    ('' when the plan ran to its end; 'too many steps' when `max_steps` steps ran out before it did; 'simulation
-    error' on a NaN or flung progress). `link`: the target part's link (slip checks); `still`: the judge's
-    stillness test, which ends the final hold; `path`: the roll-out's joint path (`RollOut.path`), where each
-    step's IK starts (`warm_start`; None: from the previous solution)."""
-    q = arm.qpos
-    held_local: np.ndarray | None = None
-    link_entity = next(lk for lk in scene.object.links if lk.name == link)
-    step = 0
-    stalled: np.ndarray | None = None
-    stalled_q: np.ndarray | None = None
-    for s, seg in enumerate(p.segments):
-        if not seg.grasping:  # released (a second grasp follows): a stall before it no longer holds the arm
-            stalled = stalled_q = None
-        poses = seg.poses if stalled is None or seg.name != "hold" else np.repeat(stalled[None], len(seg.poses), 0)
-        steps: Iterable[np.ndarray] = poses
-        if seg is p.segments[-1] and seg.name == "hold":
-            steps = _hold_until_still(poses, progress, still)
-        feed = Feed(steps)
-        held_path: list[np.ndarray] = []
-        replanned, left = False, len(seg.poses)
-        for k, target in enumerate(feed):
-            left -= 1
-            if step >= max_steps:
-                return "too many steps"
-            if stalled_q is not None and seg.name == "hold":
-                q = stalled_q  # hold the joints where they stopped (no IK: the pose is where the arm is)
-            else:
-                start = q if path is None or stalled is not None or replanned else warm_start(path, s, k, q)
-                res = arm.ik(target, initial=start, free_axis=seg.free_axis)
-                if (not res.ok and res.error > IK_TOLERANCE) or not arm.within_limits(res.qpos):
-                    if seg.grasping and seg.name != "hold" and held_local is not None:
-                        stalled, stalled_q = pose_matrix(arm.tcp_pose()), arm.qpos  # the arm's end of the motion:
-                        break  # hold the part where it got to, as at a stall; the judge decides
-                    return "ik failure"
-                q = res.qpos
-            arm.set_targets(np.concatenate([q[:ARM_DOF], [seg.gripper, seg.gripper]]))
-            arm.set_gripper(seg.gripper)
-            arm.control_step()
-            step += 1
-            progress.append(float(read_progress()))
-            if not FLUNG[0] <= progress[-1] <= FLUNG[1]:  # NaN fails the test too
-                return "simulation error"
-            if recorder is not None and step % record_every == 0:
-                recorder.grab()
-            tcp = pose_matrix(arm.tcp_pose())
-            if seg.name == "close" and k == len(seg.poses) - 1:
-                fingers = arm.qpos[ARM_DOF:]
-                if float(fingers.max()) < GRIPPER_CLOSED + EMPTY_GRIP:
-                    return "no grasp"
-                held_local = np.linalg.inv(pose_matrix(link_entity.entity_pose)) @ tcp
-            drift = 0.0
-            if seg.grasping and held_local is not None:
-                held = pose_matrix(link_entity.entity_pose) @ held_local
-                drift = float(np.linalg.norm(held[:3, 3] - tcp[:3, 3]))
-                if drift > SLIP_DISTANCE:
-                    return "slipped"
-            if seg.arc is not None and held_local is not None and not replanned:
-                held_path.append(tcp[:3, 3])
-                axis, total = seg.arc
-                if len(held_path) >= 5 and total * len(held_path) / len(seg.poses) >= REFIT_ANGLE:
-                    rest = rest_of_arc(tcp, np.asarray(held_path), axis, total, left)
-                    replanned = True  # once: from here the hand follows the hinge its path showed
-                    if rest is not None:
-                        feed.swap(rest)
-                        left = len(rest)
-            lag = float(np.linalg.norm(tcp[:3, 3] - target[:3, 3]))
-            if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or
-                                                          (drift > FOLLOW_DISTANCE and _still(progress))):
-                stalled, stalled_q = tcp, arm.qpos
-                break
-            if lag > TRACKING_LIMIT:
-                return "arm blocked"
-    return ""

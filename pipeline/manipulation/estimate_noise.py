@@ -15,7 +15,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate, estimate
+from pipeline.manipulation.part_estimate import estimate
+from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate
 from pipeline.seeding import derive_seed
 
 

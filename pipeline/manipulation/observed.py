@@ -50,6 +50,22 @@ def link_points(obs: Observation, links: Sequence[str]) -> dict[str, np.ndarray]
     return out
 
 
+SCENE_GRID = 200
+"""pixels across: `scene_points` keeps about this many per image side"""
+
+
+def scene_points(obs: Observation) -> np.ndarray:
+    """(M,3) world points (metres) of the observed pixels with a depth, on a grid of about `SCENE_GRID` per side
+    (every pixel of a small picture): what the camera saw around the part, which the hand must clear
+    (`policies.hand_clearance`)."""
+    stride = max(1, max(obs.depth.shape) // SCENE_GRID)
+    d = obs.depth[::stride, ::stride]
+    K = obs.K.copy()
+    K[:2] /= stride  # the subsampled image's intrinsics (pixel centres stay centred to within a pixel)
+    cam = backproject(d, K)[d > 0]
+    return cam @ obs.cam2world[:3, :3].T + obs.cam2world[:3, 3]
+
+
 def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(3,3) the smallest rotation taking unit vector a to unit vector b."""
     axis = np.cross(a, b)

@@ -18,9 +18,10 @@ from pipeline.evaluation.inference import InferenceConfig, fit_pose, predict_vie
 from pipeline.geometry.sampling import sample_view
 from pipeline.manipulation.episode import Episode, Estimator
 from pipeline.manipulation.episode_scene import Observation
+from pipeline.manipulation.part_estimate import estimate
 from pipeline.manipulation.placement import reach_point
-from pipeline.manipulation.policies import plan
-from pipeline.manipulation.targets import HANDLE_CLASSES, TASK_CLASS, Box, PartEstimate, estimate
+from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate
+from pipeline.manipulation.task_spec import plan, task_spec
 from pipeline.perception.inputs import network_input
 from pipeline.seeding import derive_seed
 from pipeline.skip import SkipObject
@@ -52,11 +53,12 @@ def world_boxes(obs: Observation, net: PerceptionNet, cfg: InferenceConfig, n_po
 def choose_target(boxes: list[tuple[int, float, Box]], task: str) -> PartEstimate | None:
     """The estimate of the task's part among predicted world boxes: the nearest of its class to its reach point (`reach_point`),
     within `MAX_TARGET_DISTANCE`; None when there is none."""
-    cands = [b for c, _, b in boxes if c == TASK_CLASS[task]]
+    cls = task_spec(task).part_class
+    cands = [b for c, _, b in boxes if c == cls]
     if not cands:
         return None
     handles = [b for c, _, b in boxes if c in HANDLE_CLASSES]
-    ests = [estimate(TASK_CLASS[task], b, handles, task) for b in cands]
+    ests = [estimate(cls, b, handles, task) for b in cands]
     d = [float(np.linalg.norm(e.box.t - reach_point(task, plan(task, e).grasp[:3, 2]))) for e in ests]
     i = int(np.argmin(d))
     return ests[i] if d[i] <= MAX_TARGET_DISTANCE else None

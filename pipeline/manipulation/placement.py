@@ -2,7 +2,7 @@
 
 The arm's base is at the world origin facing +x. The object keeps its size (GAPartNet-format objects are in metres)
 unless its bounding-box diagonal exceeds `MAX_DIAGONAL`, or the target part's swing radius (the farthest corner of
-its box from its hinge axis) exceeds the task's `MAX_SWING_RADIUS` (a door whose free edge would sweep an arc larger
+its box from its hinge axis) exceeds the task's `TaskSpec.max_swing_radius` (a door whose free edge would sweep an arc larger
 than the arm can follow: a room door, a refrigerator's full-height door), in which case it is scaled down to the
 smaller of the two limits (`object_scale`, `swing_scale`). It is turned about
 the world z axis so that the target part's outward direction (`outward`: the drawer's pull direction, the door's,
@@ -17,15 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.manipulation.task_spec import task_spec
+
 MAX_DIAGONAL = 2.0
 """metres: larger objects are scaled down to this diagonal"""
 VERTICAL_COS = 0.9
 """an outward direction with |z| above this is treated as vertical (no turn)"""
-REACH_POINT = {"open_drawer": (0.58, 0.0, 0.35), "open_door": (0.62, 0.0, 0.4), "manipulate_handle": (0.5, 0.0, 0.3),
-               "press_button": (0.55, 0.0, 0.3)}
-"""world position (metres) of the middle of the grasp point's planned path, per task: inside the Panda's reach
-(0.855 m) with room for the part's motion towards the arm; the height is `FRONT_HEIGHT` instead when the grasp is
-approached with the hand near level (`reach_point`)"""
 LEVEL_COS = 0.5
 """an approach direction with |z| at most this (within 60 degrees of level) gets `FRONT_HEIGHT`"""
 FRONT_HEIGHT = 0.65
@@ -35,10 +32,11 @@ before the hand is level; checked with `Franka.ik_goals`)"""
 
 
 def reach_point(task: str, approach: np.ndarray) -> np.ndarray:
-    """(3,) world reach point of `task` for a grasp approached along `approach` (3,) (any frame turned about z
-    only: only its verticality matters): at `FRONT_HEIGHT` when the hand is within `LEVEL_COS` of level."""
+    """(3,) world reach point of `task` (`TaskSpec.reach_point`) for a grasp approached along `approach` (3,) (any
+    frame turned about z only: only its verticality matters): at `FRONT_HEIGHT` when the hand is within
+    `LEVEL_COS` of level."""
     d = np.asarray(approach, np.float64) / np.linalg.norm(approach)
-    p = np.array(REACH_POINT[task], np.float64)
+    p = np.array(task_spec(task).reach_point, np.float64)
     if abs(d[2]) <= LEVEL_COS:
         p[2] = FRONT_HEIGHT
     return p
@@ -46,12 +44,6 @@ def reach_point(task: str, approach: np.ndarray) -> np.ndarray:
 
 CLEARANCE_X = 0.32
 """metres: no part of the object nearer the arm's base (x) than this (the folded arm reaches x = 0.28)"""
-
-
-MAX_SWING_RADIUS = {"open_door": 0.5}
-"""metres: per revolute task, the largest swing radius (farthest box corner from the hinge axis) kept; the Panda
-follows a door's 1.55 rad arc about a hinge standing in front of it only up to about this radius (the generated
-test doors open at 0.28-0.53 m and fail from 0.61 m up; a room door is 0.9-1 m)"""
 
 
 def off_axis(points: np.ndarray, axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
@@ -63,10 +55,10 @@ def off_axis(points: np.ndarray, axis: np.ndarray, origin: np.ndarray) -> np.nda
 
 
 def swing_scale(task: str, corners: np.ndarray, axis: np.ndarray, origin: np.ndarray) -> float:
-    """Scale factor that brings the part's swing radius within `MAX_SWING_RADIUS[task]`: 1 for a task without a
+    """Scale factor that brings the part's swing radius within `TaskSpec.max_swing_radius`: 1 for a task without a
     limit or a part within it. corners (8,3) the part's box corners, axis (3,) and origin (3,) its hinge line, all
     in one frame (metres)."""
-    limit = MAX_SWING_RADIUS.get(task)
+    limit = task_spec(task).max_swing_radius
     if limit is None:
         return 1.0
     radius = float(np.linalg.norm(off_axis(corners, axis, origin), axis=1).max())

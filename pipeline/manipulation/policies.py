@@ -13,12 +13,11 @@ the fingers close along, x = y × z. World metres, radians.
   turn it about its axis to upright, release, re-grasp along the legs (−ẑ) and turn it on to `HANDLE_ANGLE`, the
   bar free to turn in the grip; or in one grasp from the side that faces up most.
 - press_button: fingers closed, approach along the button's +ẑ, press along −ẑ by the button's height (box z),
-  and hold.
+  and hold; the hand turned so its body clears the observed points around the button.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +39,11 @@ HANDLE_ANGLE = 2.6
 """radians a hinge handle is turned by (lying on one side to the other)"""
 FINGERTIPS = np.array([0.0, 0.0, 0.0095])
 """the closed fingers' tip centre in the TCP frame (metres; the Panda's finger geometry)"""
+HAND_BOX = (np.array([-0.032, -0.104, -0.129]), np.array([0.032, 0.104, -0.037]))
+"""the Panda hand's body (without its fingers) in the TCP frame, metres: the bounds of `panda_hand`'s collision
+meshes (measured on the SAPIEN model)"""
+HAND_MARGIN = 0.01
+"""metres around `HAND_BOX` that observed points keep the hand from"""
 GRIP_DEPTH = 0.01
 """metres: the deepest a handle's grip point lies inside its outer face"""
 REGRASP_BACK = 0.06
@@ -254,14 +258,32 @@ def manipulate_handle(est: PartEstimate) -> list[Plan]:
     return out
 
 
-def press_button(est: PartEstimate) -> Plan:
-    """Press with the closed pair of fingertips (`FINGERTIPS`, 2.2 x 5.2 cm) centred on the button's face, the
-    long side along the button's longer side (the generated buttons stand proud of their socket through their
-    whole travel, so a tip wider than the button still presses it home)."""
+def hand_clearance(T: np.ndarray, points: np.ndarray | None) -> int:
+    """The number of `points` (M,3), world metres, inside the Panda hand's body (`HAND_BOX`, grown by
+    `HAND_MARGIN`) with the TCP at T (4,4): 0 when the hand is clear of what the camera saw (or nothing was)."""
+    if points is None or not len(points):
+        return 0
+    local = (np.asarray(points) - T[:3, 3]) @ T[:3, :3]
+    lo, hi = HAND_BOX[0] - HAND_MARGIN, HAND_BOX[1] + HAND_MARGIN
+    return int(np.all((local >= lo) & (local <= hi), axis=1).sum())
+
+
+def press_button(est: PartEstimate) -> list[Plan]:
+    """Press with the closed pair of fingertips (`FINGERTIPS`, 2.2 x 5.2 cm) centred on the button's face: with
+    the pair's long side (the hand's width, TCP y) along the button's longer side, or across it; the one whose
+    pressed hand clears the observed points around the button (`hand_clearance`: a laptop's open screen behind
+    its keys) first, the longer side on a tie. The generated buttons stand proud of their socket through their
+    whole travel, so a tip wider than the button still presses it home."""
     b = est.box
     z = b.R[:, 2]
-    along = b.R[:, 0] if b.size[0] >= b.size[1] else b.R[:, 1]
-    R = tcp_frame(-z, along)  # TCP y (the closed pair's long side) along the button's longer side
+    longer = 0 if b.size[0] >= b.size[1] else 1
+    out = [_press(b, R) for R in (tcp_frame(-z, b.R[:, longer]), tcp_frame(-z, b.R[:, 1 - longer]))]
+    return sorted(out, key=lambda p: hand_clearance(p.segments[-1].poses[-1], est.scene))
+
+
+def _press(b: Box, R: np.ndarray) -> Plan:
+    """Press the button box `b` with the TCP turned to R (3,3), approaching along the box's −ẑ."""
+    z = b.R[:, 2]
     face = b.t + z * b.size[2] / 2
     touch = pose(R, face + 0.005 * z - R @ FINGERTIPS)
     pre = _back(touch, PRE_GRASP, -z)
@@ -273,19 +295,3 @@ def press_button(est: PartEstimate) -> Plan:
             Segment("press", line(touch, pressed, steps_for(depth, PRESS_SPEED)), GRIPPER_CLOSED),
             Segment("hold", hold(pressed, HOLD_STEPS), GRIPPER_CLOSED)]
     return Plan(segs, touch, ready)
-
-
-POLICIES: dict[str, Callable[[PartEstimate], Plan | list[Plan]]] = {"open_drawer": open_drawer, "open_door": open_door, "manipulate_handle": manipulate_handle,
-            "press_button": press_button}
-
-
-def plans(task: str, est: PartEstimate) -> list[Plan]:
-    """The plans of `task` for the estimate, the preferred first (the episode runs the first the arm can follow:
-    `pipeline.manipulation.roll_out.best_plan`)."""
-    out = POLICIES[task](est)
-    return out if isinstance(out, list) else [out]
-
-
-def plan(task: str, est: PartEstimate) -> Plan:
-    """The preferred plan of `task` for the estimate."""
-    return plans(task, est)[0]

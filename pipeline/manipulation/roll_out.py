@@ -21,6 +21,9 @@ PLACEMENT_OFFSETS = ((0.0, 0.0, 0.0), (-0.1, 0.0, 0.0), (0.0, 0.15, 0.0), (0.0, 
                      (0.0, 0.0, -0.2), (-0.1, 0.0, -0.2), (0.0, 0.0, -0.3), (0.0, 0.3, 0.0), (0.0, -0.3, 0.0))
 """metres added to the task's reach point, in order, until a roll-out of the oracle's plans is good
 (`choose_placement`)"""
+SLACK_SHIFT, SLACK_TURN, SLACK_DRAWS = 0.02, 10.0, 2
+"""the placement's slack: the oracle's boxes moved by this many metres and degrees in this many seeded draws
+(`start_state.slack_estimates`), whose plans must also roll out for a placement to be kept at once"""
 GOOD_MARGIN = 0.15
 """radians from the joint limits that a roll-out keeps all along for the search to stop at it (`roll_out`)"""
 ROLL_OUT_STRIDE = 5
@@ -93,15 +96,10 @@ def roll_out(arm: Franka, p: Plan) -> RollOut:
     return best if best is not None else RollOut(None, False, -np.inf)
 
 
-_KINEMATIC: list[Franka] = []
-
-
 def kinematic_arm() -> Franka:
-    """A Panda at the origin of a scene of its own, for kinematics only (placement checks; never stepped), one
-    per process."""
-    if not _KINEMATIC:
-        _KINEMATIC.append(Franka(new_scene(1.0 / SIM_HZ, lights=False)))
-    return _KINEMATIC[0]
+    """A new Panda at the origin of a scene of its own, for kinematics only (placement checks; never stepped).
+    Not cached: the caller owns it (about 15 ms after a process's first)."""
+    return Franka(new_scene(1.0 / SIM_HZ, lights=False))
 
 
 def best_plan(arm: Franka, candidates: list[Plan]) -> tuple[Plan, RollOut]:
@@ -119,20 +117,26 @@ def best_plan(arm: Franka, candidates: list[Plan]) -> tuple[Plan, RollOut]:
 
 
 def choose_placement(anchor: np.ndarray, outward: np.ndarray, points: np.ndarray, reach: np.ndarray,
-                     plans_at: Callable[[np.ndarray], list[Plan]]) -> np.ndarray:
+                     plans_at: Callable[[np.ndarray], list[Plan]], arm: Franka,
+                     slack_at: Callable[[np.ndarray], list[list[Plan]]] | None = None) -> np.ndarray:
     """(4,4) the object's world pose: `placement` of the object-frame `anchor` (3,) at the reach point `reach`
     (3,) moved by each of `PLACEMENT_OFFSETS` in turn and kept clear of the base (`keep_clear`, `points` (M,3)
     object frame, scaled): the first whose plans (`plans_at(T)`, `best_plan`) the arm follows kinematically with
-    `GOOD_MARGIN`, else the one with the best roll-out (the unmoved one when none is complete)."""
-    arm = kinematic_arm()
+    `GOOD_MARGIN` and, with `slack_at` (T -> the plans of each perturbed estimate), whose perturbed plans also
+    roll out completely (a placement with slack: an estimate 2 cm and 10° off is still in reach); else the first
+    good one without that slack; else the one with the best roll-out (the unmoved one when none is complete).
+    `arm`: a Panda at the world origin for the roll-outs (`kinematic_arm`)."""
     centre = (points.min(0) + points.max(0)) / 2
     best: tuple[np.ndarray, RollOut] | None = None
+    good: np.ndarray | None = None
     for off in PLACEMENT_OFFSETS:
         T = keep_clear(placement(anchor, outward, 1.0, reach + np.asarray(off), centre), points)
         _, r = best_plan(arm, plans_at(T))
         if r.good:
-            return T
+            if slack_at is None or all(best_plan(arm, ps)[1].complete for ps in slack_at(T)):
+                return T
+            good = T if good is None else good
         if best is None or (r.complete and r.better_than(best[1])):
             best = (T, r)
     assert best is not None
-    return best[0]
+    return good if good is not None else best[0]

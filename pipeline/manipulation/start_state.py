@@ -15,10 +15,14 @@ from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.geometry.boxes import box_corners, box_pose
 from pipeline.geometry.kinematics import link_poses
 from pipeline.manipulation.episode_scene import start_position
+from pipeline.manipulation.estimate_noise import EstimateNoise, noisy_estimate
+from pipeline.manipulation.part_estimate import estimate
 from pipeline.manipulation.placement import VERTICAL_COS, off_axis, swing_scale
-from pipeline.manipulation.policies import plan
-from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate, attach_handle, estimate, outward_axis
+from pipeline.manipulation.roll_out import SLACK_DRAWS, SLACK_SHIFT, SLACK_TURN
+from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate, attach_handle
+from pipeline.manipulation.task_spec import plan, task_spec
 from pipeline.render.views import link_vertices, posed_vertices
+from pipeline.seeding import derive_seed
 
 DOOR_CLASS = PART_BY_NAME["hinge_door"].id
 
@@ -41,6 +45,17 @@ def oracle_estimate(boxes: dict[str, tuple[int, Box]], link: str, task: str, T: 
     world = {lk: (c, replace(b.transformed(T, scale), points=seen.get(lk))) for lk, (c, b) in boxes.items()}
     cls, box = world[link]
     return estimate(cls, box, [b for c, b in world.values() if c in HANDLE_CLASSES], task)
+
+
+def slack_estimates(boxes: dict[str, tuple[int, Box]], link: str, task: str, T: np.ndarray, scale: float,
+                    seed: int) -> list[PartEstimate]:
+    """The oracle's estimate with its boxes moved by `roll_out.SLACK_SHIFT` metres and `SLACK_TURN` degrees, in
+    `SLACK_DRAWS` draws seeded by the episode's `seed` alone (the same draws at every placement tried): what a
+    placement with slack must also reach. Unrefined: there is no observation yet."""
+    noise = EstimateNoise(SLACK_SHIFT, SLACK_TURN)
+    return [noisy_estimate(boxes, link, task, T, scale, noise,
+                           np.random.default_rng(derive_seed(seed, "placement-slack", str(k))))
+            for k in range(SLACK_DRAWS)]
 
 
 def part_swing_scale(boxes: dict[str, tuple[int, Box]], link: str, task: str) -> float:
@@ -82,7 +97,7 @@ def start_qpos(info: ObjectInfo) -> dict[str, float]:
             closed = start_position(lo, hi, along)
             if cls in OPEN_AT_START:
                 q[j.name] = float(lo + hi - closed)
-            elif cls == DOOR_CLASS and attach_handle(box, handles, "open_door") is None:
+            elif cls == DOOR_CLASS and attach_handle(box, handles, task_spec("open_door").outward_axis) is None:
                 q[j.name] = float(np.clip(closed + (AJAR if along else -AJAR), lo, hi))
             else:
                 q[j.name] = closed
@@ -113,18 +128,20 @@ def facing_arm(task: str, est: PartEstimate, grasp: np.ndarray, moving: np.ndarr
     """(3,) the object-frame direction that the placement turns towards the arm (world −x), from the estimate,
     the grasp pose (4,4) and the TCP poses (n,4,4) that move the part: the reverse of the hand's mean approach
     direction over the motion, so the hand points away from the base on average (a door's arc is centred on it);
-    when that is near vertical, for a door (its edge pinched from above) the mean direction from the hinge to the
+    when that is near vertical, for a task with `TaskSpec.radial_facing` (a door's edge pinched from above) the
+    mean direction from the hinge to the
     grasp point over the motion (the arc bulges towards the base: a hand pointing down reaches a ring around the
     base, 0.3-0.75 m out, and the arc's ends stay as near as its middle), else the part's outward axis
-    (`outward_axis`)."""
+    (`TaskSpec.outward_axis`)."""
     m = moving[:, :3, 2].mean(0)
     if _level(m):
         return -m
-    if task == "open_door":
+    spec = task_spec(task)
+    if spec.radial_facing:
         radial = off_axis(moving[:, :3, 3], est.joint_axis, est.joint_origin).mean(0)
         if _level(radial):
             return radial
-    return est.box.R[:, outward_axis(task)]
+    return est.box.R[:, spec.outward_axis]
 
 
 def object_points(info: ObjectInfo, qpos: dict[str, float], boxes: dict[str, tuple[int, Box]]) -> np.ndarray:

@@ -1,9 +1,10 @@
-"""Tasks, their target parts, and a part's pose as a policy sees it (docs/conventions.md §11).
+"""A part's pose as a policy sees it (docs/conventions.md §11).
 
 A `PartEstimate` is everything a policy may use: the target part's box (world metres), its joint by the class recipe
 (`pipeline.assets.recipes.joint_from_box`) and, for drawers and doors, the fixed handle mounted on it, if one was
 found (`attach_handle`). The oracle builds it from the annotation, a perception method from the network's
-predictions (`pipeline.manipulation.perception_loop`); the policies cannot tell which.
+predictions (`pipeline.manipulation.perception_loop`), both through `part_estimate.estimate`; the policies cannot
+tell which.
 """
 
 from __future__ import annotations
@@ -13,13 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.assets.recipes import joint_from_box
 from pipeline.assets.taxonomy import PART_BY_NAME
 
-TASKS = ("open_drawer", "open_door", "manipulate_handle", "press_button")
-TASK_CLASS = {"open_drawer": PART_BY_NAME["slider_drawer"].id, "open_door": PART_BY_NAME["hinge_door"].id,
-              "manipulate_handle": PART_BY_NAME["hinge_handle"].id, "press_button": PART_BY_NAME["slider_button"].id}
-"""task -> the part class id it acts on"""
 HANDLE_CLASSES = (PART_BY_NAME["line_fixed_handle"].id, PART_BY_NAME["round_fixed_handle"].id)
 HANDLE_REACH = 0.08
 """metres: a handle belongs to a drawer or door when its centre lies within the part's box grown by this along the
@@ -45,7 +41,7 @@ class Box:
 @dataclass
 class PartEstimate:
     """The target part as a policy sees it: its class id, box, joint (type, unit axis, a point on the axis; positive
-    motion opens / pulls out / presses / lifts), and its handle's box (or None)."""
+    motion opens / pulls out / presses / lifts), its handle's box (or None) and the observed points around it."""
 
     part_class: int
     box: Box
@@ -53,18 +49,16 @@ class PartEstimate:
     joint_type: str
     joint_axis: np.ndarray
     joint_origin: np.ndarray
+    scene: np.ndarray | None = None
+    """(M,3) world points the camera saw around the part (`observed.scene_points`), which the hand must clear;
+    None when not known"""
 
 
-def outward_axis(task: str) -> int:
-    """The column of the part box that points out of the object, towards the arm: drawers pull along x, the other
-    parts face along z."""
-    return 0 if task == "open_drawer" else 2
-
-
-def attach_handle(part: Box, handles: Sequence[Box], task: str) -> Box | None:
-    """The handle among `handles` (boxes) whose centre lies in `part`'s box grown by `HANDLE_REACH` on the outward
-    side (1 cm elsewhere); the nearest to the part's outward face when several do. None when none does."""
-    k = outward_axis(task)
+def attach_handle(part: Box, handles: Sequence[Box], outward: int) -> Box | None:
+    """The handle among `handles` (boxes) whose centre lies in `part`'s box grown by `HANDLE_REACH` on its outward
+    side (box column `outward`, `TaskSpec.outward_axis`; 1 cm elsewhere); the nearest to the part's outward face
+    when several do. None when none does."""
+    k = outward
     grow = np.full(3, 0.01)
     grow[k] = HANDLE_REACH
     best, best_d = None, np.inf
@@ -75,23 +69,3 @@ def attach_handle(part: Box, handles: Sequence[Box], task: str) -> Box | None:
             if d < best_d:
                 best, best_d = h, d
     return best
-
-
-def estimate(part_class: int, box: Box, handles: Sequence[Box], task: str) -> PartEstimate:
-    """A PartEstimate from a box of the task's class and the candidate handle boxes (same frame). Boxes that carry
-    their observed points are first corrected by them (`observed.refine`; a hinge handle's by its plane and bar,
-    `observed.refine_bar`), so the joint and the handle attachment follow what the camera saw."""
-    from pipeline.manipulation.observed import refine, refine_bar
-
-    if task == "manipulate_handle":
-        box = refine_bar(box)
-    else:
-        facing = box.R[:, outward_axis(task)]
-        box = refine(box, facing)
-        handles = [refine(h, facing, turn_to_face=False) for h in handles]
-    jtype, axis, origin = joint_from_box(int(part_class), box.R, box.t, box.size)
-    if axis is None or origin is None:
-        raise ValueError(f"part class {part_class} has no joint to act on")
-    handle = attach_handle(box, handles, task) if task in ("open_drawer", "open_door") else None
-    return PartEstimate(int(part_class), box, handle, jtype, np.asarray(axis, np.float64),
-                        np.asarray(origin, np.float64))

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.manipulation.targets import TASKS
+from pipeline.manipulation.task_spec import TASK_SPECS
 
 PUBLISHED_TABLE2 = (
     ("Where2act (published)", ((69.9, 54.5), (44.4, 18.2), (78.7, 49.2), (82.2, 80.9))),
@@ -17,7 +17,7 @@ PUBLISHED_TABLE2 = (
     ("GAPartNet (published)", ((95.0, 90.0), (70.0, 55.0), (90.0, 85.0), (100.0, 95.0))),
     ("DisCo (published)", ((90.0, 80.0), (80.0, 75.0), (90.0, 90.0), (95.0, 95.0))),
 )
-"""the seed's Table 2 (percent, seen / unseen categories) in TASKS order: open drawer, open door, manipulate
+"""the seed's Table 2 (percent, seen / unseen categories) in the registered tasks' order: open drawer, open door, manipulate
 handle, press button"""
 TASK_TITLES = {"open_drawer": "Drawer", "open_door": "Door", "manipulate_handle": "Handle", "press_button": "Button"}
 SET_UP_NOTE = (
@@ -36,11 +36,11 @@ def _rate(success: np.ndarray) -> str:
 def table2_markdown(runs: Mapping[str, Mapping[str, np.ndarray]], splits: Sequence[str] = ("intra_test",
                                                                                           "outer_test")) -> str:
     """Markdown Table 2. `runs`: method label -> columns task, split, success of its manipulation store."""
-    head = "| method | " + " | ".join(f"{TASK_TITLES[t]} seen | {TASK_TITLES[t]} unseen" for t in TASKS) + " |"
-    lines = ["Success rate, percent (episodes)", "", head, "|" + "---|" * (1 + 2 * len(TASKS))]
+    head = "| method | " + " | ".join(f"{TASK_TITLES[t]} seen | {TASK_TITLES[t]} unseen" for t in TASK_SPECS) + " |"
+    lines = ["Success rate, percent (episodes)", "", head, "|" + "---|" * (1 + 2 * len(TASK_SPECS))]
     for label, cols in runs.items():
         task, split, success = (np.asarray(cols[k]) for k in ("task", "split", "success"))
-        cells = [_rate(success[(task == t) & (split == s)]) for t in TASKS for s in splits]
+        cells = [_rate(success[(task == t) & (split == s)]) for t in TASK_SPECS for s in splits]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     for label, values in PUBLISHED_TABLE2:
         lines.append(f"| {label} | " + " | ".join(f"{v:.1f}" for pair in values for v in pair) + " |")
@@ -52,7 +52,7 @@ def failure_table_markdown(runs: Mapping[str, Mapping[str, np.ndarray]]) -> str:
     lines = ["| method | task | failures |", "|---|---|---|"]
     for label, cols in runs.items():
         task, failure = np.asarray(cols["task"]), np.asarray(cols["failure"])
-        for t in TASKS:
+        for t in TASK_SPECS:
             reasons, counts = np.unique(failure[(task == t) & (failure != "")], return_counts=True)
             text = ", ".join(f"{r}: {c}" for r, c in zip(reasons, counts, strict=True)) or "–"
             lines.append(f"| {label} | {t} | {text} |")

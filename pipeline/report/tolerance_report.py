@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.manipulation.targets import TASKS
+from pipeline.manipulation.task_spec import TASK_SPECS
 from pipeline.report.manipulation_report import TASK_TITLES
 
 Cell = tuple[float, float]
@@ -30,7 +30,7 @@ def success_by_cell(cells: Mapping[Cell, Mapping[str, np.ndarray]]) -> dict[Cell
     out: dict[Cell, dict[str, tuple[int, int]]] = {}
     for cell, cols in cells.items():
         task, success = np.asarray(cols["task"]), np.asarray(cols["success"], bool)
-        out[cell] = {t: (int(success[task == t].sum()), int((task == t).sum())) for t in TASKS}
+        out[cell] = {t: (int(success[task == t].sum()), int((task == t).sum())) for t in TASK_SPECS}
     return out
 
 
@@ -38,7 +38,7 @@ def tolerance_markdown(counts: Mapping[Cell, Mapping[str, tuple[int, int]]]) -> 
     """Markdown: one row per task, one column per cell (in the grid's order), 'k/n'."""
     cells = list(counts)
     lines = ["| task | " + " | ".join(cell_label(c) for c in cells) + " |", "|---|" + "---|" * len(cells)]
-    for t in TASKS:
+    for t in TASK_SPECS:
         lines.append(f"| {TASK_TITLES[t]} | " + " | ".join(
             f"{k}/{n}" if n else "–" for k, n in (counts[c][t] for c in cells)) + " |")
     return "\n".join(lines) + "\n"
@@ -67,7 +67,7 @@ def tolerance_figure(counts: Mapping[Cell, Mapping[str, tuple[int, int]]]) -> An
     for ax, along, unit, scale in ((axes[0], 0, "translation error (cm)", 100.0), (axes[1], 1, "rotation error (°)",
                                                                                       1.0)):
         cells = _axis(counts, along)
-        for t in TASKS:
+        for t in TASK_SPECS:
             pts = [(c[along] * scale, _rate(c, *counts[c][t])) for c in cells
                    if counts[c][t][1] and (c != (0.0, 0.0) or counts[c][t][0])]
             if pts:
@@ -76,7 +76,7 @@ def tolerance_figure(counts: Mapping[Cell, Mapping[str, tuple[int, int]]]) -> An
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
     for c in both:
-        for i, t in enumerate(TASKS):
+        for i, t in enumerate(TASK_SPECS):
             k, n = counts[c][t]
             if n:
                 axes[1].scatter([c[1]], [k / n], marker="x", color=f"C{i}")

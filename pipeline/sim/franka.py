@@ -47,7 +47,6 @@ PLANAR_SEEDS = 6
 """planar arm poses tried as IK starting points for a joint-space goal"""
 RANDOM_SEEDS = 6
 """random joint positions tried as IK starting points for a joint-space goal"""
-_PLANAR: np.ndarray | None = None
 TCP_LINK = "panda_hand_tcp"
 FINGER_LINKS = ("panda_leftfinger", "panda_rightfinger")
 FINGER_FRICTION, FINGER_PATCH_RADIUS = 2.0, 0.1
@@ -138,6 +137,7 @@ class Franka:
         self.links = self.robot.get_links()
         self.tcp = next(i for i, link in enumerate(self.links) if link.name == TCP_LINK)
         self.model = self.robot.create_pinocchio_model()
+        self._planar: np.ndarray | None = None
         self.reset(REST_QPOS)
 
     def reset(self, qpos: np.ndarray) -> None:
@@ -315,9 +315,8 @@ class Franka:
 
     def _planar_table(self) -> np.ndarray:
         """(M,6) rows (reach, height, approach pitch, q2, q4, q6) of the arm in its vertical plane (base frame,
-        metres, radians), on a grid over the three joints' ranges; computed once per process."""
-        global _PLANAR
-        if _PLANAR is None:
+        metres, radians), on a grid over the three joints' ranges; computed once per arm (about 0.3 s)."""
+        if self._planar is None:
             lim = self.arm_limits
             to_base = np.linalg.inv(pose_matrix(self.robot.get_root_pose()))
             rows = []
@@ -327,8 +326,8 @@ class Franka:
                         q = np.array([0.0, q2, 0.0, q4, 0.0, q6, REST_QPOS[6], *REST_QPOS[ARM_DOF:]])
                         C = to_base @ self.tcp_at(q)
                         rows.append((C[0, 3], C[2, 3], np.arctan2(C[2, 2], C[0, 2]), q2, q4, q6))
-            _PLANAR = np.array(rows)
-        return _PLANAR
+            self._planar = np.array(rows)
+        return self._planar
 
     def control_step(self, substeps: int = SIM_HZ // CONTROL_HZ) -> None:
         """One control step: `substeps` physics steps, each with the passive forces fed forward."""
