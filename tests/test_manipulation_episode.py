@@ -226,7 +226,7 @@ def test_a_placement_is_kept_only_with_slack_for_a_perturbed_estimate(tmp_path: 
     np.testing.assert_array_equal(never, first)  # no placement has slack: the first good one
     a, b = (start_state_mod.slack_estimates(boxes, button, "press_button", np.eye(4), 1.0, 7) for _ in range(2))
     exact = episode_mod.oracle_estimate(boxes, button, "press_button", np.eye(4), 1.0)
-    assert len(a) == roll_out_mod.SLACK_DRAWS and all(np.array_equal(x.box.t, y.box.t) for x, y in zip(a, b))
+    assert len(a) == roll_out_mod.SLACK_DRAWS and all(np.array_equal(x.box.t, y.box.t) for x, y in zip(a, b, strict=True))
     for e in a:
         assert np.isclose(np.linalg.norm(e.box.t - exact.box.t), roll_out_mod.SLACK_SHIFT)
         turn = np.degrees(Rotation.from_matrix(e.box.R @ exact.box.R.T).magnitude())
@@ -308,7 +308,14 @@ def test_the_oracle_turns_a_generated_hinge_handle_in_two_grasps(tmp_path: Path,
         chosen.append(p)
         return p, r
 
-    r = run_episode(Episode(str(bucket), handle, "manipulate_handle", seed=0), seams=Seams(choose_plan=spy))
+    ways: list[np.ndarray] = []
+
+    def transit(*args):  # noqa: ANN002, ANN202
+        ways.append(REAL.transit(*args))
+        return ways[-1]
+
+    r = run_episode(Episode(str(bucket), handle, "manipulate_handle", seed=0),
+                    seams=Seams(choose_plan=spy, transit=transit))
     assert r.outcome.success, r.outcome
     p = r.progress
     assert len(p) == r.outcome.steps and p[0] < 0.05 and p[-1] >= 0.9 and judge(p, r.joint) == r.outcome
@@ -316,7 +323,7 @@ def test_the_oracle_turns_a_generated_hinge_handle_in_two_grasps(tmp_path: Path,
     assert names.count("close") == 2 and "release" in names  # two grasps
     closes = [s for s in chosen[-1].segments if s.name == "close"]
     assert closes[1].poses[0][2, 2] < -0.9  # the second grasp from above, along the upright legs
-    at_release = p[sum(len(s.poses) for s in chosen[-1].segments[:names.index("release")])]
+    at_release = p[len(ways[0]) + sum(len(s.poses) for s in chosen[-1].segments[:names.index("release")])]
     assert 0.3 < at_release < 0.7  # about half-way (upright) when released
 
 

@@ -55,6 +55,26 @@ class Recorder:
         self.frames.append(cap.rgb.copy())
 
 
+def follow_joints(arm: Franka, path: np.ndarray, gripper: float, read_progress: Callable[[], float],
+                  progress: list[float], recorder: Recorder | None, record_every: int, max_steps: int) -> str:
+    """Drive the arm along the joint positions `path` (n,9), one per control step (a transit,
+    `transit.transit_path`), the fingers at `gripper`, appending the target's progress per step; returns the
+    failure reason ('' when it ran to its end; 'too many steps' when `max_steps` steps ran out first, 'simulation
+    error' on a NaN or flung progress)."""
+    for step, q in enumerate(path, start=1):
+        if step > max_steps:
+            return "too many steps"
+        arm.set_targets(np.concatenate([q[:ARM_DOF], [gripper, gripper]]))
+        arm.set_gripper(gripper)
+        arm.control_step()
+        progress.append(float(read_progress()))
+        if not FLUNG[0] <= progress[-1] <= FLUNG[1]:
+            return "simulation error"
+        if recorder is not None and step % record_every == 0:
+            recorder.grab()
+    return ""
+
+
 def _still(progress: list[float], tolerance: float = STILL_PROGRESS) -> bool:
     """True when the progress changed by less than `tolerance` over the last `STILL_STEPS` control steps."""
     return len(progress) > STILL_STEPS and abs(progress[-1] - progress[-1 - STILL_STEPS]) < tolerance

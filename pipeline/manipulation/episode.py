@@ -24,7 +24,7 @@ import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.taxonomy import PART_BY_NAME
-from pipeline.manipulation.control import Recorder, execute
+from pipeline.manipulation.control import Recorder, execute, follow_joints
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.estimate_noise import EstimateNoise, noise_rng, noisy_estimate
 from pipeline.manipulation.grasp_retry import GRASP_RETRIES, retry_plan
@@ -45,6 +45,7 @@ from pipeline.manipulation.start_state import (
 from pipeline.manipulation.success import JointRange, Outcome, SuccessRule, judge
 from pipeline.manipulation.targets import PartEstimate
 from pipeline.manipulation.task_spec import plans, task_spec
+from pipeline.manipulation.transit import transit_path
 from pipeline.sim.franka import ARM_DOF
 from pipeline.sim.sapien_scene import pose_matrix
 
@@ -57,13 +58,15 @@ class Seams:
     """The steps `run_episode` calls, the real ones by default; a test passes its own (a spy around the real one)
     to see how an episode was reached. `search`: `roll_out.choose_placement`; `choose_plan`: `roll_out.best_plan`;
     `execute`: `control.execute`; `scene`: the `EpisodeScene` class (or a factory with its signature);
-    `grasp_retries`: the offsets of the tries after a missed grasp (`grasp_retry.GRASP_RETRIES`)."""
+    `grasp_retries`: the offsets of the tries after a missed grasp (`grasp_retry.GRASP_RETRIES`); `transit`: the
+    arm's joint path from its rest pose to the plan's ready pose (`transit.transit_path`)."""
 
     search: Callable[..., np.ndarray] = choose_placement
     choose_plan: Callable[..., tuple[Plan, RollOut]] = best_plan
     execute: Callable[..., str] = execute
     scene: Callable[..., EpisodeScene] = EpisodeScene
     grasp_retries: tuple[tuple[float, float, float], ...] = GRASP_RETRIES
+    transit: Callable[..., np.ndarray | None] = transit_path
 
 
 REAL = Seams()
@@ -171,12 +174,18 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed)
         ready = r.ready.copy()
         ready[ARM_DOF:] = p.segments[0].gripper
-        robot.reset(ready)
+        way = seams.transit(robot, robot.qpos, ready, est.scene)  # from the rest pose, clear of what was seen
+        if way is None:
+            return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed)
+        failure = follow_joints(robot, way, p.segments[0].gripper, read_progress, progress, recorder, record_every,
+                                rule.max_steps)
+        if failure:
+            return _finish(progress, rule, failure, est, frames, obs, jr, placed)
         def still(trace: list[float]) -> bool:
             return rule.is_still(np.asarray(trace), jr)
 
         failure = seams.execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, still,
-                                rule.max_steps, r.path)
+                                rule.max_steps - len(progress), r.path)
         for offset in seams.grasp_retries:
             if failure != "no grasp":
                 break
