@@ -96,3 +96,20 @@ def test_a_hinge_handles_bar_is_found_in_its_points() -> None:
         grip = fixed.t + fixed.R[:, 2] * (fixed.size[2] / 2 - 0.005)
         off = grip - (true.t + np.array([0.0, 0.0, 0.029]))
         assert np.linalg.norm(off - (off @ true.R[:, 0]) * true.R[:, 0]) < 0.012  # over the bar, within BAR_ACROSS
+
+
+def test_a_handle_is_turned_onto_its_parts_axes() -> None:
+    """A handle box turned 10° off the drawer front it is mounted on (its axes in another order than the part's)
+    gets the part's axes back, signed as its own; its centre and size stay. One 30° off, beyond the snap, stays."""
+    from pipeline.manipulation.observed import VERTICAL_SNAP, align_to
+
+    part = Rotation.from_euler("z", 35, degrees=True).as_matrix()
+    own = part[:, [1, 2, 0]] * np.array([1.0, -1.0, 1.0])
+    own[:, 2] = np.cross(own[:, 0], own[:, 1])  # a rotation: the part's axes permuted and signed
+    for deg, snaps in ((10.0, True), (30.0, False)):
+        off = Rotation.from_rotvec(np.radians(deg) * np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93]))
+        h = Box(off.as_matrix() @ own, np.array([0.5, 0.1, 0.4]), np.array([0.2, 0.02, 0.03]))
+        got = align_to(h, part)
+        assert (np.degrees(VERTICAL_SNAP) >= deg) == snaps
+        np.testing.assert_allclose(got.R, own if snaps else h.R, atol=1e-12)
+        assert np.array_equal(got.t, h.t) and np.array_equal(got.size, h.size)

@@ -4,6 +4,7 @@ budget, a physics blow-up), and the report camera that records key frames on the
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Iterable, Iterator
 
 import numpy as np
@@ -15,6 +16,8 @@ from pipeline.manipulation.roll_out import IK_TOLERANCE, warm_start
 from pipeline.manipulation.success import FLUNG
 from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED, Franka
 from pipeline.sim.sapien_scene import pose_matrix
+
+log = logging.getLogger(__name__)
 
 SLIP_DISTANCE = 0.06
 """metres between the TCP and the held point (moving with the part) at which the part has slipped"""
@@ -127,6 +130,7 @@ def execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[
                 res = arm.ik(target, initial=start, free_axis=seg.free_axis)
                 if (not res.ok and res.error > IK_TOLERANCE) or not arm.within_limits(res.qpos):
                     if seg.grasping and seg.name != "hold" and held_local is not None:
+                        log.debug("step %d: IK cannot follow %s (error %.4f): holding", step, seg.name, res.error)
                         stalled, stalled_q = pose_matrix(arm.tcp_pose()), arm.qpos  # the arm's end of the motion:
                         break  # hold the part where it got to, as at a stall; the judge decides
                     return "ik failure"
@@ -164,6 +168,8 @@ def execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[
             lag = float(np.linalg.norm(tcp[:3, 3] - target[:3, 3]))
             if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or
                                                           (drift > FOLLOW_DISTANCE and _still(progress))):
+                log.debug("step %d: %s stalls (lag %.3f m, held point %.3f m behind): holding", step, seg.name, lag,
+                          drift)
                 stalled, stalled_q = tcp, arm.qpos
                 break
             if lag > TRACKING_LIMIT:

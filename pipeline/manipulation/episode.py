@@ -169,6 +169,12 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         est = replace(est, scene=scene_points(obs))  # every method plans around what the camera saw
         robot = scene.add_robot()
         recorder = Recorder(scene, record_size) if record_every > 0 else None
+        if recorder is not None:
+            frames = recorder.frames  # the recorder appends to it: every return below keeps the frames so far
+
+        def still(trace: list[float]) -> bool:
+            return rule.is_still(np.asarray(trace), jr)
+
         p, r = seams.choose_plan(robot, plans(ep.task, est))
         if r.ready is None:
             return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed)
@@ -181,9 +187,6 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
                                 rule.max_steps)
         if failure:
             return _finish(progress, rule, failure, est, frames, obs, jr, placed)
-        def still(trace: list[float]) -> bool:
-            return rule.is_still(np.asarray(trace), jr)
-
         failure = seams.execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, still,
                                 rule.max_steps - len(progress), r.path)
         for offset in seams.grasp_retries:
@@ -192,8 +195,6 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             again = retry_plan(p, pose_matrix(robot.tcp_pose()), offset)
             failure = seams.execute(scene, robot, again, read_progress, progress, ep.link, recorder, record_every,
                                     still, rule.max_steps - len(progress))
-        if recorder is not None:
-            frames = recorder.frames
         return _finish(progress, rule, failure, est, frames, obs, jr, placed)
     except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
         log.warning("episode %s %s %s: %s\n%s", Path(ep.folder).name, ep.link, ep.task, exc, traceback.format_exc())

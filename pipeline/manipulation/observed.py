@@ -10,7 +10,8 @@ pixels of the part's link; a network: its predicted instance's points). `refine`
 2. turns it about that axis so the in-face axis nearest the vertical is vertical, when it is within
    `VERTICAL_SNAP` of it (objects stand upright on the ground: the robot knows gravity);
 3. moves it along the outward axis so its outer face is at the observed surface (`FACE_QUANTILE` of the points'
-   heights), and, for small parts (at most `SMALL_PART` across), across the face to the points' centroid.
+   heights), and, along each in-face axis at most `SMALL_PART` long (a button both ways, a bar handle across its
+   bar), to the points' centroid.
 Corrections below `MIN_TURN` / `MIN_MOVE` are not made.
 """
 
@@ -35,8 +36,9 @@ FACE_BAND = 0.01
 MIN_TURN, MIN_MOVE = np.radians(1.0), 0.003
 """corrections smaller than these (radians, metres) are not made: an estimate that is already right stays as it is"""
 SMALL_PART = 0.15
-"""metres: parts no wider than this across their face are centred on their observed points (a handle, a button);
-larger ones (doors, drawer fronts) keep their estimated centre across, which occlusion would bias"""
+"""metres: along an in-face axis no longer than this a part is centred on its observed points (a button, a handle
+across its bar); along longer ones (doors, drawer fronts, a bar's length) it keeps its estimated centre, which
+occlusion would bias"""
 
 
 def link_points(obs: Observation, links: Sequence[str]) -> dict[str, np.ndarray]:
@@ -128,12 +130,29 @@ def refine(box: Box, direction: np.ndarray, turn_to_face: bool = True) -> Box:
     face = np.quantile(pts @ a, FACE_QUANTILE) - box.size[k_out] / 2 - box.t @ a
     if abs(face) > MIN_MOVE:
         t = t + a * face
-    if max(box.size[j] for j in others) <= SMALL_PART:
-        across = pts.mean(0) - t
-        across = across - (across @ a) * a
-        if np.linalg.norm(across) > MIN_MOVE:
-            t = t + across
+    centre = pts.mean(0) - t
+    across = sum((centre @ R[:, j]) * R[:, j] for j in others if box.size[j] <= SMALL_PART)
+    if np.linalg.norm(across) > MIN_MOVE:  # along each narrow in-face axis: a bar handle across its bar
+        t = t + across
     return Box(R, t, box.size.copy(), pts)
+
+
+def align_to(box: Box, frame: np.ndarray, max_angle: float = VERTICAL_SNAP) -> Box:
+    """`box` turned onto the axes of `frame` (3,3) (a part's refined box, which a handle mounted on it shares): its
+    rotation replaced by the signed permutation of `frame`'s columns nearest its own, when that is a rotation at
+    most `max_angle` radians away (and more than `MIN_TURN`); else unchanged. Centre, size and points are kept."""
+    R = np.asarray(box.R, np.float64)
+    dots = frame.T @ R  # (part axis, box axis)
+    perm = np.argmax(np.abs(dots), axis=0)
+    if len(set(perm.tolist())) < 3:
+        return box
+    snapped = frame[:, perm] * np.sign(dots[perm, np.arange(3)])
+    if np.linalg.det(snapped) < 0:
+        return box
+    angle = float(np.arccos(np.clip((np.trace(snapped.T @ R) - 1) / 2, -1.0, 1.0)))
+    if not MIN_TURN < angle <= max_angle:
+        return box
+    return Box(snapped, box.t.copy(), box.size.copy(), box.points)
 
 
 BAR_BAND = 0.015
