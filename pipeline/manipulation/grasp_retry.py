@@ -16,6 +16,7 @@ from pipeline.manipulation.policies import (
     Segment,
     hold,
     line,
+    moved_back,
     steps_for,
 )
 from pipeline.sim.franka import GRIPPER_OPEN
@@ -46,10 +47,8 @@ def retry_plan(p: Plan, tcp: np.ndarray, offset: tuple[float, float, float]) -> 
     deeper, along, across = offset
     rest = Plan(p.segments[i - 2:], g, p.ready)  # from its approach ("approach", "settle", "close": `_grip`)
     moved = shifted(rest, deeper * g[:3, 2] + along * g[:3, 1] + across * g[:3, 0])
-    pre = moved.grasp.copy()
-    pre[:3, 3] -= PRE_GRASP * pre[:3, 2]  # where the approach starts (`policies._grip`)
-    back = tcp.copy()
-    back[:3, 3] -= PRE_GRASP * tcp[:3, 2]
+    pre = moved_back(moved.grasp, PRE_GRASP)  # where the approach starts (`policies._grip`)
+    back = moved_back(tcp, PRE_GRASP)
     n = steps_for(float(np.linalg.norm(pre[:3, 3] - back[:3, 3])), LINEAR_SPEED)
     lead = [Segment("release", hold(tcp, CLOSE_STEPS), GRIPPER_OPEN),
             Segment("back off", line(tcp, back, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_OPEN),

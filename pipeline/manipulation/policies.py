@@ -132,7 +132,7 @@ def hold(T: np.ndarray, n: int) -> np.ndarray:
     return np.repeat(T[None], n, axis=0)
 
 
-def _back(T: np.ndarray, distance: float, direction: np.ndarray | None = None) -> np.ndarray:
+def moved_back(T: np.ndarray, distance: float, direction: np.ndarray | None = None) -> np.ndarray:
     """T (4,4) moved `distance` metres back along `direction` (default: its own approach axis, TCP z)."""
     out = T.copy()
     out[:3, 3] -= distance * (T[:3, 2] if direction is None else direction)
@@ -146,16 +146,16 @@ def _grasp_and_move(grasp: np.ndarray, motion: np.ndarray, name: str, free_axis:
     still; `free_axis`: see `Segment`. `then` (a second grasp pose (4,4), its motion (m,4,4)): after `motion`,
     release, back off `REGRASP_BACK` along the approach, move to the second pre-grasp pose and grasp and move
     again, before the final hold."""
-    pre = _back(grasp, PRE_GRASP)
-    ready = _back(pre, READY_BACK)
+    pre = moved_back(grasp, PRE_GRASP)
+    ready = moved_back(pre, READY_BACK)
     segs = [Segment("transit", line(ready, pre, steps_for(READY_BACK, LINEAR_SPEED)), GRIPPER_OPEN),
             *_grip(pre, grasp),
             Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis, arc=hinge)]
     end = motion[-1]
     if then is not None:
         grasp2, motion2 = then
-        back = _back(end, REGRASP_BACK)
-        pre2 = _back(grasp2, PRE_GRASP)
+        back = moved_back(end, REGRASP_BACK)
+        pre2 = moved_back(grasp2, PRE_GRASP)
         n = steps_for(float(np.linalg.norm(pre2[:3, 3] - back[:3, 3])), LINEAR_SPEED)
         segs += [Segment("release", hold(end, CLOSE_STEPS), GRIPPER_OPEN),
                  Segment("back off", line(end, back, steps_for(REGRASP_BACK, LINEAR_SPEED)), GRIPPER_OPEN),
@@ -286,10 +286,10 @@ def _press(b: Box, R: np.ndarray) -> Plan:
     z = b.R[:, 2]
     face = b.t + z * b.size[2] / 2
     touch = pose(R, face + 0.005 * z - R @ FINGERTIPS)
-    pre = _back(touch, PRE_GRASP, -z)
-    ready = _back(pre, READY_BACK, -z)
+    pre = moved_back(touch, PRE_GRASP, -z)
+    ready = moved_back(pre, READY_BACK, -z)
     depth = b.size[2] + 0.01
-    pressed = _back(touch, depth + 0.005, z)
+    pressed = moved_back(touch, depth + 0.005, z)
     segs = [Segment("transit", line(ready, pre, steps_for(READY_BACK, LINEAR_SPEED)), GRIPPER_CLOSED),
             Segment("approach", line(pre, touch, steps_for(PRE_GRASP, LINEAR_SPEED)), GRIPPER_CLOSED),
             Segment("press", line(touch, pressed, steps_for(depth, PRESS_SPEED)), GRIPPER_CLOSED),
