@@ -29,6 +29,50 @@ def _noop(x: int) -> int:
     return x
 
 
+PROFILER_OBJECTS = (("Table", "open_drawer"), ("Microwave", "open_door"), ("Bucket", "manipulate_handle"),
+                    ("Remote", "press_button"))
+"""a generated object per task: the profiler rows run an oracle episode of each, twice over"""
+
+
+def _episode(folder: str, link: str, task: str) -> float:
+    """Seconds of one oracle episode (placement search, control, judge: Python-heavy small numpy work) in the
+    calling process."""
+    from pipeline.manipulation.episode import Episode, run_episode
+
+    t0 = time.perf_counter()
+    run_episode(Episode(folder, link, task, seed=3, image_size=16))
+    return time.perf_counter() - t0
+
+
+def _profiler_rows(tmp: Path) -> list[dict[str, Any]]:
+    """The episodes of `PROFILER_OBJECTS` (twice over) in a one-worker LocalCluster with the project's worker
+    settings (no statistical profiler, `parallel.WORKER_CONFIG`) and with Dask's defaults: their seconds in the
+    worker, summed (imports and shaders warmed first)."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from pipeline.assets.gapartnet_io import read_object
+    from pipeline.assets.taxonomy import PART_BY_ID
+    from pipeline.manipulation.task_spec import task_spec
+
+    jobs = []
+    for category, task in PROFILER_OBJECTS:
+        folder = write_generated(category, f"{category}-p", 0, tmp / f"{category}-p")
+        cls = PART_BY_ID[task_spec(task).part_class].name
+        jobs.append((str(folder), next(p.link for p in read_object(folder).parts if p.cls == cls), task))
+    seconds = {}
+    for name, config in (("project", parallel.WORKER_CONFIG), ("default", {})):
+        with dask.config.set(config), LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                                   dashboard_address=None, host="127.0.0.1") as cluster, \
+                Client(cluster) as client:
+            client.run(_episode, *jobs[-1])
+            futures = [client.submit(_episode, *j, pure=False) for j in jobs * 2]
+            seconds[name] = sum(client.gather(futures))
+    return [report(f"{2 * len(jobs)} oracle episodes in a Dask worker", seconds["project"], "s",
+                   f"Dask's default worker (profiler every 10 ms) {seconds['default']:.1f} s",
+                   seconds["default"] / seconds["project"])]
+
+
 def _warm(size: int) -> None:
     from pipeline.render.scene import get_camera, get_scene
 
@@ -74,6 +118,8 @@ def run() -> list[dict[str, Any]]:
             rows.append(report("Dask scheduling overhead per object (LocalCluster, 2 workers)", per * 1000, "ms",
                                f"render+sample of one object {times[2] / len(specs) * 1000:.0f} ms",
                                per / (times[2] / len(specs))))
+            parallel.reset_client()
+            rows += _profiler_rows(Path(tmp))
         finally:
             parallel.reset_client()
             for k, v in old.items():

@@ -57,7 +57,7 @@ def _perception(spec: str, profile: Any) -> dict[str, dict[str, Any]]:
 def main(argv: list[str]) -> int:
     import zarr
 
-    from pipeline.manipulation.candidates import candidates, episodes, parse_splits
+    from pipeline.manipulation.candidates import candidates, completed, episodes, parse_splits
     from pipeline.manipulation.estimate_noise import parse_noise
     from pipeline.report.tolerance_report import grid_cells, success_by_cell, tolerance_markdown
     from schemas.profile import get_profile
@@ -66,6 +66,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("assets", help="an assets store (<root>/assets/<fingerprint>.zarr)")
     ap.add_argument("--splits", default="train")
     ap.add_argument("--per-split", type=int, default=4)
+    ap.add_argument("--spares", type=int, default=0, help="more draws per task and split the exact oracle runs "
+                    "(the profile's manipulation_spares): the noisy cells get its first --per-split successes")
     ap.add_argument("--cells", default="0,0;0.02,0;0,10;0.02,10", help="';'-separated METRES,DEGREES")
     ap.add_argument("--seed", type=int, default=0, help="the root seed (luigi.cfg's)")
     ap.add_argument("--profile", default="quick", help="the profile whose observation, step budget and pose-fit "
@@ -85,7 +87,7 @@ def main(argv: list[str]) -> int:
     g = zarr.open_group(a.assets, mode="r")
     oid, split, path, po, pc, pl = (np.asarray(g[k]) for k in ("object_id", "split", "path", "part_object",
                                                                "part_class", "part_link"))
-    cands = candidates(oid, split, path, po, pc, pl, parse_splits(a.splits), a.per_split, a.seed)
+    cands = candidates(oid, split, path, po, pc, pl, parse_splits(a.splits), a.per_split + a.spares, a.seed)
     cands = [c for c in cands if not a.tasks or c[0] in a.tasks.split(",")]
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(a.workers) as ex:
@@ -94,7 +96,9 @@ def main(argv: list[str]) -> int:
         exact: list[Job] = [(c, seed, "0,0", oracle, None) for _, c, seed, _ in episodes(cands, None, a.seed)]
         for row in ex.map(_episode, exact):
             rows.append(row)
-        won = {(r["task"], r["object_id"], r["link"]): r["placement"] for r in rows if r["success"]}
+        task, oid_, link, ok = (np.array([r[k] for r in rows]) for k in ("task", "object_id", "link", "success"))
+        placed = np.array([np.full(16, np.nan) if r["placement"] is None else r["placement"] for r in rows])
+        won = completed(task, oid_, link, ok, placed, cands, a.per_split)
         later: list[Job] = [(c, seed, cell, {**oracle, "estimate_noise": cell}, won[(c[0], c[2], c[4])])
                             for cell in cells if not parse_noise(cell).exact
                             for _, c, seed, _ in episodes(cands, won, a.seed)]

@@ -65,6 +65,10 @@ class Profile(BaseModel):
     # manipulation (ManipulationBenchmark; docs/conventions.md §11)
     manipulation_candidates: int = Field(default=20, ge=1, description="candidate objects per task and split (the "
                                          "seed: 20 and 20)")
+    manipulation_spares: int = Field(default=5, ge=0, description="more draws per task and split that the exact "
+                                     "oracle runs, so that every method gets manipulation_candidates the oracle "
+                                     "completed where the split has them (the seed keeps the objects its "
+                                     "heuristics complete)")
     manipulation_max_steps: int = Field(default=1000, ge=1, description="control steps an episode may take")
     tolerance_grid: list[str] = Field(default_factory=lambda: list(TOLERANCE_GRID), description="the report's "
                                       "tolerance curve: 'METRES,DEGREES' of oracle box error per cell, each a "
@@ -98,6 +102,7 @@ PROFILES: dict[str, Profile] = {
         ransac_iterations=50,
         bootstrap_samples=50,
         manipulation_candidates=1,
+        manipulation_spares=0,
         tolerance_grid=["0.02,10"],
     ),
     "quick": Profile(
@@ -127,6 +132,7 @@ PROFILES: dict[str, Profile] = {
         pose_inlier_threshold=0.04,
         pose_extent_quantile=0.9,
         manipulation_candidates=4,
+        manipulation_spares=2,
     ),
     "paper": Profile(
         name="paper",

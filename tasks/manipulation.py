@@ -6,9 +6,10 @@
     luigi --module tasks ManipulationBenchmark --method disco --feature-dim 32 --splits outer_test
     luigi --module tasks ManipulationBenchmark --method oracle --splits train --estimate-noise 0.02,10
 
-Candidates (`pipeline.manipulation.candidates`, docs/conventions.md §11): the oracle (annotated poses) runs each;
-every other method, and the oracle with `--estimate-noise`, runs those the exact oracle completed, in the oracle's
-placement and with the same per-episode seed (the same viewpoint).
+Candidates (`pipeline.manipulation.candidates`, docs/conventions.md §11): the exact oracle (annotated poses) runs
+a pool of `manipulation_candidates + manipulation_spares` draws per task and split; every other method, and the
+oracle with `--estimate-noise`, runs the first `manipulation_candidates` of them the exact oracle completed, in the
+oracle's placement and with the same per-episode seed (the same viewpoint).
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ class ManipulationBenchmark(PerItemStage):
     contract = stages.MANIPULATION
     function = run_candidate
     EMPTY_INNER = {"frame_rgb": (0, 0, 3), "progress": (0,)}  # no episode recorded, or no candidate at all
-    PROFILE_FIELDS = ("manipulation_candidates", "manipulation_max_steps", "image_size", "fov_deg", "n_points",
+    PROFILE_FIELDS = ("manipulation_candidates", "manipulation_spares", "manipulation_max_steps", "image_size", "fov_deg", "n_points",
                       "pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile")
     method = luigi.ChoiceParameter(choices=list(MANIPULATION_METHODS), default="oracle")
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")
@@ -72,8 +73,10 @@ class ManipulationBenchmark(PerItemStage):
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         p, method = self.prof, str(self.method)
-        cands = plan.store_candidates(inputs["assets"].read, self.split_list(), p.manipulation_candidates, self.seed)
-        done = plan.store_completed(inputs["oracle"].read) if "oracle" in inputs else None
+        pool = plan.store_candidates(inputs["assets"].read, self.split_list(),
+                                     p.manipulation_candidates + p.manipulation_spares, self.seed)
+        done = (plan.store_completed(inputs["oracle"].read, pool, p.manipulation_candidates)
+                if "oracle" in inputs else None)
         extra = {} if method == "oracle" else perception_args(
             str(inputs["perception"].path), inputs["perception"].stage_meta or {}, p.pose_inlier_threshold,
             p.pose_extent_quantile, p.ransac_iterations)
@@ -83,7 +86,7 @@ class ManipulationBenchmark(PerItemStage):
             c, seed, record, method, settings, str(self.estimate_noise), extra, done),
             tags={"task": c[0], "object_id": c[2], "link": c[4], "split": c[1], "method": method,
                   "frame_episode": ITEM_INDEX})
-            for key, c, seed, record in plan.episodes(cands, done, self.seed)]
+            for key, c, seed, record in plan.episodes(pool, done, self.seed)]
 
     def finish(self, writer: StoreWriter, inputs: Mapping[str, Store], done: Sequence[Item],
                infos: Sequence[dict[str, Any]]) -> ManipulationMeta:

@@ -18,6 +18,11 @@ from stores.config import read_cfg
 log = logging.getLogger(__name__)
 _CLIENT: Any = None
 _OWN_CLUSTER = False
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+"""Dask settings of the LocalCluster's workers: no statistical profiler. It samples the task thread's Python stack
+every 10 ms holding the GIL, and its cost grows with the worker's age: oracle episodes ran 1.2 times slower in one
+worker (`python -m bench scaleout`), the smoke oracle's eight 2.2 times once. An existing cluster is configured by
+whoever started it (docs/scaleout.md)."""
 
 
 def dask_mode() -> str:
@@ -51,6 +56,7 @@ def get_client() -> Any:
         if want is None or _CLIENT.scheduler.address == want:
             return _CLIENT
         reset_client()
+    import dask
     from distributed import Client, LocalCluster
 
     if mode == "distributed":
@@ -66,8 +72,9 @@ def get_client() -> Any:
         previous = os.environ.get("DISCO_DASK_WORKER")
         os.environ["DISCO_DASK_WORKER"] = "1"  # inherited by the worker processes: no per-run log file there
         try:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   host="127.0.0.1")
+            with dask.config.set(WORKER_CONFIG):  # the nannies hand the config to the processes they start
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, host="127.0.0.1")
         finally:
             if previous is None:
                 os.environ.pop("DISCO_DASK_WORKER", None)

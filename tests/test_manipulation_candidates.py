@@ -1,11 +1,11 @@
-"""The manipulation candidates (`pipeline.manipulation.candidates.candidates`): drawn by seed per task and split,
-independent of the assets order."""
+"""The manipulation candidates (`pipeline.manipulation.candidates`): drawn by seed per task and split, independent
+of the assets order; the other methods get the first ones of the oracle's pool that it completed."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from pipeline.manipulation.candidates import candidates
+from pipeline.manipulation.candidates import candidates, completed, episodes
 from pipeline.manipulation.task_spec import task_spec
 
 
@@ -37,3 +37,23 @@ def test_candidates_are_drawn_by_seed_not_taken_in_assets_order() -> None:
              if c[0] == "open_drawer"}
     assert any(p.endswith("link_0") for p in parts) and any(p.endswith("link_1") for p in parts)  # the part too
     assert len(candidates(*_table(np.arange(12)), ["outer_test"], 9, root_seed=7)) == 8  # 4 drawers + 4 doors
+
+
+def test_the_spares_stand_in_for_the_draws_the_oracle_failed() -> None:
+    """A pool of 3 + 2 drawer draws per split: the other methods get the first 3 the oracle completed, in draw
+    order, and never a spare while a drawn candidate succeeded before it."""
+    splits = ["intra_test", "outer_test"]
+    pool = [c for c in candidates(*_table(np.arange(12)), splits, 5, root_seed=7) if c[0] == "open_drawer"]
+    intra = [c for c in pool if c[1] == "intra_test"]
+    outer = [c for c in pool if c[1] == "outer_test"]
+    assert len(intra) == 5 and len(outer) == 4  # the outer split has 4 objects only
+    failed = {intra[1], outer[0], outer[2]}
+    task, oid, link = (np.array([c[k] for c in pool]) for k in (0, 2, 4))
+    success = np.array([c not in failed for c in pool])
+    placement = np.arange(len(pool) * 16, dtype=np.float64).reshape(-1, 4, 4)
+    kept = completed(task, oid, link, success, placement, pool, per_split=3)
+    assert list(kept) == [(c[0], c[2], c[4]) for c in (intra[0], intra[2], intra[3], outer[1], outer[3])]
+    assert kept[(intra[2][0], intra[2][2], intra[2][4])] == list(placement[2].ravel())  # its own scene
+    every = completed(task, oid, link, success, placement)  # without a pool: every success
+    assert len(every) == 6
+    assert [e[1] for e in episodes(pool, kept, 7)] == [intra[0], intra[2], intra[3], outer[1], outer[3]]

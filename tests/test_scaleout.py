@@ -37,6 +37,14 @@ def test_local_cluster_gives_the_same_bytes(clean: dict, tmp_path: Path, dask_en
     dask_env.setenv("DISCO_DASK_WORKERS", "2")
     assert build(Render(profile="smoke", store_root=str(tmp_path)))
     assert chunk_checksums(stores.open_store("render", root=tmp_path)) == clean
+    profiling = parallel.get_client().run(_profiler_enabled)  # the cluster the stage ran on, kept by the process
+    assert len(profiling) == 2 and not any(profiling.values()), profiling  # no sampling profiler in the workers
+
+
+def _profiler_enabled() -> bool:
+    import dask
+
+    return bool(dask.config.get("distributed.worker.profile.enabled"))
 
 
 def test_existing_cluster_gives_the_same_bytes(clean: dict, tmp_path: Path, dask_env: pytest.MonkeyPatch) -> None:

@@ -1,5 +1,7 @@
 """Which episodes a manipulation run holds, and how they add up (docs/conventions.md §11): the candidates per
-task and split, the ones the oracle completed (every other method runs only those), and the success rates."""
+task and split (the exact oracle runs a pool of `per_split + spares` draws), the first `per_split` of them the
+oracle completed (every other method runs only those, as the seed keeps the objects its heuristics complete), and
+the success rates."""
 
 from __future__ import annotations
 
@@ -42,11 +44,23 @@ def candidates(object_id: np.ndarray, split: np.ndarray, path: np.ndarray, part_
 
 
 def completed(task: np.ndarray, object_id: np.ndarray, link: np.ndarray, success: np.ndarray,
-              placement: np.ndarray) -> dict[tuple[str, str, str], list[float]]:
+              placement: np.ndarray, pool: Sequence[Candidate] | None = None, per_split: int | None = None
+              ) -> dict[tuple[str, str, str], list[float]]:
     """(task, object_id, link) -> placement (16 floats, the 4×4 row-major object pose) of the successful episodes
-    of a run (the oracle's: the other methods' candidates, each in the oracle's scene)."""
-    return {(str(t), str(o), str(lk)): [float(v) for v in np.asarray(T).ravel()]
-            for t, o, lk, s, T in zip(task, object_id, link, success, placement, strict=True) if bool(s)}
+    of a run (the oracle's: the other methods' candidates, each in the oracle's scene). With `pool` (the candidates
+    the run drew, in draw order) and `per_split`: only the first `per_split` successes of each task and split in
+    draw order (the spares fill in for the draws the oracle failed, and are left out otherwise)."""
+    won = {(str(t), str(o), str(lk)): [float(v) for v in np.asarray(T).ravel()]
+           for t, o, lk, s, T in zip(task, object_id, link, success, placement, strict=True) if bool(s)}
+    if pool is None or per_split is None:
+        return won
+    kept: dict[tuple[str, str, str], list[float]] = {}
+    taken: dict[tuple[str, str], int] = {}
+    for t, s, o, _, lk in pool:
+        if (t, o, lk) in won and taken.get((t, s), 0) < per_split:
+            kept[(t, o, lk)] = won[(t, o, lk)]
+            taken[(t, s)] = taken.get((t, s), 0) + 1
+    return kept
 
 
 def success_rates(task: np.ndarray, split: np.ndarray, success: np.ndarray, splits: Sequence[str]
@@ -106,11 +120,12 @@ def store_candidates(read: Callable[[str], Any], splits: Sequence[str], per_spli
     return candidates(oid, split, path, po, pc, pl, splits, per_split, root_seed)
 
 
-def store_completed(read: Callable[[str], Any]) -> dict[tuple[str, str, str], list[float]]:
+def store_completed(read: Callable[[str], Any], pool: Sequence[Candidate] | None = None,
+                    per_split: int | None = None) -> dict[tuple[str, str, str], list[float]]:
     """`completed` from the exact oracle's store arrays, `read(name)` each."""
     task, oid, link, success, placement = (np.asarray(read(k)) for k in ("task", "object_id", "link", "success",
                                                                          "placement"))
-    return completed(task, oid, link, success, placement)
+    return completed(task, oid, link, success, placement, pool, per_split)
 
 
 def method_params(params: dict[str, Any], method: str, noise: EstimateNoise) -> dict[str, Any]:

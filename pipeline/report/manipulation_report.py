@@ -25,8 +25,9 @@ SET_UP_NOTE = (
     "rates of the methods that ran after the seed's oracle filter. This project's rows: the profile's generated "
     "objects (candidates per task and split as counted), the Panda at a fixed base with the object placed (doors "
     "wider than 0.5 m from the hinge scaled down to it) by docs/conventions.md §11, a door without a handle starting "
-    "0.2 rad ajar, this project's scripted policies (GAPartNet released no manipulation code); the oracle row uses annotated poses and every "
-    "candidate, the other rows only the candidates the oracle completed (n in brackets).")
+    "0.2 rad ajar, this project's scripted policies (GAPartNet released no manipulation code); the oracle row uses annotated poses on every "
+    "drawn candidate (the profile's candidates per task and split and its spares), the other rows the first "
+    "candidates per task and split the oracle completed, in draw order (n in brackets).")
 
 
 def _rate(success: np.ndarray) -> str:

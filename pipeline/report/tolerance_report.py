@@ -1,6 +1,6 @@
 """The report's tolerance curve (docs/conventions.md §11): the oracle's success per task on the `train` split with
 its part boxes moved by a known error (`pipeline.manipulation.estimate_noise`), one cell of the profile's
-`tolerance_grid` per ManipulationBenchmark run. The exact cell runs every candidate; a noisy cell runs the
+`tolerance_grid` per ManipulationBenchmark run. The exact cell runs the pool of drawn candidates; a noisy cell runs the
 candidates the exact oracle completed (as every other method does), so its rate is the share of the heuristics'
 own successes that survive the error. A figure (that share against error, per task) and a table."""
 
