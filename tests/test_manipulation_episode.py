@@ -490,3 +490,26 @@ def test_an_episode_runs_through_the_perception_path(table: Path, monkeypatch: p
     assert r.outcome.failure != "simulation error" and r.observation is not None
     if r.estimate is None:
         assert r.outcome.failure == "perception miss" and len(r.progress) == 0
+
+
+def test_a_drawer_estimated_too_shallow_is_pulled_past_its_estimate(table: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """The oracle's drawer box at 0.6 of its depth (front face kept): the pull goes on past the estimated depth
+    until the drawer's end of travel stops it (`DRAWER_OVERTRAVEL`), so it still opens; without the overtravel the
+    same estimate ends the pull at 0.6 of the depth, short of the 0.9-of-travel threshold. The roll-outs check the
+    estimated depth only, so the search places the object as for the exact pull."""
+    import pipeline.manipulation.policies as policies
+
+    real = episode_mod.oracle_estimate
+
+    def shallow(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202 - the oracle's estimate, its depth cut
+        est = real(*args, **kwargs)
+        b = est.box
+        return replace(est, box=replace(b, size=b.size * [0.6, 1.0, 1.0], t=b.t + b.R[:, 0] * 0.2 * b.size[0]))
+
+    monkeypatch.setattr(episode_mod, "oracle_estimate", shallow)
+    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
+    assert r.outcome.success and r.outcome.final_progress > 0.9, r.outcome
+    monkeypatch.setattr(policies, "DRAWER_OVERTRAVEL", 0.0)
+    short = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, placement=r.placement))
+    assert not short.outcome.success and 0.4 < short.outcome.final_progress < 0.9, short.outcome

@@ -6,7 +6,8 @@ with a gripper command. TCP axes: z = approach direction (from the hand towards 
 the fingers close along, x = y × z. World metres, radians.
 
 - open_drawer: grasp the handle (closing across its thin axis, approaching against the drawer's pull direction +x̂),
-  or, without a handle, pinch the front panel's top edge from above; pull along +x̂ by the drawer's depth (box x).
+  or, without a handle, pinch the front panel's top edge from above; pull along +x̂ by the drawer's depth (box x)
+  and half as far again (`DRAWER_OVERTRAVEL`), until the drawer's end of travel stops it.
 - open_door: grasp the handle (approaching against the door's front normal +ẑ), or pinch the free edge across the
   door's thickness; follow the arc about the estimated hinge by `DOOR_ANGLE`.
 - manipulate_handle: grasp the bar (along box x at the box's +ẑ face) from above across the handle's plane (±ŷ),
@@ -18,7 +19,7 @@ the fingers close along, x = y × z. World metres, radians.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -53,6 +54,10 @@ REGRASP_MIN = 0.3
 ends of the turn"""
 READY_BACK = 0.15
 """metres from the pre-grasp pose back to the ready pose, the transit's length"""
+DRAWER_OVERTRAVEL = 0.5
+"""the share of the estimated depth a drawer is pulled beyond it: an estimate too shallow still opens the drawer
+far enough, and the stall at the end of its travel (or the arm's reach) ends the pull (`control.execute`). The
+roll-outs check the estimated depth only (`Segment.checked`)"""
 SETTLE_STEPS, CLOSE_STEPS, HOLD_STEPS = 15, 20, 30
 
 
@@ -71,6 +76,14 @@ class Segment:
     arc: tuple[np.ndarray, float] | None = None
     """(axis (3,), radians) when the motion turns a part about a hinge along `axis`: the control loop may re-plan
     the rest about the hinge its own path shows (`pipeline.manipulation.compliance`)"""
+    checked_steps: int | None = None
+    """the first so many poses are the motion the plan needs; the rest go on past the estimate until a stall or
+    the arm's reach ends them (None: every pose is needed)"""
+
+    @property
+    def checked(self) -> np.ndarray:
+        """(m,4,4) the poses the kinematic roll-outs and the placement follow: the first `checked_steps`"""
+        return self.poses if self.checked_steps is None else self.poses[:self.checked_steps]
 
 
 @dataclass
@@ -195,8 +208,12 @@ def open_drawer(est: PartEstimate) -> Plan:
     else:  # pinch the front panel's top edge from above
         grasp = pose(tcp_frame(-z, x), b.t + x * (b.size[0] / 2 - 0.01) + z * (b.size[2] / 2 - 0.02))
     pulled = grasp.copy()
-    pulled[:3, 3] += x * b.size[0]
-    return _grasp_and_move(grasp, line(grasp, pulled, steps_for(b.size[0], LINEAR_SPEED)), "pull")
+    pulled[:3, 3] += x * b.size[0] * (1 + DRAWER_OVERTRAVEL)
+    n = steps_for(b.size[0], LINEAR_SPEED)
+    p = _grasp_and_move(grasp, line(grasp, pulled, steps_for(b.size[0] * (1 + DRAWER_OVERTRAVEL), LINEAR_SPEED)),
+                        "pull")
+    checked = {"pull": n, "hold": 0}  # the hold is where the pull stopped: within the checked depth, or past it
+    return replace(p, segments=[replace(sg, checked_steps=checked.get(sg.name)) for sg in p.segments])
 
 
 def open_door(est: PartEstimate) -> list[Plan]:

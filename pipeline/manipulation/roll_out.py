@@ -74,7 +74,7 @@ def roll_out(arm: Franka, p: Plan) -> RollOut:
     its ready pose, nearest the arm's current positions first: the first complete one with `GOOD_MARGIN`, else the
     complete one with the largest margin, else the one that follows the most poses (joints 5 and 6 at their limits
     midway end a door's arc)."""
-    todo = [(i, T, seg.free_axis) for i, seg in enumerate(p.segments) for T in seg.poses[::ROLL_OUT_STRIDE]]
+    todo = [(i, T, seg.free_axis) for i, seg in enumerate(p.segments) for T in seg.checked[::ROLL_OUT_STRIDE]]
     best: RollOut | None = None
     for g in arm.ik_goals(p.ready, IK_TOLERANCE):
         q, n = g.qpos, 0

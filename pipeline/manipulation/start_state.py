@@ -114,7 +114,7 @@ def anchor_point(boxes: dict[str, tuple[int, Box]], link: str, task: str, scale:
     the arm (`facing_arm`)."""
     est = oracle_estimate(boxes, link, task, np.eye(4), scale)
     p = plan(task, est)
-    moving = np.concatenate([s.poses for s in p.segments if s.grasping or s.name == "press"])
+    moving = np.concatenate([s.checked for s in p.segments if s.grasping or s.name == "press"])
     path = np.concatenate([p.grasp[None, :3, 3], moving[:, :3, 3]])
     return (path.min(0) + path.max(0)) / 2, p.grasp[:3, 2], facing_arm(task, est, p.grasp, moving)
 
