@@ -73,10 +73,8 @@ class ManipulationBenchmark(PerItemStage):
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         p, method = self.prof, str(self.method)
-        pool = plan.store_candidates(inputs["assets"].read, self.split_list(),
-                                     p.manipulation_candidates + p.manipulation_spares, self.seed)
-        done = (plan.store_completed(inputs["oracle"].read, pool, p.manipulation_candidates)
-                if "oracle" in inputs else None)
+        runs, done = plan.stage_episodes(inputs["assets"].read, inputs["oracle"].read if "oracle" in inputs else None,
+                                         self.split_list(), p.manipulation_candidates, p.manipulation_spares, self.seed)
         extra = {} if method == "oracle" else perception_args(
             str(inputs["perception"].path), inputs["perception"].stage_meta or {}, p.pose_inlier_threshold,
             p.pose_extent_quantile, p.ransac_iterations)
@@ -86,7 +84,7 @@ class ManipulationBenchmark(PerItemStage):
             c, seed, record, method, settings, str(self.estimate_noise), extra, done),
             tags={"task": c[0], "object_id": c[2], "link": c[4], "split": c[1], "method": method,
                   "frame_episode": ITEM_INDEX})
-            for key, c, seed, record in plan.episodes(pool, done, self.seed)]
+            for key, c, seed, record in runs]
 
     def finish(self, writer: StoreWriter, inputs: Mapping[str, Store], done: Sequence[Item],
                infos: Sequence[dict[str, Any]]) -> ManipulationMeta:

@@ -128,6 +128,17 @@ def store_completed(read: Callable[[str], Any], pool: Sequence[Candidate] | None
     return completed(task, oid, link, success, placement, pool, per_split)
 
 
+def stage_episodes(read_assets: Callable[[str], Any], read_oracle: Callable[[str], Any] | None,
+                   splits: Sequence[str], per_split: int, spares: int, root_seed: int
+                   ) -> tuple[list[tuple[str, Candidate, int, bool]], dict[tuple[str, str, str], list[float]] | None]:
+    """A run's `episodes` and the exact oracle's `completed` (None without `read_oracle`, the exact oracle's own
+    run): the pool of `per_split + spares` draws per task and split from the assets store, and with the oracle's
+    store only the first `per_split` it completed of each."""
+    pool = store_candidates(read_assets, splits, per_split + spares, root_seed)
+    done = store_completed(read_oracle, pool, per_split) if read_oracle is not None else None
+    return episodes(pool, done, root_seed), done
+
+
 def method_params(params: dict[str, Any], method: str, noise: EstimateNoise) -> dict[str, Any]:
     """A ManipulationBenchmark's parameters as its fingerprint reads them: the noise as numbers ('0.02,10' is
     '0.020,10.0'); no network settings for the oracle (they do not change its episodes), no distillation weight
