@@ -513,3 +513,24 @@ def test_a_drawer_estimated_too_shallow_is_pulled_past_its_estimate(table: Path,
     monkeypatch.setattr(policies, "DRAWER_OVERTRAVEL", 0.0)
     short = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, placement=r.placement))
     assert not short.outcome.success and 0.4 < short.outcome.final_progress < 0.9, short.outcome
+
+
+def test_the_drawer_overtravel_is_left_out_of_what_the_placement_checks(table: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """The pull runs 1 + `DRAWER_OVERTRAVEL` times the depth, but the poses the roll-outs and the anchor point
+    read (`Segment.checked`) end at the depth, so the placement is the one the exact pull would get."""
+    import pipeline.manipulation.policies as policies
+
+    info = read_object(table)
+    boxes = episode_mod.object_boxes(info, start_qpos(info))
+    est = episode_mod.oracle_estimate(boxes, "link_1", "open_drawer", np.eye(4), 1.0)
+    p = policies.open_drawer(est)
+    pull = next(s for s in p.segments if s.name == "pull")
+    depth = est.box.size[0]
+    assert np.isclose(np.linalg.norm(pull.poses[-1][:3, 3] - p.grasp[:3, 3]), depth * 1.5)
+    assert abs(np.linalg.norm(pull.checked[-1][:3, 3] - p.grasp[:3, 3]) - depth) < 0.01  # a step at most
+    assert len(next(s for s in p.segments if s.name == "hold").checked) == 0  # wherever the pull stopped
+    anchor = start_state_mod.anchor_point(boxes, "link_1", "open_drawer", 1.0)[0]
+    monkeypatch.setattr(policies, "DRAWER_OVERTRAVEL", 0.0)
+    np.testing.assert_allclose(start_state_mod.anchor_point(boxes, "link_1", "open_drawer", 1.0)[0], anchor,
+                               atol=0.01)

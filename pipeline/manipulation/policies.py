@@ -19,7 +19,7 @@ the fingers close along, x = y × z. World metres, radians.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -154,16 +154,19 @@ def moved_back(T: np.ndarray, distance: float, direction: np.ndarray | None = No
 
 def _grasp_and_move(grasp: np.ndarray, motion: np.ndarray, name: str, free_axis: np.ndarray | None = None,
                     then: tuple[np.ndarray, np.ndarray] | None = None,
-                    hinge: tuple[np.ndarray, float] | None = None) -> Plan:
+                    hinge: tuple[np.ndarray, float] | None = None, checked: int | None = None) -> Plan:
     """From the ready pose: transit to the pre-grasp pose, approach, close, follow `motion` (n,4,4) holding, hold
     still; `free_axis`: see `Segment`. `then` (a second grasp pose (4,4), its motion (m,4,4)): after `motion`,
     release, back off `REGRASP_BACK` along the approach, move to the second pre-grasp pose and grasp and move
-    again, before the final hold."""
+    again, before the final hold. `checked`: the motion's first so many poses are what the plan needs
+    (`Segment.checked_steps`; the rest goes on past the estimate), and the final hold, wherever the motion stopped,
+    is not checked."""
     pre = moved_back(grasp, PRE_GRASP)
     ready = moved_back(pre, READY_BACK)
     segs = [Segment("transit", line(ready, pre, steps_for(READY_BACK, LINEAR_SPEED)), GRIPPER_OPEN),
             *_grip(pre, grasp),
-            Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis, arc=hinge)]
+            Segment(name, motion, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis, arc=hinge,
+                    checked_steps=checked)]
     end = motion[-1]
     if then is not None:
         grasp2, motion2 = then
@@ -176,7 +179,8 @@ def _grasp_and_move(grasp: np.ndarray, motion: np.ndarray, name: str, free_axis:
                  *_grip(pre2, grasp2),
                  Segment(name, motion2, GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis)]
         end = motion2[-1]
-    segs.append(Segment("hold", hold(end, HOLD_STEPS), GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis))
+    segs.append(Segment("hold", hold(end, HOLD_STEPS), GRIPPER_SQUEEZE, grasping=True, free_axis=free_axis,
+                        checked_steps=None if checked is None else 0))
     return Plan(segs, grasp, ready)
 
 
@@ -209,11 +213,8 @@ def open_drawer(est: PartEstimate) -> Plan:
         grasp = pose(tcp_frame(-z, x), b.t + x * (b.size[0] / 2 - 0.01) + z * (b.size[2] / 2 - 0.02))
     pulled = grasp.copy()
     pulled[:3, 3] += x * b.size[0] * (1 + DRAWER_OVERTRAVEL)
-    n = steps_for(b.size[0], LINEAR_SPEED)
-    p = _grasp_and_move(grasp, line(grasp, pulled, steps_for(b.size[0] * (1 + DRAWER_OVERTRAVEL), LINEAR_SPEED)),
-                        "pull")
-    checked = {"pull": n, "hold": 0}  # the hold is where the pull stopped: within the checked depth, or past it
-    return replace(p, segments=[replace(sg, checked_steps=checked.get(sg.name)) for sg in p.segments])
+    return _grasp_and_move(grasp, line(grasp, pulled, steps_for(b.size[0] * (1 + DRAWER_OVERTRAVEL), LINEAR_SPEED)),
+                           "pull", checked=steps_for(b.size[0], LINEAR_SPEED))
 
 
 def open_door(est: PartEstimate) -> list[Plan]:
