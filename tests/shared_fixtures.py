@@ -1,8 +1,10 @@
 """Fixtures shared by several test modules (a pytest plugin, see conftest.py): a fresh `memory://` root with a
-tiny store writer, and the chunk checksums of a clean smoke Render (built once per session)."""
+tiny store writer, the smoke data half (built once per session, synchronously: modules that change stores copy
+it, `copy_root`) and the chunk checksums of its clean Render."""
 
 from __future__ import annotations
 
+import shutil
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -43,10 +45,24 @@ def build(task: luigi.Task) -> bool:
 
 
 @pytest.fixture(scope="session")
-def clean(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list]:
-    """The reference: the chunk checksums of Render on the smoke profile, synchronous, in a fresh root."""
-    from tasks import Render
+def smoke_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A store root with the smoke profile's data half (`MakeDataset`: assets, render, points, annotate,
+    generated), built once per session, synchronously, in a fresh root. Read it in place; a test that writes
+    stores works on a copy (`copy_root`). The assets store names its object folders in this root."""
+    from tasks import MakeDataset
 
-    root = tmp_path_factory.mktemp("clean")
-    assert build(Render(profile="smoke", store_root=str(root)))
-    return chunk_checksums(stores.open_store("render", root=root))
+    root = tmp_path_factory.mktemp("smoke-data")
+    assert build(MakeDataset(profile="smoke", store_root=str(root)))
+    return root
+
+
+def copy_root(root: Path, dst: Path) -> Path:
+    """A copy of the store root `root` at `dst` (no lock files), for a test that builds more stores in it."""
+    shutil.copytree(root, dst, ignore=shutil.ignore_patterns("*.lock"))
+    return dst
+
+
+@pytest.fixture(scope="session")
+def clean(smoke_data: Path) -> dict[str, list]:
+    """The reference: the chunk checksums of Render on the smoke profile, synchronous, in a fresh root."""
+    return chunk_checksums(stores.open_store("render", root=smoke_data))

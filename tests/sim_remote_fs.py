@@ -44,3 +44,9 @@ def register() -> None:
     fsspec.register_implementation(PROTOCOL, SimRemoteFS, clobber=True)
     register_implementation(PROTOCOL, SimRemotePath, clobber=True)
     get_upath_class.cache_clear()
+
+
+LUIGI_RUN = ("import sys, sim_remote_fs; sim_remote_fs.register(); import luigi.cmdline; "
+             "luigi.cmdline.luigi_run(sys.argv[1:])")
+"""`python -c LUIGI_RUN --module tasks ...`: the `luigi` command (its entry point, `luigi.cmdline.luigi_run`) in a
+process that knows `simremote://` (Luigi's worker processes fork from it and know it too)"""

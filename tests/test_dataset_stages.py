@@ -9,6 +9,7 @@ from pathlib import Path
 import luigi
 import numpy as np
 import pytest
+from shared_fixtures import copy_root
 
 import stores
 from pipeline.geometry.boxes import points_in_box
@@ -20,11 +21,11 @@ from tasks import Annotate, MakeDataset
 
 
 @pytest.fixture(scope="module")
-def root(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    r = tmp_path_factory.mktemp("dataset") / "stores"
+def root(smoke_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """A copy of the session's smoke data half (`MakeDataset`), the default store root while the module runs."""
+    r = copy_root(smoke_data, tmp_path_factory.mktemp("dataset") / "stores")
     old = os.environ.get("DISCO_STORE_ROOT")
     os.environ["DISCO_STORE_ROOT"] = str(r)
-    assert luigi.build([MakeDataset(profile="smoke")], local_scheduler=True, log_level="WARNING")
     yield r
     if old is None:
         os.environ.pop("DISCO_STORE_ROOT", None)

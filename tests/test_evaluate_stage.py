@@ -11,6 +11,7 @@ from typing import Any
 import luigi
 import numpy as np
 import pytest
+from shared_fixtures import copy_root
 
 import stores
 from pipeline.evaluation.evaluate_views import EvalArrays, ViewPrediction, evaluate_views, oracle_predictor
@@ -18,7 +19,7 @@ from pipeline.evaluation.inference import InferenceConfig
 from pipeline.evaluation.split_metrics import split_metrics
 from pipeline.perception.stored_weights import perception_network
 from schemas import stages
-from tasks import Evaluate, MakeDataset
+from tasks import Evaluate
 from tasks.evaluate import eval_arrays
 
 
@@ -27,9 +28,8 @@ def build(task: luigi.Task) -> bool:
 
 
 @pytest.fixture(scope="module")
-def evaluated(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("eval")
-    assert build(MakeDataset(profile="smoke", store_root=str(root)))
+def evaluated(smoke_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = copy_root(smoke_data, tmp_path_factory.mktemp("eval") / "stores")
     assert build(Evaluate(profile="smoke", store_root=str(root), method="baseline"))
     return root
 

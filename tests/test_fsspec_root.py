@@ -1,8 +1,9 @@
 """Store roots on a non-local fsspec filesystem (`memory://`, `simremote://`): where rename is not atomic, stores are
 written in place and the commit marker, written last, is the commit; the lease lock stands in for flock; object
 folders are uploaded beside the store and mirrored to a local disk for SAPIEN. Writers killed or paused mid-write are
-real processes on a `simremote://` root. The whole smoke DAG on a `memory://` root writes the same chunk bytes as on a
-plain path (the DAG tests import `tasks`; the others need only the store layer)."""
+real processes on a `simremote://` root. The smoke data half on a `memory://` root writes the same chunk bytes as on a
+plain path (the DAG tests import `tasks`; the others need only the store layer); the whole DAG on a `simremote://`
+root is `test_stage_dag.test_run_benchmark_cli`."""
 
 from __future__ import annotations
 
@@ -148,26 +149,20 @@ def _build(task: luigi.Task) -> bool:
 STAGES = ("assets", "render", "points", "annotate", "generated")
 
 
-def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: UPath, tmp_path: Path,
-                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    from tasks import MakeDataset, RunBenchmark, parallel
+def test_smoke_data_half_on_memory_root_matches_plain_root(smoke_data: Path, mem_root: UPath,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """The smoke data half on a `memory://` root writes the chunk bytes of the plain-path run (`smoke_data`). The
+    trained half on a non-local root: `test_stage_dag.test_run_benchmark_cli` runs the whole DAG on a
+    `simremote://` root."""
+    from tasks import MakeDataset, parallel
 
-    plain = tmp_path / "plain"
-    assert _build(MakeDataset(profile="smoke", store_root=str(plain)))
+    plain = smoke_data
     # LocalCluster mode asked for, but a memory:// root is visible to this process only: no cluster is started
     parallel.reset_client()
     monkeypatch.setenv("DISCO_DASK_MODE", "local")
     try:
-        # one trained row (disco: the teacher, training, evaluation and episodes all on the memory root); the
-        # CLI test runs the baseline row and the tolerance cells on a plain root: the two share no work but the
-        # data half and the oracle
-        bench = RunBenchmark(profile="smoke", store_root=str(mem_root), methods="disco", tolerance=False)
-        assert _build(bench)
+        assert _build(MakeDataset(profile="smoke", store_root=str(mem_root)))
         assert parallel._CLIENT is None
-        assert stores.is_valid("report", bench.fingerprint, mem_root)
-        report = stores.open_store("report", root=mem_root).path
-        assert {"report.md", "table1.md", "key_frames.png"} <= {p.name for p in report.iterdir()}  # on the root
-        assert not Path(str(report)).exists()  # not in a local folder named after the URL ("memory:/...")
     finally:
         parallel.reset_client()
     for stage in STAGES:
@@ -198,15 +193,15 @@ def test_smoke_dag_on_memory_root_matches_plain_root(mem_root: UPath, tmp_path: 
 
 
 # -- the lease lock ------------------------------------------------------------------------------------------------
-def test_dask_workers_share_a_non_local_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_dask_workers_share_a_non_local_root(smoke_data: Path, tmp_path: Path,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
     """LocalCluster workers on a root fsspec calls non-local (`simremote://`, see sim_remote_fs): the stores are
     committed in place under the lease lock, workers open upstream stores by URL, and a worker without the object
     folders downloads them from the root. Same chunk bytes as the synchronous run on a plain path."""
     from tasks import GenerateAssets, MakeDataset, parallel
 
     sim_remote_fs.register()
-    plain = tmp_path / "plain"
-    assert _build(MakeDataset(profile="smoke", store_root=str(plain)))
+    plain = smoke_data
     root = stores.store_root(f"simremote://{tmp_path}/remote")
     assert isinstance(root, UPath) and not isinstance(root, Path)
     worker_local, driver_local = tmp_path / "worker-local", tmp_path / "driver-local"
@@ -235,22 +230,14 @@ def test_dask_workers_share_a_non_local_root(tmp_path: Path, monkeypatch: pytest
     assert not list(remote.rglob("*.work"))
 
 
-RUN_WITH_SIMREMOTE = ("import sys, sim_remote_fs; sim_remote_fs.register(); import luigi.cmdline; "
-                      "luigi.cmdline.luigi_run(sys.argv[1:])")
-
-
-def test_two_concurrent_runs_on_a_non_local_root(tmp_path: Path) -> None:
+def test_two_concurrent_runs_on_a_non_local_root(clean: dict, tmp_path: Path) -> None:
     """Two Luigi processes build the same Render at once on a `simremote://` root: the lease lock makes one wait,
-    it then finds the store committed; one store, the bytes of a plain-path run."""
-    from tasks import Render
-
-    plain = tmp_path / "plain"
-    assert _build(Render(profile="smoke", store_root=str(plain)))
+    it then finds the store committed; one store, the bytes of a plain-path run (`clean`)."""
     root = f"simremote://{tmp_path}/remote"
     env = dict(os.environ, DISCO_STORE_ROOT=root, DISCO_DASK_MODE="sync", DISCO_NO_LOG_FILE="1",
                DISCO_LOCAL_DIR=str(tmp_path / "local"),
                PYTHONPATH=os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-c", RUN_WITH_SIMREMOTE, "--module", "tasks", "Render", "--profile", "smoke",
+    cmd = [sys.executable, "-c", sim_remote_fs.LUIGI_RUN, "--module", "tasks", "Render", "--profile", "smoke",
            "--no-lock"]
     repo = Path(__file__).resolve().parent.parent
     runs = [subprocess.Popen(cmd, cwd=repo, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -261,8 +248,7 @@ def test_two_concurrent_runs_on_a_non_local_root(tmp_path: Path) -> None:
     sim_remote_fs.register()
     remote = stores.store_root(root)
     assert len(list((tmp_path / "remote" / "render").glob("*.zarr"))) == 1
-    assert chunk_checksums(stores.open_store("render", root=remote)) == \
-        chunk_checksums(stores.open_store("render", root=plain))
+    assert chunk_checksums(stores.open_store("render", root=remote)) == clean
 
 
 def test_clean_tmp_removes_abandoned_partial_writes_only(mem_root: UPath) -> None:

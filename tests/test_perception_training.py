@@ -3,7 +3,8 @@ lower the total loss, with ScoreNet and the NPCS head switched on."""
 
 from __future__ import annotations
 
-import luigi
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -16,11 +17,8 @@ from pipeline.perception.inputs import network_input
 
 
 @pytest.fixture(scope="module")
-def smoke_views(tmp_path_factory: pytest.TempPathFactory) -> Batch:
-    from tasks import Annotate
-
-    root = tmp_path_factory.mktemp("stores")
-    assert luigi.build([Annotate(profile="smoke", store_root=str(root))], local_scheduler=True, log_level="WARNING")
+def smoke_views(smoke_data: Path) -> Batch:
+    root = smoke_data  # read only
     p, a = stores.open("points", root=root), stores.open("annotate", root=root)
     views = [v for v in np.flatnonzero(a.read("view_has_part"))[:4]]
     iv, ii, ic = a.read("inst_view"), a.read("inst_index"), a.read("inst_class")

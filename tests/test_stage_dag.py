@@ -10,6 +10,7 @@ from pathlib import Path
 import luigi
 import numpy as np
 import pytest
+import sim_remote_fs
 import toy_stages
 from toy_stages import RUNS, ToyA, ToyB
 
@@ -118,10 +119,11 @@ def test_corrupt_upstream_stops_downstream(toy: Path, store_root: Path) -> None:
         stores.open("toy_a")
 
 
-def _luigi(*args: str, env_extra: dict | None = None) -> subprocess.CompletedProcess:
+def _luigi(*args: str, env_extra: dict | None = None, simremote: bool = False) -> subprocess.CompletedProcess:
+    """The `luigi` command with `args`; `simremote`: its entry point in a process that knows `simremote://`."""
     env = dict(os.environ, PYTHONPATH=f"{REPO / 'tests'}:{REPO}", **(env_extra or {}))
-    return subprocess.run([str(Path(sys.executable).parent / "luigi"), *args], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=600)
+    cmd = [sys.executable, "-c", sim_remote_fs.LUIGI_RUN] if simremote else [str(Path(sys.executable).parent / "luigi")]
+    return subprocess.run([*cmd, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
 
 
 def test_luigi_help() -> None:
@@ -135,15 +137,26 @@ def test_failing_task_exits_nonzero() -> None:
     assert r.returncode == 30, (r.returncode, r.stderr[-2000:])
 
 
-def test_run_benchmark_cli(store_root: Path) -> None:
-    """`make benchmark`'s command: two Luigi workers, with one of the three trained rows (`--methods baseline`: the
-    memory-root DAG test in test_fsspec_root runs the distilled row, teacher included, so the two whole-DAG tests
-    share no trained work; the ablation row is the distilled one's path at w = 0)."""
-    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods", "baseline")
+def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`make benchmark`'s command, the whole smoke DAG: two Luigi workers, with one of the three trained rows
+    (`--methods baseline`; the ablation row is the distilled one's path at w = 0, and the distilled row's teacher
+    and training run in test_training_stages), on a non-local root (`simremote://`: stores committed in place,
+    the lease lock for flock, object folders mirrored to a local disk for SAPIEN; the data half on a `memory://`
+    root is test_fsspec_root's)."""
+    sim_remote_fs.register()
+    url = f"simremote://{tmp_path}/stores"
+    monkeypatch.setenv("DISCO_STORE_ROOT", url)
+    monkeypatch.setenv("DISCO_LOCAL_DIR", str(tmp_path / "local"))
+    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods", "baseline",
+               simremote=True)
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"stage": "report"' in r.stderr
     report = stores.open("report")
-    assert report.meta.stage == "report"
+    assert report.meta.stage == "report" and str(report.path).startswith(url)
+    assert not Path(str(report.path)).exists()  # on the root, not in a local folder named after the URL
+    on_disk = tmp_path / "stores"
+    assert not [p for p in on_disk.rglob("*") if p.name.endswith(".lock") or ".tmp-" in p.name or
+                p.name.endswith(".work")], "no lock files, work areas or temporaries left on the root"
     md = report.path / "report.md"
     assert f"report: {md}" in r.stdout  # the path it prints at the end is the committed report's
     text = md.read_text()
@@ -180,7 +193,7 @@ def test_run_benchmark_cli(store_root: Path) -> None:
     if len(oracle.read("frame_episode")):  # recorded episodes: key frames and one video per task
         assert "![key frames](key_frames.png)" in text and (report.path / "key_frames.png").is_file()
         assert list(report.path.glob("episode_*.mp4"))
-    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--methods", "baseline")
+    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--methods", "baseline", simremote=True)
     assert r2.returncode == 0 and '"stage": "report"' not in r2.stderr, "a cached DAG re-runs nothing"
 
 

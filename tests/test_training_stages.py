@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,14 +12,16 @@ from pathlib import Path
 import luigi
 import numpy as np
 import pytest
+import sim_remote_fs
 import torch
+from shared_fixtures import copy_root
 from store_helpers import kill_luigi_when
 
 import stores
 from models.encoder2d import Encoder2D
 from models.perception_net import PerceptionNet
 from pipeline.perception.view_data import ViewReader
-from tasks import MakeDataset, TrainPerception
+from tasks import TrainPerception
 from tasks.training_stage import FIGURE, read_weights, view_arrays
 
 
@@ -29,20 +30,19 @@ def build(task: luigi.Task) -> bool:
 
 
 @pytest.fixture(scope="module")
-def data_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The smoke dataset (points, annotate, generated), built once; tests copy it into roots of their own."""
-    root = tmp_path_factory.mktemp("data")
-    assert build(MakeDataset(profile="smoke", store_root=str(root)))
-    return root
-
-
-def copy_root(data_root: Path, dst: Path) -> Path:
-    shutil.copytree(data_root, dst, ignore=shutil.ignore_patterns("*.lock"))
-    return dst
+def data_root(smoke_data: Path) -> Path:
+    """The smoke dataset (points, annotate, generated), built once per session; tests copy it into roots of their
+    own (`copy_root`)."""
+    return smoke_data
 
 
 def test_teacher_and_disco_stores(data_root: Path, tmp_path: Path) -> None:
-    root = copy_root(data_root, tmp_path / "r")
+    """The teacher, then the distilled network reading it, on a non-local root (`simremote://`, holding a copy of
+    the smoke data half): both stores are written in place and read back by URL (the baseline's whole DAG on such
+    a root: test_stage_dag.test_run_benchmark_cli)."""
+    sim_remote_fs.register()
+    local = copy_root(data_root, tmp_path / "r")
+    root = stores.store_root(f"simremote://{local}")
     task = TrainPerception(profile="smoke", store_root=str(root), method="disco")
     assert set(task.upstream()) == {"points", "annotate", "render", "generated", "teacher"}
     assert build(task)
@@ -66,7 +66,9 @@ def test_teacher_and_disco_stores(data_root: Path, tmp_path: Path) -> None:
     teacher = Encoder2D(width=int(t.stage_meta["width"]))
     teacher.load_state_dict(read_weights(t, "teacher"))
     assert {"domain", "semantic"} <= {k.split("/")[1] for k, _ in p.arrays() if k.startswith("weights/")}
-    assert not list((root / "perception").glob("*.work")), "the work area goes once the store is committed"
+    assert str(p.path).startswith("simremote://")
+    assert not list((local / "perception").glob("*.work")), "the work area goes once the store is committed"
+    assert not list(local.rglob("*.lock")), "the lease locks go with their runs"
 
 
 def test_training_reads_train_objects_only(data_root: Path) -> None:
