@@ -534,38 +534,3 @@ def test_the_drawer_overtravel_is_left_out_of_what_the_placement_checks(table: P
     monkeypatch.setattr(policies, "DRAWER_OVERTRAVEL", 0.0)
     np.testing.assert_allclose(start_state_mod.anchor_point(boxes, "link_1", "open_drawer", 1.0)[0], anchor,
                                atol=0.01)
-
-
-def test_a_grasp_planned_too_deep_stops_where_the_hand_meets_the_part(table: Path,
-                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    """The drawer handle's grasp planned 3 cm deeper along its approach, the observed-point refinement off: in the
-    last `APPROACH_STOP` of the approach the hand meets the handle, the approach ends there and what follows is
-    shifted back to where the hand stopped (`stop_approach`), and the drawer opens. Without the stop the hand
-    pushes on to the planned grasp and the drawer stays shut."""
-    import pipeline.manipulation.observed as observed
-    import pipeline.manipulation.policies as policies
-
-    real_grasp = policies.handle_grasp
-
-    def deeper(handle, approach):  # noqa: ANN001, ANN202 - the grasp 3 cm further along its approach
-        T = real_grasp(handle, approach).copy()
-        T[:3, 3] += 0.03 * T[:3, 2]
-        return T
-
-    monkeypatch.setattr(policies, "handle_grasp", deeper)
-    monkeypatch.setattr(observed, "MIN_POINTS", 10**9)
-    stops: list[np.ndarray] = []
-    real_stop = control.stop_approach
-
-    def spy(segments, s, tcp):  # noqa: ANN001, ANN202
-        stops.append(real_stop(segments, s, tcp))
-        return stops[-1]
-
-    monkeypatch.setattr(control, "stop_approach", spy)
-    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3))
-    assert r.outcome.success, r.outcome
-    assert len(stops) == 1 and 0.0 < np.linalg.norm(stops[0]) <= control.APPROACH_STOP  # stopped short, once
-    monkeypatch.setattr(control, "APPROACH_STOP", -1.0)
-    pushed = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, placement=r.placement))
-    assert not pushed.outcome.success, pushed.outcome
-    assert len(stops) == 1

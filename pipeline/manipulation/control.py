@@ -1,19 +1,17 @@
 """The control loop of an episode (docs/conventions.md §11): a plan followed step by step in physics, with the
 checks that end it (a missed grasp, a slip, a blocked arm, a stall at the end of the part's travel, the step
-budget, a physics blow-up), an approach that ends where the hand meets the part (`stop_approach`), and the report
-camera that records key frames on the way."""
+budget, a physics blow-up), and the report camera that records key frames on the way."""
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import replace
 
 import numpy as np
 
 from pipeline.manipulation.compliance import REFIT_ANGLE, Feed, rest_of_arc
 from pipeline.manipulation.episode_scene import EpisodeScene
-from pipeline.manipulation.policies import Plan, Segment
+from pipeline.manipulation.policies import Plan
 from pipeline.manipulation.roll_out import IK_TOLERANCE, warm_start
 from pipeline.manipulation.success import FLUNG
 from pipeline.sim.franka import ARM_DOF, GRIPPER_CLOSED, Franka
@@ -38,18 +36,6 @@ EXTRA_HOLD_STEPS = 100
 judge's own stillness test `SuccessRule.is_still`)"""
 EMPTY_GRIP = 0.002
 """metres: fingers closer than this after closing hold nothing"""
-APPROACH_STOP = 0.03
-"""metres before the end of an approach (the grasp pose, or the button's touch pose) within which the hand's first
-contact with the target part (`EpisodeScene.hand_touches_object`) or its stopping short (`APPROACH_STALL`) ends
-the approach: the grasp (or the press) goes on from where the hand stopped, the rest of the plan up to the next
-free move shifted alike (`stop_approach`). Farther out, a contact is something else in the way and the approach
-goes on."""
-APPROACH_STALL = 0.001, 0.01
-"""(metres per control step, metres): the hand has stopped short when it advanced less than the first along its
-approach in one control step while its target was more than the second ahead of it (the free hand lags its moving
-target by about 2 cm at `LINEAR_SPEED`, so the lag alone does not tell)"""
-FREE_MOVES = ("release", "back off", "transit")
-"""segments that move the open hand between grasps: a stopped approach shifts the segments before the next one"""
 
 
 class Recorder:
@@ -109,30 +95,6 @@ def hold_until_still(poses: np.ndarray, progress: list[float], still: Callable[[
         yield poses[-1]
 
 
-def stop_approach(segments: list[Segment], s: int, tcp: np.ndarray) -> np.ndarray:
-    """The approach `segments[s]` ended with the TCP at `tcp` (4,4): shift the segments after it up to the next
-    free move (`FREE_MOVES`: the settle, close, motion and hold of a grasp; the press and hold of a button) in
-    place by the offset (3,) world metres from the approach's last pose to the TCP, and return the offset."""
-    offset = tcp[:3, 3] - segments[s].poses[-1][:3, 3]
-    for i in range(s + 1, len(segments)):
-        if segments[i].name in FREE_MOVES:
-            break
-        moved = np.array(segments[i].poses, np.float64)
-        moved[:, :3, 3] += offset
-        segments[i] = replace(segments[i], poses=moved)
-    return offset
-
-
-def target_links(scene: EpisodeScene, link: str) -> set[str]:
-    """`link` and the links fixed to it (a handle), whose contacts with the hand end an approach."""
-    out, grown = {link}, True
-    while grown:
-        more = {c for c, j in scene.info.joints.items() if j.type == "fixed" and j.parent in out} - out
-        out |= more
-        grown = bool(more)
-    return out
-
-
 def execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[], float], progress: list[float],
              link: str, recorder: Recorder | None, record_every: int, still: Callable[[list[float]], bool],
              max_steps: int, path: list[np.ndarray] | None = None) -> str:
@@ -147,15 +109,12 @@ def execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[
     step = 0
     stalled: np.ndarray | None = None
     stalled_q: np.ndarray | None = None
-    segments = list(p.segments)  # a stopped approach shifts what follows it (`stop_approach`)
-    touch = target_links(scene, link)
-    for s in range(len(segments)):
-        seg = segments[s]
+    for s, seg in enumerate(p.segments):
         if not seg.grasping:  # released (a second grasp follows): a stall before it no longer holds the arm
             stalled = stalled_q = None
         poses = seg.poses if stalled is None or seg.name != "hold" else np.repeat(stalled[None], len(seg.poses), 0)
         steps: Iterable[np.ndarray] = poses
-        if s == len(segments) - 1 and seg.name == "hold":
+        if seg is p.segments[-1] and seg.name == "hold":
             steps = hold_until_still(poses, progress, still)
         feed = Feed(steps)
         held_path: list[np.ndarray] = []
@@ -176,7 +135,6 @@ def execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[
                         break  # hold the part where it got to, as at a stall; the judge decides
                     return "ik failure"
                 q = res.qpos
-            before = pose_matrix(arm.tcp_pose())
             arm.set_targets(np.concatenate([q[:ARM_DOF], [seg.gripper, seg.gripper]]))
             arm.set_gripper(seg.gripper)
             arm.control_step()
@@ -208,15 +166,6 @@ def execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[
                         feed.swap(rest)
                         left = len(rest)
             lag = float(np.linalg.norm(tcp[:3, 3] - target[:3, 3]))
-            if seg.name == "approach" and s + 1 < len(segments):
-                to_go = float(np.linalg.norm(tcp[:3, 3] - seg.poses[-1][:3, 3]))
-                advance = float((tcp[:3, 3] - before[:3, 3]) @ seg.poses[-1][:3, 2])
-                stopped = advance < APPROACH_STALL[0] and lag > APPROACH_STALL[1]
-                if to_go <= APPROACH_STOP and (stopped or scene.hand_touches_object(touch)):
-                    offset = stop_approach(segments, s, tcp)
-                    log.debug("step %d: the approach stops %.3f m short (%s), the grasp moved by %s", step, to_go,
-                              "stopped" if stopped else "contact", np.round(offset, 4))
-                    break
             if seg.grasping and seg.name != "hold" and (lag > STALL_DISTANCE or
                                                           (drift > FOLLOW_DISTANCE and _still(progress))):
                 log.debug("step %d: %s stalls (lag %.3f m, held point %.3f m behind): holding", step, seg.name, lag,

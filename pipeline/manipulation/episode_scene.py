@@ -25,7 +25,7 @@ from pipeline.assets.gapartnet_io import ObjectInfo
 from pipeline.assets.urdf import URDF_NAME
 from pipeline.geometry.camera import intrinsics
 from pipeline.render.views import Capture, capture, link_vertices, posed_vertices, sample_camera
-from pipeline.sim.franka import HAND_LINKS, SIM_HZ, Franka
+from pipeline.sim.franka import SIM_HZ, Franka
 from pipeline.sim.sapien_scene import get_scene, new_scene, pose_matrix
 
 log = logging.getLogger(__name__)
@@ -34,8 +34,6 @@ JOINT_DAMPING = 1.0
 """object joints: N·s/m (prismatic) or N·m·s/rad (revolute), so a released part stops"""
 JOINT_FRICTION = 0.05
 """object joints: static friction (N or N·m)"""
-TOUCH_SEPARATION = 0.001
-"""metres: contact points at most this far apart are a touch (`EpisodeScene.hand_touches_object`)"""
 BUTTON_SPRING = 200.0
 """N/m: a button's return spring towards its released end (a 7 g button sags by 0.35 mm under gravity)"""
 
@@ -128,22 +126,6 @@ class EpisodeScene:
         """The Panda at the world origin, facing +x, at its rest pose."""
         self.robot = Franka(self.scene)
         return self.robot
-
-    def hand_touches_object(self, links: set[str] | None = None) -> bool:
-        """True when the physics reports a contact (the last step's: a point with an impulse, or at most
-        `TOUCH_SEPARATION` apart; the solver also lists pairs that are only near) between the arm's hand or fingers
-        (`HAND_LINKS`) and the object's `links` (names; None: any); False before the arm is added."""
-        if self.robot is None:
-            return False
-        hand = {lk.entity.per_scene_id for lk in self.robot.links if lk.name in HAND_LINKS}
-        obj = {lk.entity.per_scene_id for lk in self.object.links if links is None or lk.name in links}
-        for c in self.scene.get_contacts():
-            a, b = (body.entity.per_scene_id for body in c.bodies)
-            if ((a in hand and b in obj) or (b in hand and a in obj)) and \
-                    any(float(pt.separation) <= TOUCH_SEPARATION or float(np.linalg.norm(pt.impulse)) > 0.0
-                        for pt in c.points):
-                return True
-        return False
 
     def close(self) -> None:
         """Free the scene's objects (the scene itself goes with its last reference)."""

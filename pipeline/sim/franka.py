@@ -49,8 +49,6 @@ RANDOM_SEEDS = 6
 """random joint positions tried as IK starting points for a joint-space goal"""
 TCP_LINK = "panda_hand_tcp"
 FINGER_LINKS = ("panda_leftfinger", "panda_rightfinger")
-HAND_LINKS = ("panda_hand", *FINGER_LINKS)
-"""the links whose contacts with an object end a grasp's approach (`control.execute`)"""
 FINGER_FRICTION, FINGER_PATCH_RADIUS = 2.0, 0.1
 """the finger pads' static and dynamic friction and contact patch radius (metres): mani-skill's Panda settings"""
 
