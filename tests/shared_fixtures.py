@@ -64,5 +64,5 @@ def copy_root(root: Path, dst: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def clean(smoke_data: Path) -> dict[str, list]:
-    """The reference: the chunk checksums of Render on the smoke profile, synchronous, in a fresh root."""
+    """The reference: the chunk checksums of the smoke Render in `smoke_data` (synchronous, a fresh root)."""
     return chunk_checksums(stores.open_store("render", root=smoke_data))

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import luigi
 import numpy as np
-import pytest
 import sim_remote_fs
 import torch
 from shared_fixtures import copy_root
@@ -29,19 +28,12 @@ def build(task: luigi.Task) -> bool:
     return bool(luigi.build([task], local_scheduler=True, log_level="WARNING"))
 
 
-@pytest.fixture(scope="module")
-def data_root(smoke_data: Path) -> Path:
-    """The smoke dataset (points, annotate, generated), built once per session; tests copy it into roots of their
-    own (`copy_root`)."""
-    return smoke_data
-
-
-def test_teacher_and_disco_stores(data_root: Path, tmp_path: Path) -> None:
+def test_teacher_and_disco_stores(smoke_data: Path, tmp_path: Path) -> None:
     """The teacher, then the distilled network reading it, on a non-local root (`simremote://`, holding a copy of
     the smoke data half): both stores are written in place and read back by URL (the baseline's whole DAG on such
     a root: test_stage_dag.test_run_benchmark_cli)."""
     sim_remote_fs.register()
-    local = copy_root(data_root, tmp_path / "r")
+    local = copy_root(smoke_data, tmp_path / "r")
     root = stores.store_root(f"simremote://{local}")
     task = TrainPerception(profile="smoke", store_root=str(root), method="disco")
     assert set(task.upstream()) == {"points", "annotate", "render", "generated", "teacher"}
@@ -71,16 +63,16 @@ def test_teacher_and_disco_stores(data_root: Path, tmp_path: Path) -> None:
     assert not list(local.rglob("*.lock")), "the lease locks go with their runs"
 
 
-def test_training_reads_train_objects_only(data_root: Path) -> None:
+def test_training_reads_train_objects_only(smoke_data: Path) -> None:
     """Training and validation views come from `train` objects only, split by object, the same for every method;
     the ablation without distillation does not need the teacher."""
-    base = TrainPerception(profile="smoke", store_root=str(data_root), method="baseline")
-    ablation = TrainPerception(profile="smoke", store_root=str(data_root), method="disco", distill_weight=0.0)
+    base = TrainPerception(profile="smoke", store_root=str(smoke_data), method="baseline")
+    ablation = TrainPerception(profile="smoke", store_root=str(smoke_data), method="disco", distill_weight=0.0)
     assert set(base.upstream()) == {"points", "annotate", "render"}
     assert set(ablation.upstream()) == {"points", "annotate", "render", "generated"}
-    assert base.fingerprint == TrainPerception(profile="smoke", store_root=str(data_root), method="baseline",
+    assert base.fingerprint == TrainPerception(profile="smoke", store_root=str(smoke_data), method="baseline",
                                                distill_weight=0.5).fingerprint, "baseline ignores the weight"
-    inputs = {n: stores.open(n, root=data_root) for n in ("points", "annotate", "render")}
+    inputs = {n: stores.open(n, root=smoke_data) for n in ("points", "annotate", "render")}
     _, sel_b = base.views(inputs)
     _, sel_a = ablation.views(inputs)
     assert np.array_equal(sel_b.train, sel_a.train) and np.array_equal(sel_b.val, sel_a.val)
@@ -94,8 +86,8 @@ def test_training_reads_train_objects_only(data_root: Path) -> None:
     assert inputs["annotate"].read("view_has_part")[used].all()
 
 
-def test_disco_views_take_generated_colours(data_root: Path) -> None:
-    inputs = {n: stores.open(n, root=data_root) for n in ("points", "annotate", "render", "generated")}
+def test_disco_views_take_generated_colours(smoke_data: Path) -> None:
+    inputs = {n: stores.open(n, root=smoke_data) for n in ("points", "annotate", "render", "generated")}
     reader = ViewReader(view_arrays(inputs))
     assert reader.n_sources == 2
     a, b = reader.view(0, 0, with_crop=True), reader.view(0, 1, with_crop=True)
@@ -121,10 +113,10 @@ def _luigi_run(args: list[str], env: dict[str, str]) -> dict[str, object]:
     return dict(json.loads(lines[-1][lines[-1].index("{"):]))
 
 
-def test_killed_training_resumes_to_the_same_weights(data_root: Path, tmp_path: Path) -> None:
+def test_killed_training_resumes_to_the_same_weights(smoke_data: Path, tmp_path: Path) -> None:
     """Every run in a process of its own with the same thread count (CPU float sums depend on it; see
     docs/conventions.md §10)."""
-    clean_root, killed_root = copy_root(data_root, tmp_path / "clean"), copy_root(data_root, tmp_path / "killed")
+    clean_root, killed_root = copy_root(smoke_data, tmp_path / "clean"), copy_root(smoke_data, tmp_path / "killed")
     env = dict(os.environ, DISCO_NO_LOG_FILE="1", OMP_NUM_THREADS="2")
     killed_env = dict(env, DISCO_STORE_ROOT=str(killed_root))
     kill_luigi_when(["TrainPerception", "--profile", "smoke"], killed_env,

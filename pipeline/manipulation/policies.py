@@ -211,10 +211,11 @@ def open_drawer(est: PartEstimate) -> Plan:
         grasp = handle_grasp(est.handle, -x)
     else:  # pinch the front panel's top edge from above
         grasp = pose(tcp_frame(-z, x), b.t + x * (b.size[0] / 2 - 0.01) + z * (b.size[2] / 2 - 0.02))
+    reach = b.size[0] * (1 + DRAWER_OVERTRAVEL)
     pulled = grasp.copy()
-    pulled[:3, 3] += x * b.size[0] * (1 + DRAWER_OVERTRAVEL)
-    return _grasp_and_move(grasp, line(grasp, pulled, steps_for(b.size[0] * (1 + DRAWER_OVERTRAVEL), LINEAR_SPEED)),
-                           "pull", checked=steps_for(b.size[0], LINEAR_SPEED))
+    pulled[:3, 3] += x * reach
+    return _grasp_and_move(grasp, line(grasp, pulled, steps_for(reach, LINEAR_SPEED)), "pull",
+                           checked=steps_for(b.size[0], LINEAR_SPEED))
 
 
 def open_door(est: PartEstimate) -> list[Plan]:
