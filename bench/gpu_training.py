@@ -34,7 +34,7 @@ def run(root: Path, steps: int, warmup: int) -> list[dict[str, object]]:
     inputs = {n: stores.open(n, root=root) for n in ("points", "annotate", "render")}
     pts, ann, ren = inputs["points"], inputs["annotate"], inputs["render"]
     sel = select_views(pts.read("view_object"), ann.read("view_has_part"), ren.read("object_id"), ren.read("split"),
-                       p.val_fraction, p.seed)
+                       ann.read("inst_view"), ann.read("inst_class"), p.val_fraction, p.seed)
     reader = ViewReader(view_arrays(inputs))
     torch.manual_seed(0)
     net = PerceptionNet(16, p.unet_levels).to(device)

@@ -94,7 +94,8 @@ class TrainingStage(StageTask):
         """The reader over the upstream stores and the train / validation views (`select_views`)."""
         p, a, r = inputs["points"], inputs["annotate"], inputs["render"]
         selection = select_views(p.read("view_object"), a.read("view_has_part"), r.read("object_id"),
-                                 r.read("split"), self.prof.val_fraction, self.seed)
+                                 r.read("split"), a.read("inst_view"), a.read("inst_class"), self.prof.val_fraction,
+                                 self.seed)
         reader = ViewReader(view_arrays(inputs))
         log.info("%s: %d training views, %d validation views (objects %s), %d views without a GAPart left out; "
                  "device %s, %d torch threads", self.STAGE, len(selection.train), len(selection.val),

@@ -90,6 +90,29 @@ def test_validation_objects_depend_on_the_seed_and_ids_only() -> None:
     assert validation_objects(ids[:1], 0.5, 0) == [] and validation_objects(ids, 0.0, 0) == []
 
 
+def test_validation_objects_cover_the_part_classes_rarest_first() -> None:
+    """40 objects with buttons (3); drawers (5) on 4 of them, lids (6) on 3, knobs (8) on 2: the 4 held out cover
+    drawers and lids (each still on training objects), not knobs (too few to spare one); drawn by the hash alone
+    none of them would hold a drawer or a lid. With room for one object, it covers the rarest class it can (lids)."""
+    ids = [f"Obj-{i:03d}" for i in range(40)]
+    plain = validation_objects(ids, 0.1, seed=0)
+    rest = [o for o in ids if o not in plain]
+    classes = {o: {3} for o in ids}
+    for o in rest[:4]:
+        classes[o].add(5)
+    for o in rest[4:7]:
+        classes[o].add(6)
+    for o in rest[7:9]:
+        classes[o].add(8)
+    chosen = validation_objects(ids, 0.1, 0, classes)
+    held = set().union(*(classes[o] for o in chosen))
+    assert len(chosen) == 4 and {5, 6} <= held and 8 not in held
+    assert set(plain) - set(chosen), "the covering objects replace some of the hash's picks"
+    assert validation_objects(list(reversed(ids)), 0.1, 0, {o: classes[o] for o in reversed(ids)}) == chosen
+    one = validation_objects(ids, 0.025, 0, classes)
+    assert len(one) == 1 and 6 in classes[one[0]], "rarest sought class first"
+
+
 def test_generated_rows_skip_the_objects_generation_skipped() -> None:
     view_object = np.array([0, 0, 1, 1, 2])
     ids = np.array(["a", "b", "c"])

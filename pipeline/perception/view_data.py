@@ -2,8 +2,8 @@
 (`ViewArrays`, named in the task layer; docs/conventions.md §10).
 
 - `select_views`: the training views of the `train` objects, split into train and validation by object, the
-  validation objects drawn by the root seed alone (`validation_objects`, about `val_fraction` of them, the same for
-  every method); views without a GAPart are left out (the reference drops them). `intra_test` and `outer_test`
+  validation objects drawn by the root seed and covering the part classes (`validation_objects`, about
+  `val_fraction` of them, the same for every method); views without a GAPart are left out (the reference drops them). `intra_test` and `outer_test`
   objects are never read.
 - `ViewReader.view`: one view as the network takes it: xyz in the unit-ball frame, rgb / 255 from a colour source
   (0 = the render, k >= 1 = generated variant k - 1, pixel-aligned with the render, same labels), per-point labels,
@@ -13,7 +13,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -43,15 +44,50 @@ GRID_2D = 112
 """side of the 2D teacher's feature map"""
 
 
-def validation_objects(object_ids: Sequence[str], fraction: float, seed: int) -> list[str]:
-    """The `train` objects held out for early stopping: the round(fraction * n) (at least one when fraction > 0
-    and there are two or more objects) with the smallest seeded hash of (root seed, object id). The choice depends
-    on the seed and the ids only, so every method holds out the same objects."""
+COVER_MIN_HOLDERS = 3
+"""a part class is sought among the validation objects only when at least this many `train` objects hold it, so
+training keeps at least two of them"""
+
+
+def validation_objects(object_ids: Sequence[str], fraction: float, seed: int,
+                       object_classes: Mapping[str, Collection[int]] | None = None) -> list[str]:
+    """The `train` objects held out for early stopping and for choosing settings: round(fraction * n) of them (at
+    least one when fraction > 0 and there are two or more objects), taken in the order of a seeded hash of (root
+    seed, object id). With `object_classes` (object id -> the part classes its views hold) the choice first covers
+    the part classes, rarest first: for each class held by at least `COVER_MIN_HOLDERS` objects and not yet held
+    out, the first object in hash order that holds it; the rest in hash order. (Drawn by the hash alone, `quick`'s 9
+    validation objects held no drawer, lid or round handle, so no setting could be chosen for them.) The choice
+    depends on the seed, the ids and their classes only, so every method holds out the same objects."""
     ids = sorted(set(str(o) for o in object_ids))
     if fraction <= 0 or len(ids) < 2:
         return []
     n = min(len(ids) - 1, max(1, round(fraction * len(ids))))
-    return sorted(sorted(ids, key=lambda o: derive_seed(seed, "validation", o))[:n])
+    order = sorted(ids, key=lambda o: derive_seed(seed, "validation", o))
+    picked: list[str] = []
+    if object_classes:
+        classes = {o: {int(c) for c in object_classes.get(o, ())} for o in ids}
+        holders = Counter(c for o in ids for c in classes[o])
+        covered: set[int] = set()
+        for c in sorted((c for c, k in holders.items() if k >= COVER_MIN_HOLDERS), key=lambda c: (holders[c], c)):
+            if len(picked) == n:
+                break
+            if c not in covered:
+                o = next(o for o in order if c in classes[o] and o not in picked)
+                picked.append(o)
+                covered |= classes[o]
+    picked += [o for o in order if o not in picked][:n - len(picked)]
+    return sorted(picked)
+
+
+def object_part_classes(view_object: np.ndarray, object_ids: np.ndarray, inst_view: np.ndarray,
+                        inst_class: np.ndarray) -> dict[str, set[int]]:
+    """object id -> the part classes (1-9) of the instances its views hold. view_object (V,) an index into
+    object_ids (O,); inst_view (I,) a view row, inst_class (I,) its class (the annotate store's instance table)."""
+    ids, vo = np.asarray(object_ids), np.asarray(view_object)
+    out: dict[str, set[int]] = {}
+    for v, c in zip(np.asarray(inst_view).tolist(), np.asarray(inst_class).tolist(), strict=True):
+        out.setdefault(str(ids[vo[v]]), set()).add(int(c))
+    return out
 
 
 @dataclass(frozen=True)
@@ -65,13 +101,15 @@ class ViewSelection:
 
 
 def select_views(view_object: np.ndarray, has_part: np.ndarray, object_ids: np.ndarray, split: np.ndarray,
-                 val_fraction: float, seed: int) -> ViewSelection:
-    """Views of `train` objects that hold some GAPart, split by object into train and validation. view_object (V,)
-    the object of each points view (index into the render store's object table), has_part (V,) bool, object_ids
-    and split (O,) the render store's object table."""
+                 inst_view: np.ndarray, inst_class: np.ndarray, val_fraction: float, seed: int) -> ViewSelection:
+    """Views of `train` objects that hold some GAPart, split by object into train and validation (the validation
+    objects cover the part classes, `validation_objects`). view_object (V,) the object of each points view (index
+    into the render store's object table), has_part (V,) bool, object_ids and split (O,) the render store's object
+    table, inst_view and inst_class (I,) the annotate store's instance table."""
     ids = np.asarray(object_ids)
     train_obj = np.flatnonzero(np.asarray(split) == "train")
-    val_ids = set(validation_objects(ids[train_obj].tolist(), val_fraction, seed))
+    classes = object_part_classes(view_object, ids, inst_view, inst_class)
+    val_ids = set(validation_objects(ids[train_obj].tolist(), val_fraction, seed, classes))
     is_train_obj = np.isin(view_object, train_obj)
     usable = is_train_obj & has_part
     is_val = np.isin(ids[view_object], sorted(val_ids)) if val_ids else np.zeros(len(view_object), bool)
