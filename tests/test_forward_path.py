@@ -15,7 +15,7 @@ from torch import nn
 from models.heads import N_PART, PointHeads
 from pipeline.evaluation.inference import InferenceConfig, predict_view, single_view_batch
 from pipeline.perception.batch_losses import output_losses
-from pipeline.perception.forward import Batch, ForwardConfig, forward, stratified
+from pipeline.perception.forward import Batch, ForwardConfig, foreground, forward, stratified
 from pipeline.perception.voxels import proposal_voxels
 
 VOXEL = 0.005  # below the lattice spacing: every point is its own voxel, so colours never mix
@@ -137,6 +137,23 @@ def test_the_foreground_rule_reads_the_calibrated_logits() -> None:
     net.heads.log_class_weight[0] = -25.0
     pred = predict_view(net, xyz, rgb, _cfg())  # type: ignore[arg-type]
     assert len(pred.classes) == 0 and np.all(pred.sem == 0)
+
+
+def test_the_part_class_follows_the_weighted_logits() -> None:
+    """Foreground from the calibrated probabilities, the part class from the weighted logits: a point whose
+    weighted logits favour a rare part (class 2) over a frequent one (class 4) keeps the rare class although the
+    calibration (log w 3 for class 2, 0 for 4) turns the order. Catches: the class read from the calibrated
+    logits, or the foreground score from the raw ones."""
+    logits = torch.tensor([[0.0, 0.0, 5.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                           [5.0, 0.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    log_w = torch.zeros(10)
+    log_w[2] = 3.0
+    log_w[0] = -3.0
+    fg, sem = foreground(logits, logits - log_w, 0.4)
+    assert sem.tolist() == [2, 0]
+    cal = torch.softmax(logits - log_w, 1)
+    assert fg.tolist() == pytest.approx((1 - cal[:, 0]).tolist())
+    assert float(torch.softmax(logits, 1)[1, 0]) < 0.6 < float(cal[1, 0]), "the second point: raw says part"
 
 
 def _labelled(xyz: np.ndarray, rgb: np.ndarray, seed: int) -> Batch:

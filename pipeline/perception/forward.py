@@ -90,12 +90,17 @@ def point_features(net: PerceptionNet, x: Batch, voxel: float = 0.02) -> torch.T
     return devoxelize(net.voxel_features(idx, feats, grid_size(voxel, net.levels), int(x.batch.max()) + 1), inverse)
 
 
-def foreground(calibrated_logits: torch.Tensor, threshold: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """The foreground rule: calibrated logits (N,10) -> foreground score 1 - p(others) (N,) and labels (N,) int64,
-    0 below `threshold`, else the most likely part class 1-9."""
+def foreground(logits: torch.Tensor, calibrated_logits: torch.Tensor, threshold: float
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The foreground rule: the semantic head's logits (N,10) as the class-weighted loss trained them and their
+    calibrated form (the weighting undone) -> foreground score 1 - p(others) (N,) of the calibrated probabilities,
+    and labels (N,) int64: 0 below `threshold`, else the part class (1-9) of the highest weighted logit. The
+    foreground test reads unbiased probabilities; among the parts the weighted logits decide, since they are what
+    the balanced loss made fair to the rare classes (the calibrated ones hand a rare part's points to the frequent
+    parts: validation mAP 17.9 / 18.4 / 20.4 -> 18.6 / 24.2 / 26.2 for `quick`'s three networks, docs §10)."""
     prob = torch.softmax(calibrated_logits.detach(), 1)
     fg = 1.0 - prob[:, 0]
-    part = prob[:, 1:].argmax(1) + 1
+    part = logits.detach()[:, 1:].argmax(1) + 1
     return fg, torch.where(fg >= threshold, part, torch.zeros_like(part))
 
 
@@ -143,7 +148,7 @@ def forward(net: PerceptionNet, x: Batch, cfg: ForwardConfig, heads: bool = True
     if f is None:
         f = point_features(net, x, cfg.voxel_size)
     sem_logits, offsets = net.heads(f)
-    fg, sem = foreground(net.heads.calibrated(sem_logits), cfg.fg_threshold)
+    fg, sem = foreground(sem_logits, net.heads.calibrated(sem_logits), cfg.fg_threshold)
     out = Outputs(f, sem_logits, offsets, fg, sem)
     if not heads:
         return out
