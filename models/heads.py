@@ -84,14 +84,20 @@ class ScoreNet(nn.Module):
         return logits
 
 
+POSITION_CHANNELS = 3
+"""the NPCS head's input after the point features: the position in the proposal's box
+(`pipeline.perception.voxels.proposal_voxels` with `positions`)"""
+
+
 class NPCSHead(nn.Module):
     """Proposal voxels -> per listed point NPCS for every part class (P,9,3): the UNet, back to the points, then 9
-    class-specific 3-layer MLPs; `select` takes the channel of each point's (ground-truth or predicted) class."""
+    class-specific 3-layer MLPs; `select` takes the channel of each point's (ground-truth or predicted) class.
+    Its voxels hold the point features and then the `POSITION_CHANNELS` position channels."""
 
     def __init__(self, feature_dim: int = 16, size: int = 50) -> None:
         super().__init__()
         self.size = size
-        self.unet = _ProposalUNet(feature_dim)
+        self.unet = _ProposalUNet(feature_dim + POSITION_CHANNELS)
         self.mlps = nn.ModuleList([mlp([16, 16, 16, 3]) for _ in range(N_PART)])
 
     def forward(self, idx: torch.Tensor, feats: torch.Tensor, n_proposals: int, inverse: torch.Tensor

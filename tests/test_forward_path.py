@@ -183,6 +183,29 @@ def test_proposals_follow_the_predictions_not_the_labels() -> None:
     assert len(torch.unique(plain.npcs_all[plain.which == c1][:, 0], dim=0)) < 40
 
 
+def test_the_npcs_head_reads_the_positions_and_scorenet_does_not() -> None:
+    """The NPCS head's voxels hold the point features and then each voxel's position in its proposal's box;
+    ScoreNet's hold the features alone. Catches: the positions dropped, or given to ScoreNet."""
+    xyz, rgb, _ = _scene()
+    net = StubNet()
+    seen: dict[str, torch.Tensor] = {}
+    net.scorenet.register_forward_hook(lambda m, args, out: seen.__setitem__("score", args[1]))
+    net.npcs.register_forward_hook(lambda m, args, out: seen.__setitem__("npcs", args[1]))
+    out = forward(net, single_view_batch(xyz, rgb), ForwardConfig(voxel_size=VOXEL))  # type: ignore[arg-type]
+    assert out.proposals and out.point_index is not None and out.which is not None
+    assert seen["score"].shape[1] == out.f.shape[1] and seen["npcs"].shape[1] == out.f.shape[1] + 3
+    torch.testing.assert_close(seen["npcs"][:, :-3], seen["score"])
+    idx, _, inverse, _ = proposal_voxels(torch.from_numpy(xyz), out.f, out.proposals, min_cell=0.02)
+    for k, p in enumerate(out.proposals):
+        q = torch.from_numpy(xyz)[p].double()
+        lo, hi = q.min(0).values, q.max(0).values
+        entries = torch.nonzero(out.which == k)[:, 0]
+        v = inverse[entries[0]]
+        same = inverse[entries] == v
+        expected = ((q - (lo + hi) / 2) / (hi - lo).max())[same].mean(0)
+        np.testing.assert_allclose(seen["npcs"][v, -3:].numpy(), expected.numpy(), atol=1e-5)
+
+
 def test_stratified_keeps_every_class_before_a_second_of_any() -> None:
     """Catches: the largest proposals kept instead (8 doors, no handle)."""
     classes = [4] * 20 + [1] * 3 + [3] * 2

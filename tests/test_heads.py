@@ -1,5 +1,5 @@
-"""Proposal voxels against a per-proposal loop, ScoreNet's max-pool against a loop, the NPCS head's class
-channels, and the offset / ScoreNet loss targets on hand-made values."""
+"""Proposal voxels (and their position channels) against a per-proposal loop, ScoreNet's max-pool against a
+loop, the NPCS head's class channels, and the offset / ScoreNet loss targets on hand-made values."""
 
 from __future__ import annotations
 
@@ -37,16 +37,39 @@ def test_proposal_voxels_equal_a_loop_over_proposals() -> None:
     assert idx[:, 1:].max() <= 49 and idx[:, 1:].min() >= 0
 
 
+def test_proposal_voxels_add_each_points_position_in_its_proposals_box() -> None:
+    """With `positions`, three channels after the features: the mean over a voxel's points of (p - box centre) /
+    the box's longest side, per proposal (a point in two proposals has a position in each). Catches: positions
+    in the unit ball instead of the proposal's box, or one proposal's box used for another's."""
+    xyz, feats, proposals = _cloud()
+    idx, vf, inverse, _ = proposal_voxels(xyz, feats, proposals, 50)
+    idx_p, vf_p, inverse_p, _ = proposal_voxels(xyz, feats, proposals, 50, positions=True)
+    assert torch.equal(idx, idx_p) and torch.equal(inverse, inverse_p) and vf_p.shape == (len(vf), 19)
+    torch.testing.assert_close(vf_p[:, :16], vf)
+    start = 0
+    for p in proposals:
+        q = xyz[p].double()
+        lo, hi = q.min(0).values, q.max(0).values
+        pos = (q - (lo + hi) / 2) / (hi - lo).max()
+        for j in range(0, len(p), 41):
+            v = inverse_p[start + j]
+            same = inverse_p[start:start + len(p)] == v
+            np.testing.assert_allclose(vf_p[v, 16:].numpy(), pos[same].mean(0).numpy(), rtol=1e-5, atol=1e-6)
+        start += len(p)
+    assert float(vf_p[:, 16:].abs().max()) <= 0.5 + 1e-6
+
+
 def test_scorenet_pools_the_max_of_each_proposal_and_npcs_channels() -> None:
     torch.manual_seed(0)
     xyz, feats, proposals = _cloud(1)
-    idx, vf, inverse, _ = proposal_voxels(xyz, feats, proposals, 50)
+    idx, vf_p, inverse, _ = proposal_voxels(xyz, feats, proposals, 50, positions=True)
+    vf = vf_p[:, :16]
     net = ScoreNet(16).eval()
     f = net.unet(idx, vf, len(proposals), 50)
     for k in range(len(proposals)):  # the max-pool, by a loop
         np.testing.assert_allclose(net.score(f[idx[:, 0] == k].max(0).values[None]).item(),
                                    net(idx, vf, len(proposals))[k].item(), rtol=1e-5, atol=1e-6)
-    npcs = NPCSHead(16).eval()(idx, vf, len(proposals), inverse)
+    npcs = NPCSHead(16).eval()(idx, vf_p, len(proposals), inverse)
     assert npcs.shape == (len(inverse), 9, 3)
     cls = torch.randint(1, 10, (len(inverse),))
     sel = NPCSHead.select(npcs, cls)

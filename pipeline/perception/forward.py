@@ -11,6 +11,9 @@ foreground by predicted class, the proposals' voxels, ScoreNet and the NPCS head
   `max_proposals`, a class-stratified choice keeps them (`stratified`: round robin over the predicted classes,
   largest first within a class), so handles, buttons and knobs are trained beside doors and drawers.
 - **Proposal voxels**: `voxels.proposal_voxels` with the cell floored at `proposal_cell` (GAPartNet's cap).
+  ScoreNet reads the point features; the NPCS head reads them and each point's position in its proposal's box
+  (GAPartNet's NPCS head reads the features alone; with its 2-level UNet a point of a door cannot see the door's
+  far edge, so it cannot tell where on the door it is: docs §10).
 """
 
 from __future__ import annotations
@@ -156,8 +159,8 @@ def forward(net: PerceptionNet, x: Batch, cfg: ForwardConfig, heads: bool = True
     out.proposals, out.classes = props, classes
     if not props:
         return out
-    idx, vfeat, inverse, point_index = proposal_voxels(x.xyz, f, props, min_cell=cfg.proposal_cell)
-    out.score_logits = net.scorenet(idx, vfeat, len(props))
+    idx, vfeat, inverse, point_index = proposal_voxels(x.xyz, f, props, min_cell=cfg.proposal_cell, positions=True)
+    out.score_logits = net.scorenet(idx, vfeat[:, :f.shape[1]], len(props))
     out.npcs_all = net.npcs(idx, vfeat, len(props), inverse)
     out.which = torch.cat([torch.full((len(p),), k, device=f.device) for k, p in enumerate(props)])
     out.point_index = point_index

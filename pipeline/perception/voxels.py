@@ -91,15 +91,19 @@ def scatter_to_grid(features: torch.Tensor, grid_pixel: torch.Tensor, size: int 
 
 
 def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[torch.Tensor], size: int = 50,
-                    min_cell: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+                    min_cell: float = 0.0, positions: bool = False
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Every proposal on its own `size`^3 grid, as one batch of voxels (ScoreNet, the NPCS head).
 
     xyz (N,3), features (N,C), proposals: K (n_k,) int64 point-index tensors. Each proposal's points are scaled
     into [0, size) by their bounding box (its longest side spans the grid; aspect kept), but a cell is never
     smaller than `min_cell` (unit-ball units; GAPartNet caps the scale at 50 cells per unit, i.e. 0.02): a small
-    proposal stretched over the whole grid would leave its voxels without neighbours. Returns indices (M,4) int32
-    (proposal, i, j, k), voxel features (M,C) (means), inverse (sum n_k,) the voxel of each listed point, and
-    point_index (sum n_k,) the point each listed entry is."""
+    proposal stretched over the whole grid would leave its voxels without neighbours. With `positions`, three
+    channels follow the features: each point's position in its proposal's bounding box, (p - box centre) / the
+    box's longest side (unitless, within ±0.5), what the NPCS head needs to place a point within a part larger
+    than its UNet's receptive field. Returns indices (M,4) int32 (proposal, i, j, k), voxel features (M,C) or
+    (M,C+3) (means), inverse (sum n_k,) the voxel of each listed point, and point_index (sum n_k,) the point each
+    listed entry is."""
     if not proposals:
         raise ValueError("no proposals")
     point_index = torch.cat([p.to(torch.int64) for p in proposals])
@@ -111,7 +115,11 @@ def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[t
     cell = ((hi - lo).max(1, keepdim=True).values / size).clamp_min(max(min_cell, 1e-12))
     cells = torch.floor((p - lo) / cell).to(torch.int64).clamp_(0, size - 1)
     uniq, inverse = unique_rows(torch.cat([which[:, None], cells], 1))
-    summed = torch.zeros(len(uniq), features.shape[1], dtype=features.dtype, device=features.device)
-    summed.index_add_(0, inverse, features[point_index])
+    entry = features[point_index]
+    if positions:
+        longest = (hi - lo).max(1, keepdim=True).values.clamp_min(1e-12)
+        entry = torch.cat([entry, ((p - (lo + hi) / 2) / longest).to(features.dtype)], 1)
+    summed = torch.zeros(len(uniq), entry.shape[1], dtype=features.dtype, device=features.device)
+    summed.index_add_(0, inverse, entry)
     counts = torch.bincount(inverse, minlength=len(uniq)).to(features.dtype)
     return uniq.to(torch.int32).contiguous(), summed / counts[:, None], inverse, point_index
