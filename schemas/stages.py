@@ -292,6 +292,10 @@ MANIPULATION = register(StageContract(
           doc="the object root's world pose (4×4) the episode ran with: the oracle's placement search, reused by "
               "the other methods; NaN when it failed before one"),
         A("scale", "float64", EPISODE, fill_value=float("nan"), doc="the object's scale in the episode"),
+        A("detail", "str", EPISODE, doc="a perception miss: what the network predicted instead (no instance of the "
+                                        "task's class, or the nearest one's distance from the reach point); '' else"),
+        A("estimate_offset", "float64", EPISODE, fill_value=float("nan"),
+          doc="metres between the estimated and the true target part's box centre; NaN without an estimate"),
         A("progress", "float32", ("episode", "step"), fill_value=float("nan"),
           doc="fraction of the part's motion range per control step; NaN after the episode ended"),
         A("frame_rgb", "uint8", ("frame", "row", "col", "channel"), chunk_lead=1,

@@ -31,6 +31,7 @@ from pipeline.manipulation.placement import (
     yaw_towards_arm,
 )
 from pipeline.manipulation.success import JointRange, SuccessRule, judge
+from pipeline.manipulation.targets import PerceptionMiss
 from pipeline.manipulation.task_spec import TASK_SPECS, task_spec
 
 DRAWER_TABLE_SEED = 1
@@ -344,6 +345,30 @@ def test_a_perception_miss_is_a_failure_reason(table: Path) -> None:
     r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, image_size=64), blind)
     assert seen == [(64, 64)]  # it was shown the observation
     assert r.outcome.failure == "perception miss" and not r.outcome.success and len(r.progress) == 0
+    assert r.detail == "" and np.isnan(r.estimate_offset)
+    why = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, image_size=64),
+                      lambda obs, ep: PerceptionMiss("no slider_drawer among 0 instances"))
+    assert why.outcome.failure == "perception miss" and why.detail == "no slider_drawer among 0 instances"
+
+
+def test_the_estimates_offset_from_the_true_part_is_recorded(table: Path) -> None:
+    """An estimator that returns the true box moved 3 cm: the episode records 0.03 m, measured against the part's
+    box in the scene, whatever the episode's outcome (here cut at one control step)."""
+    exact = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, image_size=64),
+                        rule=SuccessRule(max_steps=1))
+    assert exact.placement is not None and exact.estimate is not None
+    info = read_object(table)
+    boxes = start_state_mod.object_boxes(info, start_qpos(info))
+
+    def shifted(obs, ep):  # noqa: ANN001, ANN202 - the true box, 3 cm off along world y
+        est = start_state_mod.oracle_estimate(boxes, "link_1", "open_drawer", exact.placement, exact.scale)
+        return replace(est, box=replace(est.box, t=est.box.t + [0.0, 0.03, 0.0]))
+
+    r = run_episode(Episode(str(table), "link_1", "open_drawer", seed=3, image_size=64,
+                            placement=exact.placement), shifted, rule=SuccessRule(max_steps=1))
+    assert r.estimate is not None and r.detail == ""
+    assert abs(r.estimate_offset - 0.03) < 1e-9, r.estimate_offset
+    assert exact.estimate_offset < 0.03  # the oracle's own estimate: the annotated box, refined by what was seen
 
 
 def test_a_crash_inside_an_episode_is_that_episodes_failure(table: Path) -> None:

@@ -190,6 +190,11 @@ def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
                                                                              "placement")), strict=True)}
         for t, o, lk, T in zip(*(other.read(k) for k in ("task", "object_id", "link", "placement")), strict=True):
             assert np.array_equal(T, where[(t, o, lk)])  # in the oracle's scene, not a placement of its own
+        fail, why, off = (np.asarray(other.read(k)) for k in ("failure", "detail", "estimate_offset"))
+        miss = fail == "perception miss"
+        assert all(why[miss]) and not any(why[~miss]), "a miss says why, nothing else has a detail"
+        assert np.isnan(off[miss]).all() and np.isfinite(off[~miss & (fail != "simulation error")]).all()
+    assert "### What each method's estimate was" in text and "| miss: class not predicted |" in text
     if len(oracle.read("frame_episode")):  # recorded episodes: key frames and one video per task
         assert "![key frames](key_frames.png)" in text and (report.path / "key_frames.png").is_file()
         assert list(report.path.glob("episode_*.mp4"))

@@ -43,7 +43,7 @@ from pipeline.manipulation.start_state import (
     start_qpos,
 )
 from pipeline.manipulation.success import JointRange, Outcome, SuccessRule, judge
-from pipeline.manipulation.targets import PartEstimate
+from pipeline.manipulation.targets import PartEstimate, PerceptionMiss
 from pipeline.manipulation.task_spec import plans, task_spec
 from pipeline.manipulation.transit import transit_path
 from pipeline.sim.franka import ARM_DOF
@@ -71,8 +71,9 @@ class Seams:
 
 REAL = Seams()
 
-Estimator = Callable[[Observation, "Episode"], PartEstimate | None]
-"""observation, episode -> the target part's estimate (world), or None (a perception miss)"""
+Estimator = Callable[[Observation, "Episode"], PartEstimate | PerceptionMiss | None]
+"""observation, episode -> the target part's estimate (world), or a perception miss (`PerceptionMiss` saying why,
+or None)"""
 
 
 @dataclass
@@ -106,6 +107,10 @@ class EpisodeResult:
     placement: np.ndarray | None = None
     """(4,4) the object root's world pose the episode ran with (None: it failed before a placement)"""
     scale: float = float("nan")
+    detail: str = ""
+    """a perception miss: why (`PerceptionMiss.reason`); '' otherwise"""
+    estimate_offset: float = float("nan")
+    """metres between the estimated and the true target part's box centre (world); NaN without an estimate"""
 
 
 def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], float]:
@@ -126,6 +131,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
     frames: list[np.ndarray] = []
     jr = JointRange(1.0, False)
     placed: tuple[np.ndarray | None, float] = (None, float("nan"))
+    truth: np.ndarray | None = None  # (3,) the target part's true box centre in the world
     try:
         info = read_object(Path(ep.folder))
         q0 = start_qpos(info)
@@ -148,6 +154,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
                              lambda T: [plans(ep.task, e) for e in slack_estimates(boxes, ep.link, ep.task, T,
                                                                                     scale, ep.seed)])
         placed = (T, scale)
+        truth = boxes[ep.link][1].transformed(T, scale).t
         springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
         scene = seams.scene(info, T, scale, q0, springs)
         joint = joint_of_link(scene, ep.link)
@@ -163,9 +170,12 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             est = noisy_estimate(boxes, ep.link, ep.task, T, scale, ep.noise, noise_rng(ep.seed),
                                  link_points(obs, info.links))
         else:
-            est = estimator(obs, ep)
-        if est is None:
-            return _finish(progress, rule, "perception miss", est, frames, obs, jr, placed)
+            got = estimator(obs, ep)
+            if not isinstance(got, PartEstimate):
+                why = got.reason if isinstance(got, PerceptionMiss) else ""
+                log.info("perception miss %s %s %s: %s", Path(ep.folder).name, ep.link, ep.task, why or "no estimate")
+                return replace(_finish(progress, rule, "perception miss", None, frames, obs, jr, placed), detail=why)
+            est = got
         est = replace(est, scene=scene_points(obs))  # every method plans around what the camera saw
         robot = scene.add_robot()
         recorder = Recorder(scene, record_size) if record_every > 0 else None
@@ -177,16 +187,16 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
 
         p, r = seams.choose_plan(robot, plans(ep.task, est))
         if r.ready is None:
-            return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed)
+            return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed, truth)
         ready = r.ready.copy()
         ready[ARM_DOF:] = p.segments[0].gripper
         way = seams.transit(robot, robot.qpos, ready, est.scene)  # from the rest pose, clear of what was seen
         if way is None:
-            return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed)
+            return _finish(progress, rule, "unreachable", est, frames, obs, jr, placed, truth)
         failure = follow_joints(robot, way, p.segments[0].gripper, read_progress, progress, recorder, record_every,
                                 rule.max_steps)
         if failure:
-            return _finish(progress, rule, failure, est, frames, obs, jr, placed)
+            return _finish(progress, rule, failure, est, frames, obs, jr, placed, truth)
         failure = seams.execute(scene, robot, p, read_progress, progress, ep.link, recorder, record_every, still,
                                 rule.max_steps - len(progress), r.path)
         for offset in seams.grasp_retries:
@@ -195,10 +205,10 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             again = retry_plan(p, pose_matrix(robot.tcp_pose()), offset)
             failure = seams.execute(scene, robot, again, read_progress, progress, ep.link, recorder, record_every,
                                     still, rule.max_steps - len(progress))
-        return _finish(progress, rule, failure, est, frames, obs, jr, placed)
+        return _finish(progress, rule, failure, est, frames, obs, jr, placed, truth)
     except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
         log.warning("episode %s %s %s: %s\n%s", Path(ep.folder).name, ep.link, ep.task, exc, traceback.format_exc())
-        return _finish(progress, rule, "simulation error", est, frames, obs, jr, placed)
+        return _finish(progress, rule, "simulation error", est, frames, obs, jr, placed, truth)
     finally:
         if scene is not None:
             scene.close()
@@ -206,8 +216,10 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
 
 def _finish(progress: list[float], rule: SuccessRule, failure: str, est: PartEstimate | None,
             frames: list[np.ndarray], obs: Observation | None, joint: JointRange,
-            placed: tuple[np.ndarray | None, float]) -> EpisodeResult:
+            placed: tuple[np.ndarray | None, float], truth: np.ndarray | None = None) -> EpisodeResult:
     trace = np.asarray(progress, np.float64)
-    return EpisodeResult(judge(trace, joint, rule, failure), trace, est, frames, obs, joint, *placed)
+    offset = float(np.linalg.norm(est.box.t - truth)) if est is not None and truth is not None else float("nan")
+    return EpisodeResult(judge(trace, joint, rule, failure), trace, est, frames, obs, joint, *placed,
+                         estimate_offset=offset)
 
 

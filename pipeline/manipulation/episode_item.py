@@ -31,7 +31,8 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
     """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
     progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`. `estimate_noise`: the oracle's
     box error 'METRES,DEGREES' ('' exact). `placement`: the oracle's object pose (16 floats, row-major 4×4) to
-    reuse instead of the placement search. Also returns placement (1,4,4) (NaN: none) and scale (1,)."""
+    reuse instead of the placement search. Also returns placement (1,4,4) (NaN: none), scale (1,), detail (1,) (a
+    perception miss: why) and estimate_offset (1,) (metres, the estimate's centre from the true part's)."""
     estimator: Estimator | None = None
     if method != "oracle":
         net, forward = cached_network(perception_path, perception_meta or {})
@@ -49,10 +50,11 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
         "final_progress": np.array([o.final_progress]),
         "progress": trace[None] if len(trace) else np.full((1, 1), np.nan, np.float32),
         "placement": (np.full((1, 4, 4), np.nan) if result.placement is None else result.placement[None]),
-        "scale": np.array([result.scale])}
+        "scale": np.array([result.scale]), "detail": np.array([result.detail]),
+        "estimate_offset": np.array([result.estimate_offset])}
     if record and result.frames:
         arrays["frame_rgb"] = np.stack(result.frames).astype(np.uint8)
         arrays["frame_step"] = (np.arange(1, len(result.frames) + 1) * RECORD_EVERY).astype(np.int32)
     log.info("episode %s %s %s (%s): %s in %d steps, progress %.2f%s", task, folder.rsplit("/", 1)[-1], link, method,
-             "success" if o.success else "failure", o.steps, o.final_progress, f" ({o.failure})" if o.failure else "")
+             "success" if o.success else "failure", o.steps, o.final_progress, f" ({o.failure}{': ' + result.detail if result.detail else ''})" if o.failure else "")
     return arrays, {"failure": o.failure}

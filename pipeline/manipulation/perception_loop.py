@@ -6,7 +6,8 @@ sampling; foreground = pixels that see the object) -> `pipeline.perception.input
 `pipeline.evaluation.inference.predict_view` (the trained network) -> `fit_pose` per kept instance -> boxes in the
 world (the camera pose is known to the robot) -> the instance of the task's part class nearest the task's reach
 point (where the set-up put the target; `MAX_TARGET_DISTANCE`), with the handle boxes for drawers and doors
-(`pipeline.manipulation.targets.estimate`). No such instance is a perception miss (None).
+(`pipeline.manipulation.targets.estimate`). No such instance is a perception miss (`PerceptionMiss`, saying why:
+no instance of the class, or the nearest one's distance).
 """
 
 from __future__ import annotations
@@ -14,13 +15,14 @@ from __future__ import annotations
 import numpy as np
 
 from models.perception_net import PerceptionNet
+from pipeline.assets.taxonomy import PART_NAMES
 from pipeline.evaluation.inference import InferenceConfig, fit_pose, predict_view
 from pipeline.geometry.sampling import sample_view
 from pipeline.manipulation.episode import Episode, Estimator
 from pipeline.manipulation.episode_scene import Observation
 from pipeline.manipulation.part_estimate import estimate
 from pipeline.manipulation.placement import reach_point
-from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate
+from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate, PerceptionMiss
 from pipeline.manipulation.task_spec import plan, task_spec
 from pipeline.perception.inputs import network_input
 from pipeline.seeding import derive_seed
@@ -50,24 +52,39 @@ def world_boxes(obs: Observation, net: PerceptionNet, cfg: InferenceConfig, n_po
     return out
 
 
-def choose_target(boxes: list[tuple[int, float, Box]], task: str) -> PartEstimate | None:
+def choose_target(boxes: list[tuple[int, float, Box]], task: str) -> PartEstimate | PerceptionMiss:
     """The estimate of the task's part among predicted world boxes: the nearest of its class to its reach point (`reach_point`),
-    within `MAX_TARGET_DISTANCE`; None when there is none."""
+    within `MAX_TARGET_DISTANCE`; a `PerceptionMiss` saying what was predicted when there is none."""
     cls = task_spec(task).part_class
     cands = [b for c, _, b in boxes if c == cls]
     if not cands:
-        return None
+        return PerceptionMiss(f"no {_name(cls)} among {len(boxes)} instances{_classes(boxes)}")
     handles = [b for c, _, b in boxes if c in HANDLE_CLASSES]
     ests = [estimate(cls, b, handles, task) for b in cands]
     d = [float(np.linalg.norm(e.box.t - reach_point(task, plan(task, e).grasp[:3, 2]))) for e in ests]
     i = int(np.argmin(d))
-    return ests[i] if d[i] <= MAX_TARGET_DISTANCE else None
+    if d[i] > MAX_TARGET_DISTANCE:
+        return PerceptionMiss(f"nearest of {len(cands)} {_name(cls)} {d[i]:.2f} m from the reach point "
+                              f"(limit {MAX_TARGET_DISTANCE} m)")
+    return ests[i]
+
+
+def _name(cls: int) -> str:
+    return PART_NAMES[cls] if 0 <= cls < len(PART_NAMES) else f"class {cls}"
+
+
+def _classes(boxes: list[tuple[int, float, Box]]) -> str:
+    """' (2 hinge_door, 1 slider_button)': the predicted classes and their counts; '' for none."""
+    if not boxes:
+        return ""
+    ids, counts = np.unique([c for c, _, _ in boxes], return_counts=True)
+    return " (" + ", ".join(f"{n} {_name(int(c))}" for c, n in zip(ids, counts, strict=True)) + ")"
 
 
 def network_estimator(net: PerceptionNet, cfg: InferenceConfig, n_points: int, device: str = "cpu") -> Estimator:
     """An `Estimator` for `run_episode` from a trained network."""
 
-    def estimator(obs: Observation, ep: Episode) -> PartEstimate | None:
+    def estimator(obs: Observation, ep: Episode) -> PartEstimate | PerceptionMiss:
         return choose_target(world_boxes(obs, net, cfg, n_points, ep.seed, device), ep.task)
 
     return estimator

@@ -54,6 +54,13 @@ class PartEstimate:
     None when not known"""
 
 
+@dataclass(frozen=True)
+class PerceptionMiss:
+    """What an estimator returns when it finds no target: why, in words (what the network predicted instead)."""
+
+    reason: str
+
+
 def attach_handle(part: Box, handles: Sequence[Box], outward: int) -> Box | None:
     """The handle among `handles` (boxes) whose centre lies in `part`'s box grown by `HANDLE_REACH` on its outward
     side (box column `outward`, `TaskSpec.outward_axis`; 1 cm elsewhere); the nearest to the part's outward face

@@ -112,13 +112,13 @@ def proposal_voxels(xyz: torch.Tensor, features: torch.Tensor, proposals: list[t
     p = xyz[point_index].to(torch.float64)
     lo = torch.stack([xyz[q].to(torch.float64).min(0).values for q in proposals])[which]
     hi = torch.stack([xyz[q].to(torch.float64).max(0).values for q in proposals])[which]
-    cell = ((hi - lo).max(1, keepdim=True).values / size).clamp_min(max(min_cell, 1e-12))
+    longest = (hi - lo).max(1, keepdim=True).values
+    cell = (longest / size).clamp_min(max(min_cell, 1e-12))
     cells = torch.floor((p - lo) / cell).to(torch.int64).clamp_(0, size - 1)
     uniq, inverse = unique_rows(torch.cat([which[:, None], cells], 1))
     entry = features[point_index]
     if positions:
-        longest = (hi - lo).max(1, keepdim=True).values.clamp_min(1e-12)
-        entry = torch.cat([entry, ((p - (lo + hi) / 2) / longest).to(features.dtype)], 1)
+        entry = torch.cat([entry, ((p - (lo + hi) / 2) / longest.clamp_min(1e-12)).to(features.dtype)], 1)
     summed = torch.zeros(len(uniq), entry.shape[1], dtype=features.dtype, device=features.device)
     summed.index_add_(0, inverse, entry)
     counts = torch.bincount(inverse, minlength=len(uniq)).to(features.dtype)

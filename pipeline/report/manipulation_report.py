@@ -60,6 +60,28 @@ def failure_table_markdown(runs: Mapping[str, Mapping[str, np.ndarray]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def perception_table_markdown(runs: Mapping[str, Mapping[str, np.ndarray]]) -> str:
+    """Markdown, per method and task: the episodes, how many had an estimate and the median distance of its centre
+    from the true part's, and the perception misses by kind (no instance of the task's class predicted; the nearest
+    one too far from the reach point). `runs`: method label -> columns task, failure, detail, estimate_offset."""
+    lines = ["| method | task | episodes | estimated | median centre offset (cm) | miss: class not predicted | "
+             "miss: too far |", "|---|---|---|---|---|---|---|"]
+    for label, cols in runs.items():
+        task, failure = np.asarray(cols["task"]), np.asarray(cols["failure"])
+        offset = np.asarray(cols["estimate_offset"], np.float64)
+        detail = [str(d) for d in np.asarray(cols["detail"])]  # the store's StringDType: compared as Python text
+        absent = np.array([d.startswith("no ") for d in detail], bool)
+        far = np.array([d.startswith("nearest") for d in detail], bool)
+        for t in TASK_SPECS:
+            m = task == t
+            miss = m & (failure == "perception miss")
+            est = offset[m & np.isfinite(offset)]
+            med = f"{100 * float(np.median(est)):.1f}" if len(est) else "–"
+            lines.append(f"| {label} | {t} | {int(m.sum())} | {len(est)} | {med} | "
+                         f"{int((miss & absent).sum())} | {int((miss & far).sum())} |")
+    return "\n".join(lines) + "\n"
+
+
 def episode_frames(cols: Mapping[str, np.ndarray]) -> dict[int, np.ndarray]:
     """episode row -> its key frames (F,H,W,3) uint8, from a manipulation store's frame columns."""
     rgb, ep = np.asarray(cols["frame_rgb"]), np.asarray(cols["frame_episode"])

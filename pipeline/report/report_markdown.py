@@ -20,6 +20,7 @@ from pipeline.report.manipulation_report import (
     episode_videos,
     failure_table_markdown,
     key_frames_figure,
+    perception_table_markdown,
     table2_markdown,
 )
 from pipeline.report.tolerance_report import tolerance_figure, tolerance_markdown
@@ -31,7 +32,7 @@ METHOD_RUNS: dict[str, dict[str, Any]] = {"baseline": {"method": "baseline"},
 """the trained rows of Table 1: name -> TrainPerception parameters (feature dimension: its default)"""
 TABLE1_COLUMNS = ("split", "feature_dim", "mAP", "AP50", "mIoU", "mAP_ci", "n_ap_classes")
 """what Table 1 reads of an evaluate store's summary rows"""
-EPISODE_COLUMNS = ("task", "object_id", "split", "success", "failure")
+EPISODE_COLUMNS = ("task", "object_id", "split", "success", "failure", "detail", "estimate_offset")
 """what Table 2 and the failure table read of each manipulation store"""
 FRAME_COLUMNS = ("frame_rgb", "frame_episode")
 """read from the oracle's store only: its recorded episodes are the report's key frames and videos"""
@@ -156,7 +157,11 @@ def write_report(folder: Path, r: ReportInputs) -> Path:
             out += [f"### Segmentation: {label}", "", *(f"![{n.removesuffix('.png')}]({n})" for n in segs), ""]
     for label, text in r.pose.items():
         out += [f"### Pose errors: {label}", "", text, ""]
-    out += ["## Table 2: manipulation", "", r.table2, "", "### Failure reasons", "", failure_table_markdown(r.manip)]
+    out += ["## Table 2: manipulation", "", r.table2, "", "### Failure reasons", "", failure_table_markdown(r.manip),
+            "### What each method's estimate was", "",
+            "Per episode the estimate's box centre against the true part's (the oracle's: its refinement by the "
+            "observed points), and why the perception misses missed (`detail` in the manipulation store says it "
+            "per episode).", "", perception_table_markdown(r.manip)]
     if r.tolerance:
         save_figure(tolerance_figure(r.tolerance), folder / "tolerance.png")
         out += ["### Tolerance of the policies to pose error (oracle, train split)", "",
