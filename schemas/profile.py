@@ -27,6 +27,9 @@ class Profile(BaseModel):
     objects_per_unseen_category: int = Field(ge=1, description="objects per unseen category (outer-test)")
     # render
     views_per_object: int = Field(ge=1)
+    closed_view_fraction: float = Field(default=0.0, ge=0, le=1, description="chance that a Render view has every "
+                                        "joint at its modelled, closed position instead of uniform within its "
+                                        "limits (GAPartNet: 0, uniform; the manipulation episodes start closed)")
     image_size: int = Field(ge=16, description="square render size in pixels")
     fov_deg: float = Field(default=35.0, gt=0, lt=180)
     # points
@@ -113,6 +116,7 @@ PROFILES: dict[str, Profile] = {
         intra_test_per_category=1,
         objects_per_unseen_category=2,
         views_per_object=3,
+        closed_view_fraction=1 / 3,
         image_size=800,
         n_points=20000,
         generated_variants=1,

@@ -16,11 +16,12 @@ from tasks.runner import ITEM_INDEX, Item, PerItemStage, written
 
 
 class Render(PerItemStage):
-    """SAPIEN renders: per object `views_per_object` views with random joints, camera and ambient light."""
+    """SAPIEN renders: per object `views_per_object` views with random joints, camera and ambient light; a
+    `closed_view_fraction` of the views with every joint at its modelled, closed position."""
 
     contract = stages.RENDER
     function = render_block
-    PROFILE_FIELDS = ("views_per_object", "image_size", "fov_deg")
+    PROFILE_FIELDS = ("views_per_object", "image_size", "fov_deg", "closed_view_fraction")
 
     def upstream(self) -> dict[str, StageTask]:
         return {"assets": self.assets()}
@@ -30,7 +31,8 @@ class Render(PerItemStage):
         rows = zip(*(a.read(n).tolist() for n in ("object_id", "category", "path", "split")), strict=True)
         return [Item(oid, args={"folder": path, "object_id": oid, "category": cat, "n_views": p.views_per_object,
                                 "size": p.image_size, "fov_deg": p.fov_deg,
-                                "seed": derive_seed(self.seed, "render", oid)}, folders=("folder",),
+                                "seed": derive_seed(self.seed, "render", oid),
+                                "closed_fraction": p.closed_view_fraction}, folders=("folder",),
                      tags={"object_id": oid, "category": cat, "split": split, "path": path, "assets_index": i,
                            "view_object": ITEM_INDEX})
                 for i, (oid, cat, path, split) in enumerate(rows)]

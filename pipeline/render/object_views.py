@@ -19,9 +19,11 @@ from pipeline.render.views import (
     check_view,
     link_vertices,
     posed_vertices,
+    rest_qpos,
     sample_camera,
     sample_qpos,
 )
+from pipeline.seeding import rng_for
 from pipeline.sim.sapien_scene import discard_camera, get_camera, load_articulation, remove_articulation, set_ambient
 from pipeline.skip import SkipObject
 
@@ -41,6 +43,9 @@ class RenderSpec:
     size: int
     fovy_deg: float
     seed: int
+    closed_fraction: float = 0.0
+    """the chance that a view has every joint at its modelled (closed) position (`rest_qpos`) instead of uniform
+    within its limits; drawn per view from (seed, view) apart from the views' other draws"""
 
 
 def _pose(entity_pose: Any) -> np.ndarray:
@@ -88,7 +93,11 @@ def render_object(spec: RenderSpec) -> tuple[dict[str, np.ndarray], dict[str, An
         skipped: list[tuple[int, str]] = []
         k = 0  # next free slot: skipped views are overwritten by the next one
         for v in range(n):
+            # drawn in every view, closed or not, so that the views' camera and light draws do not depend on which
+            # views are closed; the closed draw has its own stream
             q = sample_qpos(rng, limits, types)
+            if spec.closed_fraction > 0 and rng_for(spec.seed, "closed", str(v)).uniform() < spec.closed_fraction:
+                q = rest_qpos(limits)
             art.set_qpos(q.astype(np.float32))
             poses = {lk.name: _pose(lk.entity_pose) for lk in art.links}
             T = sample_camera(rng, spec.category, posed_vertices(verts, poses), spec.fovy_deg)

@@ -41,6 +41,15 @@ def distance_multiplier_range(category: str) -> tuple[float, float]:
     return 1.0, hi / lo
 
 
+def rest_qpos(limits: np.ndarray) -> np.ndarray:
+    """(D,) every joint at its modelled position, 0, clipped into its (D,2) limits: the closed state of doors,
+    drawers and buttons as the URDFs model them (PartNet-Mobility and the generator alike; lids and bucket handles
+    may rest at an end instead)."""
+    lim = np.asarray(limits, np.float64).reshape(-1, 2)
+    return np.clip(0.0, np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.inf),
+                   np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.inf))
+
+
 def sample_qpos(rng: np.random.Generator, limits: np.ndarray, types: list[str]) -> np.ndarray:
     """(D,) joint positions uniform within (D,2) limits; continuous joints uniform over a full turn."""
     q = np.empty(len(types))
