@@ -106,7 +106,8 @@ class StageTask(luigi.Task):
     """Luigi's scheduling priority (higher first among the tasks that can run; luigi raises a stage's upstream to
     at least its own). A task that cannot get its units reserves them against every lower-priority task, so a
     whole-machine stage ranked above a training run would hold a free unit idle until the other run ends: the
-    long single-unit stages (training) rank above the short whole-machine ones (episodes, report)."""
+    long single-unit stages (training) rank above the shorter ones (evaluations, episodes) and the whole-machine
+    report."""
 
     @property
     def priority(self) -> int:  # type: ignore[override]

@@ -308,9 +308,10 @@ def test_source_edited_during_a_run(toy: Path, store_root: Path, monkeypatch: py
 def test_a_free_unit_goes_to_the_next_training_run_not_to_a_waiting_episode_stage() -> None:
     """Luigi's scheduler with the real stages' resources and priorities, on a 2-unit machine: the `disco w=0` run
     has just ended, the baseline run still trains, and three stages wait (added downstream first, as luigi adds
-    them): the episodes of the finished run (whole machine), the distilled run and an evaluation (one unit each).
-    The free unit goes to the distilled run. Without the priorities the episode stage, ranked first by age,
-    reserves the whole machine and the unit stays idle until the baseline ends (~13 min in a quick run)."""
+    them): the episodes of the finished run, the distilled run and an evaluation (one unit each). The free unit
+    goes to the distilled run. Once the distilled run is the last one training, the other unit goes to an episode
+    stage beside it: a whole-machine episode stage would wait for it (in the f0f452d quick benchmark one unit
+    ran two 40-s evaluations in the last run's 33 minutes and was idle the rest)."""
     from luigi.scheduler import DONE, PENDING, RUNNING, Scheduler
 
     from tasks.evaluate import Evaluate
@@ -320,7 +321,7 @@ def test_a_free_unit_goes_to_the_next_training_run_not_to_a_waiting_episode_stag
     ablation, baseline = TrainPerception(method="disco", distill_weight=0.0), TrainPerception(method="baseline")
     episodes = ManipulationBenchmark(method="disco", distill_weight=0.0)
     distilled, evaluation = TrainPerception(method="disco"), Evaluate(method="disco", distill_weight=0.0)
-    assert baseline.resources == distilled.resources == {"machine": 1} and episodes.resources == {"machine": 2}
+    assert baseline.resources == distilled.resources == episodes.resources == {"machine": 1}
     scheduler = Scheduler(resources={"machine": 2})
     scheduler.add_worker("w", {"workers": 2})
     for task, status, deps in ((episodes, PENDING, [ablation]), (distilled, PENDING, []),
@@ -328,3 +329,10 @@ def test_a_free_unit_goes_to_the_next_training_run_not_to_a_waiting_episode_stag
         scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
                            deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
     assert scheduler.get_work(worker="w")["task_id"] == distilled.task_id
+    oracle = ManipulationBenchmark()
+    late = Scheduler(resources={"machine": 2})
+    late.add_worker("w", {"workers": 2})
+    for task, status in ((oracle, PENDING), (distilled, RUNNING)):
+        late.add_task(worker="w", task_id=task.task_id, status=status, runnable=True, deps=[],
+                      resources=task.resources, priority=task.priority)
+    assert late.get_work(worker="w")["task_id"] == oracle.task_id  # beside the last training run
