@@ -110,8 +110,8 @@ PROFILES: dict[str, Profile] = {
     ),
     "quick": Profile(
         name="quick",
-        description="the default main job on a 2-core CPU machine (end to end: ~95 min since the heads train on 32 "
-                    "proposals a batch; README)",
+        description="the default main job on a 2-core CPU machine (end to end: 82 min measured at f0f452d, "
+                    "README)",
         objects_per_category=8,
         intra_test_per_category=1,
         objects_per_unseen_category=2,
