@@ -28,7 +28,7 @@ from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.runner import Item, PerItemStage, written
 from tasks.train_perception import TrainPerception
-from tasks.training_stage import device, use_training_threads
+from tasks.training_stage import device
 
 PER_POINT = ("pred_sem", "pred_fg", "pred_ins", "pred_npcs")  # left in the store, read a view at a time
 READS = (("points", "xyz"), ("points", "rgb"), ("annotate", "sem"), ("annotate", "ins"), ("annotate", "npcs"))
@@ -55,10 +55,6 @@ class Evaluate(PerItemStage):
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z of the evaluated network (as TrainPerception)")
     distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
-
-    def run(self) -> None:
-        use_training_threads()  # the thread count of training, so predictions match across runs bit for bit
-        super().run()
 
     def upstream(self) -> dict[str, StageTask]:
         return {"perception": self.clone(TrainPerception), "points": self.clone(SamplePoints),

@@ -6,11 +6,9 @@
     luigi --module tasks ManipulationBenchmark --method disco --feature-dim 32 --splits outer_test
     luigi --module tasks ManipulationBenchmark --method oracle --splits train --estimate-noise 0.02,10
 
-Candidates (`pipeline.manipulation.candidates`, docs/conventions.md §11): the exact oracle (annotated poses) runs
-a pool of `manipulation_candidates + manipulation_spares` draws per task and split; every other method, and the
-oracle with `--estimate-noise`, runs the first `manipulation_candidates` of them the exact oracle completed, in the
-oracle's placement and with the same per-episode seed (the same viewpoint).
-"""
+Candidates (`pipeline.manipulation.candidates`, docs/conventions.md §11): the exact oracle runs a pool of
+`manipulation_candidates + manipulation_spares` draws per task and split; every other method (and a noisy oracle) the
+first `manipulation_candidates` it completed, in its placement and with its per-episode seed (viewpoint)."""
 
 from __future__ import annotations
 
@@ -30,7 +28,6 @@ from stores import Store, StoreWriter
 from tasks.base import StageTask
 from tasks.runner import ITEM_INDEX, Item, PerItemStage, written
 from tasks.train_perception import TrainPerception
-from tasks.training_stage import use_training_threads
 
 MANIPULATION_METHODS = ("oracle", *METHODS)
 ORACLE: dict[str, Any] = {"method": "oracle", "feature_dim": 16, "distill_weight": 1.0, "estimate_noise": ""}
@@ -44,8 +41,8 @@ class ManipulationBenchmark(PerItemStage):
     contract = stages.MANIPULATION
     function = run_candidate
     EMPTY_INNER = {"frame_rgb": (0, 0, 3), "progress": (0,)}  # no episode recorded, or no candidate at all
-    IN_PROCESS = True  # one episode after another in this process, on half the machine (MACHINE_SHARE):
-    MACHINE_SHARE = 0.5  # an episode stage runs beside the last training run instead of waiting for the whole machine
+    IN_PROCESS = True  # one episode after another in this process, on half the machine: an episode stage runs
+    MACHINE_SHARE = 0.5  # beside the last training run instead of waiting for the whole machine
     PROFILE_FIELDS = ("manipulation_candidates", "manipulation_spares", "manipulation_max_steps", "image_size", "fov_deg", "n_points",
                       "pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile")
     method = luigi.ChoiceParameter(choices=list(MANIPULATION_METHODS), default="oracle")
@@ -54,10 +51,6 @@ class ManipulationBenchmark(PerItemStage):
     splits = luigi.Parameter(default="intra_test,outer_test", description="comma-separated candidate splits")
     estimate_noise = luigi.Parameter(default="", description="oracle only: 'METRES,DEGREES' of error put on every "
                                      "part box it estimates (the tolerance curve; '' exact)")
-
-    def run(self) -> None:
-        use_training_threads()  # a network's inference on the thread count it has beside a training run
-        super().run()
 
     def split_list(self) -> list[str]:
         return plan.parse_splits(str(self.splits))

@@ -97,7 +97,9 @@ class PerItemStage(StageTask):
 
     IN_PROCESS: ClassVar[bool] = False
     """True: the items run one after another in the stage's own process (a stage that holds part of the machine,
-    `MACHINE_SHARE` < 1, and must not fan out over every core), still one block per item in the work area"""
+    `MACHINE_SHARE` < 1, and must not fan out over every core), still one block per item in the work area, on
+    training's torch thread count (`training_stage.use_training_threads`: predictions match training's bit for bit
+    and the stage uses no more than its share)"""
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         raise NotImplementedError
@@ -109,6 +111,10 @@ class PerItemStage(StageTask):
 
     # -- the runner ------------------------------------------------------------------------------------------------
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> StageMeta | None:
+        if self.IN_PROCESS:
+            from tasks.training_stage import use_training_threads  # torch is imported only by stages that need it
+
+            use_training_threads()
         items = self.items(inputs)
         keys = [it.key for it in items]
         if len(set(keys)) != len(keys):

@@ -68,6 +68,30 @@ def test_dag_caching_and_invalidation(toy: Path, store_root: Path) -> None:
     assert len(list((store_root / "toy_b").glob("*.zarr"))) == 3
 
 
+def test_an_in_process_stage_runs_on_trainings_thread_count(toy: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A per-item stage with `IN_PROCESS` (evaluation, episodes) runs its items on `[training] threads` torch
+    threads (here 1, from 2 before the build): set by the runner, not by each stage."""
+    import torch
+
+    seen: list[int] = []
+    real = toy_stages._square
+
+    def spy(item: int, offset: int) -> tuple:
+        seen.append(torch.get_num_threads())
+        return real(item, offset)
+
+    monkeypatch.setattr(toy_stages, "_square", spy)
+    monkeypatch.setattr(ToyA, "IN_PROCESS", True)
+    monkeypatch.setenv("DISCO_TRAIN_THREADS", "1")
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        assert luigi.build([ToyA()], local_scheduler=True, log_level="WARNING")
+    finally:
+        torch.set_num_threads(before)
+    assert seen and set(seen) == {1}, seen
+
+
 def test_param_change_reruns(toy: Path) -> None:
     assert luigi.build([ToyB(n=4)], local_scheduler=True, log_level="WARNING")
     assert luigi.build([ToyB(n=5)], local_scheduler=True, log_level="WARNING")
