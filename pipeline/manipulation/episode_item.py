@@ -55,6 +55,7 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
     if record and result.frames:
         arrays["frame_rgb"] = np.stack(result.frames).astype(np.uint8)
         arrays["frame_step"] = (np.arange(1, len(result.frames) + 1) * RECORD_EVERY).astype(np.int32)
+    why = ": ".join(s for s in (o.failure, result.detail) if s)
     log.info("episode %s %s %s (%s): %s in %d steps, progress %.2f%s", task, folder.rsplit("/", 1)[-1], link, method,
-             "success" if o.success else "failure", o.steps, o.final_progress, f" ({o.failure}{': ' + result.detail if result.detail else ''})" if o.failure else "")
+             "success" if o.success else "failure", o.steps, o.final_progress, f" ({why})" if why else "")
     return arrays, {"failure": o.failure}

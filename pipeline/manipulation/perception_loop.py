@@ -22,7 +22,7 @@ from pipeline.manipulation.episode import Episode, Estimator
 from pipeline.manipulation.episode_scene import Observation
 from pipeline.manipulation.part_estimate import estimate
 from pipeline.manipulation.placement import reach_point
-from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate, PerceptionMiss
+from pipeline.manipulation.targets import HANDLE_CLASSES, MISS_ABSENT, MISS_FAR, Box, PartEstimate, PerceptionMiss
 from pipeline.manipulation.task_spec import plan, task_spec
 from pipeline.perception.inputs import network_input
 from pipeline.seeding import derive_seed
@@ -58,13 +58,13 @@ def choose_target(boxes: list[tuple[int, float, Box]], task: str) -> PartEstimat
     cls = task_spec(task).part_class
     cands = [b for c, _, b in boxes if c == cls]
     if not cands:
-        return PerceptionMiss(f"no {_name(cls)} among {len(boxes)} instances{_classes(boxes)}")
+        return PerceptionMiss(f"{MISS_ABSENT}{_name(cls)} among {len(boxes)} instances{_classes(boxes)}")
     handles = [b for c, _, b in boxes if c in HANDLE_CLASSES]
     ests = [estimate(cls, b, handles, task) for b in cands]
     d = [float(np.linalg.norm(e.box.t - reach_point(task, plan(task, e).grasp[:3, 2]))) for e in ests]
     i = int(np.argmin(d))
     if d[i] > MAX_TARGET_DISTANCE:
-        return PerceptionMiss(f"nearest of {len(cands)} {_name(cls)} {d[i]:.2f} m from the reach point "
+        return PerceptionMiss(f"{MISS_FAR}of {len(cands)} {_name(cls)} {d[i]:.2f} m from the reach point "
                               f"(limit {MAX_TARGET_DISTANCE} m)")
     return ests[i]
 

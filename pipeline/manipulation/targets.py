@@ -54,6 +54,10 @@ class PartEstimate:
     None when not known"""
 
 
+MISS_ABSENT, MISS_FAR = "no ", "nearest "
+"""how a `PerceptionMiss.reason` starts: no instance of the task's class predicted; the nearest one too far"""
+
+
 @dataclass(frozen=True)
 class PerceptionMiss:
     """What an estimator returns when it finds no target: why, in words (what the network predicted instead)."""

@@ -46,8 +46,7 @@ def rest_qpos(limits: np.ndarray) -> np.ndarray:
     drawers and buttons as the URDFs model them (PartNet-Mobility and the generator alike; lids and bucket handles
     may rest at an end instead)."""
     lim = np.asarray(limits, np.float64).reshape(-1, 2)
-    return np.clip(0.0, np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.inf),
-                   np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.inf))
+    return np.clip(0.0, lim[:, 0], lim[:, 1])  # infinite limits (continuous joints) leave 0
 
 
 def sample_qpos(rng: np.random.Generator, limits: np.ndarray, types: list[str]) -> np.ndarray:

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.manipulation.targets import MISS_ABSENT, MISS_FAR
 from pipeline.manipulation.task_spec import TASK_SPECS
 
 PUBLISHED_TABLE2 = (
@@ -70,8 +71,8 @@ def perception_table_markdown(runs: Mapping[str, Mapping[str, np.ndarray]]) -> s
         task, failure = np.asarray(cols["task"]), np.asarray(cols["failure"])
         offset = np.asarray(cols["estimate_offset"], np.float64)
         detail = [str(d) for d in np.asarray(cols["detail"])]  # the store's StringDType: compared as Python text
-        absent = np.array([d.startswith("no ") for d in detail], bool)
-        far = np.array([d.startswith("nearest") for d in detail], bool)
+        absent = np.array([d.startswith(MISS_ABSENT) for d in detail], bool)
+        far = np.array([d.startswith(MISS_FAR) for d in detail], bool)
         for t in TASK_SPECS:
             m = task == t
             miss = m & (failure == "perception miss")
