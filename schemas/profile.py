@@ -64,6 +64,9 @@ class Profile(BaseModel):
     ransac_iterations: int = Field(default=100, ge=1)
     pose_extent_quantile: float = Field(default=1.0, gt=0, le=1, description="a fitted box's half extent per axis: "
                                         "this quantile of its inliers' |NPCS| (1: the maximum)")
+    pose_face_classes: list[str] = Field(default_factory=list, description="part classes (names) whose fitted "
+                                         "box is then corrected by the face their points show (docs/conventions.md "
+                                         "§9, 'Face fit'; []: the seed's NPCS fit alone)")
     bootstrap_samples: int = Field(default=1000, ge=0, description="resamplings of objects for the 95 % intervals")
     # manipulation (ManipulationBenchmark; docs/conventions.md §11)
     manipulation_candidates: int = Field(default=20, ge=1, description="candidate objects per task and split (the "
@@ -103,6 +106,7 @@ PROFILES: dict[str, Profile] = {
         teacher_batch_size=4,
         teacher_width=16,
         ransac_iterations=50,
+        pose_face_classes=["hinge_door", "hinge_lid", "slider_lid"],
         bootstrap_samples=50,
         manipulation_candidates=1,
         manipulation_spares=0,
@@ -135,6 +139,7 @@ PROFILES: dict[str, Profile] = {
         teacher_width=32,
         pose_inlier_threshold=0.04,
         pose_extent_quantile=0.9,
+        pose_face_classes=["hinge_door", "hinge_lid", "slider_lid"],
         manipulation_candidates=4,
         manipulation_spares=2,
     ),

@@ -44,7 +44,7 @@ class ManipulationBenchmark(PerItemStage):
     IN_PROCESS = True  # one episode after another in this process, on half the machine: an episode stage runs
     MACHINE_SHARE = 0.5  # beside the last training run instead of waiting for the whole machine
     PROFILE_FIELDS = ("manipulation_candidates", "manipulation_spares", "manipulation_max_steps", "image_size", "fov_deg", "n_points",
-                      "pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile")
+                      "pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile", "pose_face_classes")
     method = luigi.ChoiceParameter(choices=list(MANIPULATION_METHODS), default="oracle")
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")
     distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
@@ -77,7 +77,7 @@ class ManipulationBenchmark(PerItemStage):
                                          self.split_list(), p.manipulation_candidates, p.manipulation_spares, self.seed)
         extra = {} if method == "oracle" else perception_args(
             str(inputs["perception"].path), inputs["perception"].stage_meta or {}, p.pose_inlier_threshold,
-            p.pose_extent_quantile, p.ransac_iterations)
+            p.pose_extent_quantile, p.ransac_iterations, p.pose_face_classes)
         settings = {"image_size": p.image_size, "fov_deg": p.fov_deg, "n_points": p.n_points,
                     "max_steps": p.manipulation_max_steps}
         return [Item(key, folders=("folder",), args=plan.episode_args(

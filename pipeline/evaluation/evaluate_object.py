@@ -54,7 +54,7 @@ def evaluate_object(xyz: np.ndarray, rgb: np.ndarray, sem: np.ndarray, ins: np.n
                     views: list[int], center: np.ndarray, radius: np.ndarray, instances: Mapping[str, np.ndarray],
                     instance_rows: np.ndarray, split: str, object_id: str, perception_path: str,
                     perception_meta: Mapping[str, Any], inlier_threshold: float, ransac_iterations: int,
-                    extent_quantile: float, seed: int, device: str = "cpu"
+                    extent_quantile: float, seed: int, device: str = "cpu", face_classes: Sequence[int] = ()
                     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Evaluate one object's views (arguments as `object_arrays` and `object_results`) with the network of the
     perception store at `perception_path` (its stage meta `perception_meta`) and the pose fit's settings. Returns
@@ -62,6 +62,6 @@ def evaluate_object(xyz: np.ndarray, rgb: np.ndarray, sem: np.ndarray, ins: np.n
     arrays = object_arrays(xyz, rgb, sem, ins, npcs, views, center, radius, instances)
     net, forward = cached_network(perception_path, perception_meta, device)
     cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations,
-                          extent_quantile=extent_quantile)
+                          extent_quantile=extent_quantile, face_classes=tuple(face_classes))
     results = object_results(net, arrays, views, instance_rows, cfg, seed, device)
     return object_table(results, split, object_id, int(np.asarray(xyz).shape[1])), {}

@@ -13,7 +13,7 @@ centre and radius, the joint from the box by the class recipe (`pipeline.assets.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,6 +23,8 @@ import torch
 from models.heads import NPCSHead
 from models.perception_net import PerceptionNet
 from pipeline.assets.recipes import joint_from_box
+from pipeline.assets.taxonomy import PART_NAMES
+from pipeline.geometry.face_box import fit_face
 from pipeline.geometry.similarity import ransac_similarity
 from pipeline.perception.clustering import nms
 from pipeline.perception.forward import Batch, ForwardConfig, Outputs, forward
@@ -42,6 +44,10 @@ class InferenceConfig:
     ransac_iterations: int = 100
     extent_quantile: float = 1.0
     """the box's half extent per axis is this quantile of the inliers' |NPCS| (1: the maximum)"""
+    face_classes: tuple[int, ...] = ()
+    """part classes whose fitted box is then corrected by the face their points show (`face_box.fit_face`)"""
+    face_mode: str = "rectangle"
+    """`face_box.fit_face`'s `in_face`"""
 
 
 @dataclass
@@ -156,16 +162,36 @@ def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndar
     half = np.quantile(np.abs(npcs[inliers]), cfg.extent_quantile, axis=0)
     size = 2.0 * s * half * radius
     t = t0 * radius + center
+    if int(part_class) in cfg.face_classes:  # the camera is at the frame's origin
+        q = np.asarray(npcs, np.float64)[inliers]
+
+        def depth(R1: np.ndarray, k: int) -> float:  # the NPCS extent rule along column k of the turned frame
+            return float(2.0 * s * np.quantile(np.abs(q @ (R.T @ R1[:, k])), cfg.extent_quantile) * radius)
+
+        face = fit_face(np.asarray(xyz, np.float64) * radius + center, R, t, size, np.zeros(3), cfg.face_mode,
+                        depth)
+        R, t, size = face.R, face.t, face.size
     jtype, axis, origin = joint_from_box(int(part_class), R, t, size)
     return PartPose(R, t, size, s * radius, inliers, jtype, axis, origin)
 
 
+def face_class_ids(names: Sequence[str]) -> list[int]:
+    """Part class names (a profile's `pose_face_classes`) -> their ids; ValueError naming the classes for any
+    other name."""
+    out = []
+    for n in names:
+        if n not in PART_NAMES[1:]:
+            raise ValueError(f"pose_face_classes: unknown part class {n!r}; the classes are {', '.join(PART_NAMES[1:])}")
+        out.append(PART_NAMES.index(n))
+    return out
+
+
 def perception_args(perception_path: str, meta: Mapping[str, Any], inlier_threshold: float, extent_quantile: float,
-                    ransac_iterations: int) -> dict[str, Any]:
+                    ransac_iterations: int, face_classes: Sequence[str] = ()) -> dict[str, Any]:
     """The arguments a per-item function of a trained network takes (`episode_item.run_candidate`,
     `evaluate_object.evaluate_object`): where its network is, the part of the
-    store's meta that rebuilds it, and the pose fit's settings."""
+    store's meta that rebuilds it, and the pose fit's settings (`face_classes` by name, passed on as ids)."""
     return {"perception_path": perception_path,
             "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
             "inlier_threshold": inlier_threshold, "extent_quantile": extent_quantile,
-            "ransac_iterations": ransac_iterations}
+            "ransac_iterations": ransac_iterations, "face_classes": face_class_ids(face_classes)}

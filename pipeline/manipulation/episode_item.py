@@ -5,6 +5,7 @@ trained network is read once per process and store (`stored_weights.cached_netwo
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -27,7 +28,8 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
                   n_points: int, max_steps: int, record: bool, perception_path: str = "",
                   perception_meta: dict[str, Any] | None = None, inlier_threshold: float = 0.02,
                   ransac_iterations: int = 100, extent_quantile: float = 1.0, estimate_noise: str = "",
-                  placement: list[float] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+                  placement: list[float] | None = None, face_classes: Sequence[int] = ()
+                  ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
     progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`. `estimate_noise`: the oracle's
     box error 'METRES,DEGREES' ('' exact). `placement`: the oracle's object pose (16 floats, row-major 4×4) to
@@ -37,7 +39,7 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
     if method != "oracle":
         net, forward = cached_network(perception_path, perception_meta or {})
         cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations,
-                              extent_quantile=extent_quantile)
+                              extent_quantile=extent_quantile, face_classes=tuple(face_classes))
         estimator = network_estimator(net, cfg, n_points)
     ep = Episode(folder, link, task, seed, image_size, fov_deg, parse_noise(estimate_noise),
                  None if placement is None else np.asarray(placement, np.float64).reshape(4, 4))
