@@ -113,3 +113,54 @@ def test_a_handle_is_turned_onto_its_parts_axes() -> None:
         assert (np.degrees(VERTICAL_SNAP) >= deg) == snaps
         np.testing.assert_allclose(got.R, own if snaps else h.R, atol=1e-12)
         assert np.array_equal(got.t, h.t) and np.array_equal(got.size, h.size)
+
+
+def _bail_points(rng: np.random.Generator, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(N,3) world points of a bail (a 30 cm bar on two 18 cm legs, pivots at the box's -z face; the box's x
+    along the bar, z from the pivots to the bar), box frame R, t."""
+    bar = np.column_stack([rng.uniform(-0.15, 0.15, 400), rng.uniform(-0.004, 0.004, 400), np.full(400, 0.09)])
+    legs = np.column_stack([rng.choice([-0.15, 0.15], 300), rng.uniform(-0.004, 0.004, 300),
+                            rng.uniform(-0.09, 0.09, 300)])
+    return np.vstack([bar, legs]) @ R.T + t
+
+
+def test_a_bail_whose_bar_and_legs_were_swapped_gets_its_axes_from_its_shape() -> None:
+    """The NPCS of a U can swap bar and legs: estimates turned 90° about the handle's normal (x along the legs), 180°
+    about it (z towards the pivots) or 180° about z (the class's symmetry: x and y reversed) all come back with x along the bar (signed so the upright
+    is a turn of less than π) and z from the pivots to the bar, and the pivot line (the joint) at the legs' ends.
+    Catches: the open side not found (z the wrong way), the bar taken as the shorter side, no sign rule."""
+    from pipeline.assets.recipes import joint_from_box
+    from pipeline.manipulation.observed import refine_bar, u_frame
+    from pipeline.manipulation.policies import upright_angle
+
+    rng = np.random.default_rng(5)
+    lying = Rotation.from_rotvec([-1.7, 0.0, 0.0]).as_matrix()  # lying on one side, the bar below its pivots
+    t = np.array([0.5, 0.0, 0.4])
+    pts = _bail_points(rng, lying, t)
+    true = Box(lying, t, np.array([0.31, 0.008, 0.19]), pts)
+    assert upright_angle(true, true.R[:, 0]) < np.pi
+    turns = [Rotation.from_rotvec(a * lying[:, 1]).as_matrix() for a in (np.pi / 2, np.pi, -np.pi / 2)]
+    turns.append(Rotation.from_rotvec(np.pi * lying[:, 2]).as_matrix())  # the NPCS symmetry: x and y reversed
+    for Q in turns:
+        wrong = Q @ lying
+        U = u_frame(pts, wrong)
+        assert U is not None
+        assert U[:, 0] @ lying[:, 0] > np.cos(np.radians(2.0))
+        assert U[:, 2] @ lying[:, 2] > np.cos(np.radians(2.0))
+        fixed = refine_bar(Box(wrong, t + 0.02, np.array([0.19, 0.02, 0.31]), pts))
+        _, axis, origin = joint_from_box(9, fixed.R, fixed.t, fixed.size)
+        pivot = t - lying[:, 2] * 0.09
+        off = (origin - pivot) - ((origin - pivot) @ lying[:, 0]) * lying[:, 0]
+        assert abs(axis @ lying[:, 0]) > np.cos(np.radians(2.0)) and np.linalg.norm(off) < 0.015
+
+
+def test_points_that_show_no_u_leave_the_handles_axes_alone() -> None:
+    """A closed frame lying level (every side full, so no open side; across it no way up) gives no U frame."""
+    from pipeline.manipulation.observed import u_frame
+
+    rng = np.random.default_rng(6)
+    side = rng.uniform(-0.15, 0.15, 300)
+    frame = np.vstack([np.column_stack([side, np.full(300, s * 0.09), np.zeros(300)]) for s in (-1, 1)]
+                      + [np.column_stack([np.full(300, s * 0.15), side * 0.6, np.zeros(300)]) for s in (-1, 1)])
+    frame[:, 2] += rng.uniform(-0.003, 0.003, len(frame))
+    assert u_frame(frame + np.array([0.5, 0.0, 0.4]), np.eye(3)[:, [0, 2, 1]] * np.array([1, -1, 1])) is None

@@ -23,7 +23,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from pipeline.geometry.camera import backproject
+from pipeline.geometry.face_box import rectangle_spin
 from pipeline.manipulation.episode_scene import Observation
+from pipeline.manipulation.policies import upright_angle
 from pipeline.manipulation.targets import Box
 
 MIN_POINTS = 8
@@ -166,14 +168,81 @@ def _aligned(v: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return v if v @ ref >= 0 else -v
 
 
+U_BINS = 10
+"""bins along a side of a hinge handle's rectangle in which `u_frame` counts the points near that side"""
+U_BAND = 0.15
+"""the points within this share of the rectangle's extent of one of its sides are that side's"""
+U_SIDES = 0.3
+"""`u_frame` tells the bar's side from the open one when its band fills at least this share more of its bins"""
+U_LIFT = 0.1
+"""otherwise the bar's side is the upper one when the axis across the bar rises at least this much (its z)"""
+
+
+def _fill(h: np.ndarray, along: np.ndarray, sign: float) -> float:
+    """The share of `U_BINS` bins along a rectangle side that the points (coordinates h across it, `along` it)
+    within `U_BAND` of the side at `sign` (+1: the high end of h) fill."""
+    lo, hi = np.quantile(h, (0.01, 0.99))
+    near = h >= hi - U_BAND * (hi - lo) if sign > 0 else h <= lo + U_BAND * (hi - lo)
+    a0, a1 = np.quantile(along, (0.01, 0.99))
+    bins = np.clip(((along[near] - a0) / max(a1 - a0, 1e-9) * U_BINS).astype(int), 0, U_BINS - 1)
+    return len(np.unique(bins)) / U_BINS
+
+
+def u_frame(points: np.ndarray, R: np.ndarray) -> np.ndarray | None:
+    """(3,3) a hinge handle's axes from its observed points (N,3) when they show its U (world metres): y the
+    normal of its plane (signed as R's column 1); x along the longer side of the points' least-area rectangle in
+    that plane (a bail is wider than it is tall: the bar); z across it towards the bar, the side whose band of
+    points fills more `U_BINS` (the bar, against the legs' two ends at the pivots) by at least `U_SIDES`, else the
+    upper side when that axis is at least `U_LIFT` off the horizontal (an episode starts with the bail lying at the
+    end of its range, its bar a little above its pivots: `start_state`); x signed so that the upright is a turn of at most π
+    about it (`policies.upright_angle`: the bar lifted from the side it lies on). None when the points are no
+    plane or the side stays open: the estimate's axes stand. The NPCS of a U is ambiguous (a bar on legs seen as
+    legs on a bar), which its shape settles."""
+    if len(points) < MIN_POINTS:
+        return None
+    normal, s = _least_spread(points)
+    if not (s[1] > 0 and s[2] / s[1] < PLANAR):
+        return None
+    y = _aligned(normal, R[:, 1])
+    e1 = R[:, 0] - (R[:, 0] @ y) * y
+    if np.linalg.norm(e1) < 1e-6:
+        return None
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(y, e1)
+    th = rectangle_spin(points @ e1, points @ e2)
+    e1, e2 = np.cos(th) * e1 + np.sin(th) * e2, -np.sin(th) * e1 + np.cos(th) * e2
+    h1, h2 = points @ e1, points @ e2
+    if np.ptp(np.quantile(h1, (0.01, 0.99))) < np.ptp(np.quantile(h2, (0.01, 0.99))):
+        e1, e2, h1, h2 = e2, e1, h2, h1
+    up_fill, down_fill = _fill(h2, h1, 1.0), _fill(h2, h1, -1.0)
+    if abs(up_fill - down_fill) >= U_SIDES:
+        z = e2 if up_fill > down_fill else -e2
+    elif abs(e2[2]) >= U_LIFT:
+        z = e2 if e2[2] > 0 else -e2
+    else:
+        return None
+    x = np.cross(y, z)
+    out = np.stack([x, np.cross(z, x), z], axis=1)
+    if upright_angle(Box(out, np.zeros(3), np.ones(3)), x) > np.pi:
+        out = out @ np.diag([-1.0, -1.0, 1.0])  # the same U, x (and y) the other way round
+    return out
+
+
 def refine_bar(box: Box) -> Box:
     """A hinge handle's box (world; bar along x at the +z face, legs along z) corrected by its observed `points`:
-    the handle's plane from all of them (its normal is y), the bar's direction from the points at its top
+    first its axes, centre and extent in its plane by the U they show (`u_frame`, when they do), then the handle's plane from all of them (its normal is y), the bar's direction from the points at its top
     (`BAR_BAND` along z: x), and the box moved so its +z face is at the bar's observed top and, when farther off
     than `BAR_ACROSS`, its grip point (5 mm inside the +z face, as the policy grasps it) over the bar's points. Unchanged without enough points or a planar handle."""
     pts = box.points
     if pts is None or len(pts) < MIN_POINTS:
         return box
+    shaped = u_frame(pts, box.R)
+    if shaped is not None:  # the U's axes, its rectangle's centre and extent in its plane, the estimate's thickness
+        lo, hi = np.quantile(pts @ shaped, (0.01, 0.99), axis=0)
+        thick = float(np.min(box.size))
+        size = np.array([hi[0] - lo[0] + thick, thick, hi[2] - lo[2] + thick])
+        box = Box(shaped, shaped @ np.array([(lo[0] + hi[0]) / 2, float(np.mean(pts @ shaped[:, 1])),
+                                             (lo[2] + hi[2]) / 2]), size, pts)
     normal, s = _least_spread(pts)
     if not (s[1] > 0 and s[2] / s[1] < PLANAR):
         return box
