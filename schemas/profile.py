@@ -114,7 +114,7 @@ PROFILES: dict[str, Profile] = {
     ),
     "quick": Profile(
         name="quick",
-        description="the default main job on a 2-core CPU machine (end to end: 82 min measured at f0f452d, "
+        description="the default main job on a 2-core CPU machine (end to end: 75 min measured at df92ce7, "
                     "README)",
         objects_per_category=8,
         intra_test_per_category=1,
