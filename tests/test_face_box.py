@@ -46,12 +46,27 @@ def test_a_turned_and_moved_door_box_goes_back_onto_its_face() -> None:
 
 def test_the_face_keeps_the_boxs_own_axis_signs() -> None:
     """An estimate whose normal axis points away from the camera keeps pointing away (the joint recipes read the
-    axes' signs; the fit turns by the least rotation). Catches: the normal taken towards the viewpoint always."""
+    axes' signs; the fit turns by the least rotation), and its in-face error (20° about the normal) is undone in
+    the right sense. Catches: the normal taken towards the viewpoint always; the spin turned about the normal
+    towards the viewpoint instead of the box's own axis (which doubles the error of such a box)."""
     rng = np.random.default_rng(1)
     flip = np.diag([-1.0, 1.0, -1.0])  # turned 180° about y: z now points into the object
-    fit = fit_face(_front_points(rng), R_TRUE @ flip, T_TRUE, SIZE, np.zeros(3))
+    spun = Rotation.from_rotvec(np.radians(20.0) * R_TRUE[:, 2]).as_matrix()
+    fit = fit_face(_front_points(rng), spun @ R_TRUE @ flip, T_TRUE, SIZE, np.zeros(3))
     assert rotation_angle(fit.R, R_TRUE @ flip) < 2.0
     assert fit.R[:, 2] @ R_TRUE[:, 2] < -0.99
+
+
+def test_a_box_whose_normal_is_its_y_axis_is_spun_back_too() -> None:
+    """The same door with its box axes relabelled (the thin axis as y, a proper rotation) and 20° off in the face:
+    the fit undoes the 20°. Catches: the spin's sense tied to the normal axis being z."""
+    rng = np.random.default_rng(7)
+    relabel = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # columns: x, -z, y
+    R_lab = R_TRUE @ relabel
+    spun = Rotation.from_rotvec(np.radians(20.0) * R_TRUE[:, 2]).as_matrix()
+    fit = fit_face(_front_points(rng), spun @ R_lab, T_TRUE, SIZE[[0, 2, 1]], np.zeros(3))
+    assert fit.normal_axis == 1
+    assert rotation_angle(fit.R, R_lab) < 2.0
 
 
 def test_points_that_are_no_face_leave_the_box_as_it_was() -> None:

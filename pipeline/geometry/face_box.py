@@ -104,7 +104,8 @@ def fit_face(points: np.ndarray, R: np.ndarray, t: np.ndarray, size: np.ndarray,
     R1 = _turn(sign * R[:, k], n) @ R  # axis k now along ±n
     i, j = (a for a in range(3) if a != k)
     u, v = P @ R1[:, i], P @ R1[:, j]
-    R1 = _rot(n, rectangle_spin(u, v)) @ R1
+    spin_axis = np.cross(R1[:, i], R1[:, j])  # turns axis i towards axis j, as `rectangle_spin` measures
+    R1 = _rot(spin_axis, rectangle_spin(u, v)) @ R1
     lo_hi = [np.quantile(P @ R1[:, a], (EDGE_QUANTILE, 1 - EDGE_QUANTILE)) for a in (i, j)]
     if in_face not in IN_FACE:
         raise ValueError(f"in_face must be one of {IN_FACE}, got {in_face!r}")
