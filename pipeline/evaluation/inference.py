@@ -46,8 +46,6 @@ class InferenceConfig:
     """the box's half extent per axis is this quantile of the inliers' |NPCS| (1: the maximum)"""
     face_classes: tuple[int, ...] = ()
     """part classes whose fitted box is then corrected by the face their points show (`face_box.fit_face`)"""
-    face_mode: str = "rectangle"
-    """`face_box.fit_face`'s `in_face`"""
 
 
 @dataclass
@@ -168,8 +166,7 @@ def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndar
         def depth(R1: np.ndarray, k: int) -> float:  # the NPCS extent rule along column k of the turned frame
             return float(2.0 * s * np.quantile(np.abs(q @ (R.T @ R1[:, k])), cfg.extent_quantile) * radius)
 
-        face = fit_face(np.asarray(xyz, np.float64) * radius + center, R, t, size, np.zeros(3), cfg.face_mode,
-                        depth)
+        face = fit_face(np.asarray(xyz, np.float64) * radius + center, R, t, size, np.zeros(3), depth=depth)
         R, t, size = face.R, face.t, face.size
     jtype, axis, origin = joint_from_box(int(part_class), R, t, size)
     return PartPose(R, t, size, s * radius, inliers, jtype, axis, origin)
@@ -181,7 +178,8 @@ def face_class_ids(names: Sequence[str]) -> list[int]:
     out = []
     for n in names:
         if n not in PART_NAMES[1:]:
-            raise ValueError(f"pose_face_classes: unknown part class {n!r}; the classes are {', '.join(PART_NAMES[1:])}")
+            raise ValueError(f"pose_face_classes: unknown part class {n!r}; "
+                             f"the classes are {', '.join(PART_NAMES[1:])}")
         out.append(PART_NAMES.index(n))
     return out
 

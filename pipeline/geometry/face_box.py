@@ -9,9 +9,9 @@ when they lie on a plane:
    rectangle of the points (the `EDGE_QUANTILE` to 1 − `EDGE_QUANTILE` range along each axis) has the least area:
    the face's own edges;
 3. the box is moved so its face nearest the viewpoint lies on the points (their median height along n), its
-   depth behind the face kept (or given: `depth`); in the face it becomes the rectangle (`in_face` "rectangle": the face is seen
-   whole), or it keeps its centre and size, moved and grown no more than it takes to contain the rectangle
-   ("contain": an occluded face's rectangle is only a part of it).
+   depth behind the face kept (or given: `depth`); in the face it becomes the rectangle (`in_face` "rectangle":
+   the face is seen whole), or it keeps its centre and size, moved and grown no more than it takes to contain the
+   rectangle ("contain": an occluded face's rectangle is only a part of it).
 Frames and units are the caller's (camera metres in `pipeline.evaluation.inference.fit_pose`). A box whose points
 are too few or not planar comes back unchanged, with `applied` False.
 """
@@ -31,8 +31,8 @@ EDGE_QUANTILE = 0.01
 """the share of the points left outside the face rectangle at each edge (stray points of a neighbour)"""
 MAX_SPIN = np.radians(45.0)
 SPIN_STEPS = 91
-IN_FACE = ("rectangle", "contain")
 """orientations tried about the normal, evenly over [-MAX_SPIN, MAX_SPIN]"""
+IN_FACE = ("rectangle", "contain")
 
 
 @dataclass
@@ -51,22 +51,31 @@ def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
     return Rotation.from_rotvec(axis * angle).as_matrix()
 
 
-def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(3,3) the smallest rotation taking unit vector a (3,) to unit vector b (3,)."""
     axis = np.cross(a, b)
     s, c = float(np.linalg.norm(axis)), float(np.clip(a @ b, -1.0, 1.0))
     return np.eye(3) if s < 1e-12 else _rot(axis / s, float(np.arctan2(s, c)))
 
 
+def least_spread(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(3,) the direction of least spread of points (N,3) and (3,) the singular values of the centred points."""
+    _, s, vt = np.linalg.svd(points - points.mean(0), full_matrices=False)
+    return vt[2], s
+
+
+def is_planar(s: np.ndarray) -> bool:
+    """Whether points with singular values s (3,) (`least_spread`) lie on a plane (`PLANAR`)."""
+    return bool(s[1] > 0 and s[2] / s[1] < PLANAR)
+
+
 def face_normal(points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray | None:
     """(3,) unit normal of points (N,3) that lie on a plane (`PLANAR`), pointing to `viewpoint` (3,); else None."""
     if len(points) < MIN_POINTS:
         return None
-    centred = points - points.mean(0)
-    _, s, vt = np.linalg.svd(centred, full_matrices=False)
-    if not (s[1] > 0 and s[2] / s[1] < PLANAR):
+    n, s = least_spread(points)
+    if not is_planar(s):
         return None
-    n = vt[2]
     return n if n @ (viewpoint - points.mean(0)) >= 0 else -n
 
 
@@ -94,6 +103,8 @@ def fit_face(points: np.ndarray, R: np.ndarray, t: np.ndarray, size: np.ndarray,
     (the module's steps 1-3). `depth(R_new, k)`: the box's size along its column k (the normal) in the corrected
     frame (a face's points say nothing of it; `fit_pose` reads it off the predicted NPCS turned into that frame);
     None keeps `size[k]`."""
+    if in_face not in IN_FACE:
+        raise ValueError(f"in_face must be one of {IN_FACE}, got {in_face!r}")
     P = np.asarray(points, np.float64)
     R, t, size = np.asarray(R, np.float64), np.asarray(t, np.float64), np.asarray(size, np.float64)
     n = face_normal(P, np.asarray(viewpoint, np.float64))
@@ -101,14 +112,12 @@ def fit_face(points: np.ndarray, R: np.ndarray, t: np.ndarray, size: np.ndarray,
         return FaceFit(R.copy(), t.copy(), size.copy(), False)
     k = int(np.argmax(np.abs(R.T @ n)))
     sign = 1.0 if R[:, k] @ n >= 0 else -1.0
-    R1 = _turn(sign * R[:, k], n) @ R  # axis k now along ±n
+    R1 = turn(sign * R[:, k], n) @ R  # axis k now along ±n
     i, j = (a for a in range(3) if a != k)
     u, v = P @ R1[:, i], P @ R1[:, j]
     spin_axis = np.cross(R1[:, i], R1[:, j])  # turns axis i towards axis j, as `rectangle_spin` measures
     R1 = _rot(spin_axis, rectangle_spin(u, v)) @ R1
     lo_hi = [np.quantile(P @ R1[:, a], (EDGE_QUANTILE, 1 - EDGE_QUANTILE)) for a in (i, j)]
-    if in_face not in IN_FACE:
-        raise ValueError(f"in_face must be one of {IN_FACE}, got {in_face!r}")
     new_size = size.copy()
     centre = np.zeros(3)
     for a, (lo, hi) in zip((i, j), lo_hi, strict=True):

@@ -20,17 +20,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from pipeline.geometry.camera import backproject
-from pipeline.geometry.face_box import rectangle_spin
+from pipeline.geometry.face_box import is_planar, least_spread, rectangle_spin, turn
 from pipeline.manipulation.episode_scene import Observation
 from pipeline.manipulation.policies import upright_angle
 from pipeline.manipulation.targets import Box
 
 MIN_POINTS = 8
-PLANAR = 0.15
-"""the points are a face when the least spread is below this fraction of the middle one (standard deviations)"""
 VERTICAL_SNAP = np.radians(20.0)
 FACE_QUANTILE = 0.9
 FACE_BAND = 0.01
@@ -70,29 +67,14 @@ def scene_points(obs: Observation) -> np.ndarray:
     return cam @ obs.cam2world[:3, :3].T + obs.cam2world[:3, 3]
 
 
-def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(3,3) the smallest rotation taking unit vector a to unit vector b."""
-    axis = np.cross(a, b)
-    s, c = np.linalg.norm(axis), float(np.clip(a @ b, -1.0, 1.0))
-    if s < 1e-12:
-        return np.eye(3)
-    return Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_matrix()
-
-
-def _least_spread(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(3,) the direction of least spread of points (N,3) and (3,) the singular values."""
-    _, s, vt = np.linalg.svd(points - points.mean(0), full_matrices=False)
-    return vt[2], s
-
-
 def face_normal(points: np.ndarray, toward: np.ndarray) -> np.ndarray | None:
     """(3,) unit normal, signed along `toward` (3,), of the outer face of points (N,3) that lie on a face
-    (`PLANAR`), else None. The fit is repeated on the points within `FACE_BAND` of the outer face, so the part's
-    visible sides (a thick door's edge) do not tilt it."""
+    (`face_box.PLANAR`), else None. The fit is repeated on the points within `FACE_BAND` of the outer face, so the
+    part's visible sides (a thick door's edge) do not tilt it."""
     if len(points) < MIN_POINTS:
         return None
-    n, s = _least_spread(points)
-    if not (s[1] > 0 and s[2] / s[1] < PLANAR):
+    n, s = least_spread(points)
+    if not is_planar(s):
         return None
     for _ in range(2):
         n = n if n @ toward >= 0 else -n
@@ -100,7 +82,7 @@ def face_normal(points: np.ndarray, toward: np.ndarray) -> np.ndarray | None:
         front = points[h >= np.quantile(h, FACE_QUANTILE) - FACE_BAND]
         if len(front) < MIN_POINTS:
             break
-        n, _ = _least_spread(front)
+        n, _ = least_spread(front)
     return n if n @ toward >= 0 else -n
 
 
@@ -117,7 +99,7 @@ def refine(box: Box, direction: np.ndarray, turn_to_face: bool = True) -> Box:
     sign = 1.0 if R[:, k_out] @ direction >= 0 else -1.0
     n = face_normal(pts, sign * R[:, k_out]) if turn_to_face else None
     if n is not None and np.arccos(np.clip(n @ (sign * R[:, k_out]), -1.0, 1.0)) > MIN_TURN:
-        R = _turn(sign * R[:, k_out], n) @ R
+        R = turn(sign * R[:, k_out], n) @ R
     up = np.array([0.0, 0.0, 1.0])
     a = sign * R[:, k_out]
     others = [k for k in range(3) if k != k_out]
@@ -126,7 +108,7 @@ def refine(box: Box, direction: np.ndarray, turn_to_face: bool = True) -> Box:
     if np.linalg.norm(in_face_up) > 0.5:  # a face that stands up: its vertical lies in it
         target = in_face_up / np.linalg.norm(in_face_up) * np.sign(R[:, k] @ up)
         if MIN_TURN < np.arccos(np.clip(R[:, k] @ target, -1.0, 1.0)) <= VERTICAL_SNAP:
-            R = _turn(R[:, k], target) @ R
+            R = turn(R[:, k], target) @ R
     a = sign * R[:, k_out]
     t = box.t.copy()
     face = np.quantile(pts @ a, FACE_QUANTILE) - box.size[k_out] / 2 - box.t @ a
@@ -194,14 +176,14 @@ def u_frame(points: np.ndarray, R: np.ndarray) -> np.ndarray | None:
     that plane (a bail is wider than it is tall: the bar); z across it towards the bar, the side whose band of
     points fills more `U_BINS` (the bar, against the legs' two ends at the pivots) by at least `U_SIDES`, else the
     upper side when that axis is at least `U_LIFT` off the horizontal (an episode starts with the bail lying at the
-    end of its range, its bar a little above its pivots: `start_state`); x signed so that the upright is a turn of at most π
-    about it (`policies.upright_angle`: the bar lifted from the side it lies on). None when the points are no
-    plane or the side stays open: the estimate's axes stand. The NPCS of a U is ambiguous (a bar on legs seen as
-    legs on a bar), which its shape settles."""
+    end of its range, its bar a little above its pivots: `start_state`); x signed so that the upright is a turn of
+    at most π about it (`policies.upright_angle`: the bar lifted from the side it lies on). None when the points
+    are no plane (`face_box.PLANAR`) or the side stays open: the estimate's axes stand. The NPCS of a U is
+    ambiguous (a bar on legs seen as legs on a bar), which its shape settles."""
     if len(points) < MIN_POINTS:
         return None
-    normal, s = _least_spread(points)
-    if not (s[1] > 0 and s[2] / s[1] < PLANAR):
+    normal, s = least_spread(points)
+    if not is_planar(s):
         return None
     y = _aligned(normal, R[:, 1])
     e1 = R[:, 0] - (R[:, 0] @ y) * y
@@ -230,9 +212,11 @@ def u_frame(points: np.ndarray, R: np.ndarray) -> np.ndarray | None:
 
 def refine_bar(box: Box) -> Box:
     """A hinge handle's box (world; bar along x at the +z face, legs along z) corrected by its observed `points`:
-    first its axes, centre and extent in its plane by the U they show (`u_frame`, when they do), then the handle's plane from all of them (its normal is y), the bar's direction from the points at its top
-    (`BAR_BAND` along z: x), and the box moved so its +z face is at the bar's observed top and, when farther off
-    than `BAR_ACROSS`, its grip point (5 mm inside the +z face, as the policy grasps it) over the bar's points. Unchanged without enough points or a planar handle."""
+    first its axes, centre and extent in its plane by the U they show (`u_frame`, when they do), then the
+    handle's plane from all of them (its normal is y), the bar's direction from the points at its top (`BAR_BAND`
+    along z: x), and the box moved so its +z face is at the bar's observed top and, when farther off than
+    `BAR_ACROSS`, its grip point (5 mm inside the +z face, as the policy grasps it) over the bar's points.
+    Unchanged without enough points or a planar handle."""
     pts = box.points
     if pts is None or len(pts) < MIN_POINTS:
         return box
@@ -243,8 +227,8 @@ def refine_bar(box: Box) -> Box:
         size = np.array([hi[0] - lo[0] + thick, thick, hi[2] - lo[2] + thick])
         box = Box(shaped, shaped @ np.array([(lo[0] + hi[0]) / 2, float(np.mean(pts @ shaped[:, 1])),
                                              (lo[2] + hi[2]) / 2]), size, pts)
-    normal, s = _least_spread(pts)
-    if not (s[1] > 0 and s[2] / s[1] < PLANAR):
+    normal, s = least_spread(pts)
+    if not is_planar(s):
         return box
     y = _aligned(normal, box.R[:, 1])
     z = box.R[:, 2] - (box.R[:, 2] @ y) * y
