@@ -114,8 +114,8 @@ PROFILES: dict[str, Profile] = {
     ),
     "quick": Profile(
         name="quick",
-        description="the default main job on a 2-core CPU machine (end to end: 75 min measured at df92ce7, "
-                    "README)",
+        description="the default main job on a 2-core CPU machine (end to end: see the README's make "
+                    "benchmark row)",
         objects_per_category=8,
         intra_test_per_category=1,
         objects_per_unseen_category=2,
@@ -124,9 +124,9 @@ PROFILES: dict[str, Profile] = {
         image_size=800,
         n_points=20000,
         generated_variants=1,
-        epochs=26,
+        epochs=20,
         batch_size=4,
-        warmup_epochs=16,
+        warmup_epochs=12,
         patience=6,
         learning_rate=1e-2,
         voxel_size=0.03,
