@@ -14,6 +14,8 @@ from schemas.stages import (
                             ReportMeta,
                             TeacherMeta,
                             TrainingMeta,
+                            TrialsMeta,
+                            Where2actMeta,
 )
 from schemas.store_meta import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta
 
@@ -37,6 +39,8 @@ __all__ = [
     "StoreMeta",
     "TeacherMeta",
     "TrainingMeta",
+    "TrialsMeta",
+    "Where2actMeta",
     "all_contracts",
     "contract",
     "get_profile",

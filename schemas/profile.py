@@ -79,6 +79,13 @@ class Profile(BaseModel):
     tolerance_grid: list[str] = Field(default_factory=lambda: list(TOLERANCE_GRID), description="the report's "
                                       "tolerance curve: 'METRES,DEGREES' of oracle box error per cell, each a "
                                       "ManipulationBenchmark on the train split's candidates ([]: no curve)")
+    # learning from interaction (CollectTrials; docs/conventions.md §12)
+    interaction_trials: int = Field(default=20, ge=1, description="interaction trials per scene of the oracle's "
+                                    "completed train-split episodes (Where2act's data)")
+    trial_points: int = Field(default=4096, ge=16, description="observed points kept per trial (the contact first)")
+    where2act_epochs: int = Field(default=30, ge=1, description="epoch limit of TrainWhere2act")
+    where2act_batch_size: int = Field(default=8, ge=1, description="trials per optimisation step")
+    where2act_learning_rate: float = Field(default=1e-3, gt=0, description="Adam, for TrainWhere2act")
 
 
 PROFILES: dict[str, Profile] = {
@@ -111,6 +118,10 @@ PROFILES: dict[str, Profile] = {
         manipulation_candidates=1,
         manipulation_spares=0,
         tolerance_grid=["0.02,10"],
+        interaction_trials=2,
+        trial_points=256,
+        where2act_epochs=2,
+        where2act_batch_size=2,
     ),
     "quick": Profile(
         name="quick",

@@ -11,6 +11,7 @@ from tasks.dataset import MakeDataset
 from tasks.evaluate import Evaluate
 from tasks.generate import GenerateImages
 from tasks.import_gapartnet import ImportGAPartNet
+from tasks.interaction import CollectTrials
 from tasks.manipulation import ManipulationBenchmark
 from tasks.points import SamplePoints
 from tasks.render import Render
@@ -18,11 +19,13 @@ from tasks.report import RunBenchmark
 from tasks.runner import Item, PerItemStage
 from tasks.train_perception import TrainPerception
 from tasks.train_teacher import TrainTeacher2D
+from tasks.train_where2act import TrainWhere2act
 
 setup_run_log()
 
 __all__ = [
     "Annotate",
+    "CollectTrials",
     "Evaluate",
     "GenerateAssets",
     "GenerateImages",
@@ -39,6 +42,7 @@ __all__ = [
     "StoreTarget",
     "TrainPerception",
     "TrainTeacher2D",
+    "TrainWhere2act",
     "all_stage_tasks",
     "pipeline",
 ]

@@ -224,6 +224,23 @@ def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
         assert list(report.path.glob("episode_*.mp4"))
     r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--methods", "baseline", simremote=True)
     assert r2.returncode == 0 and '"stage": "report"' not in r2.stderr, "a cached DAG re-runs nothing"
+    # Where2act's data and network on the same root: the trials run in the exact oracle's train-split scenes
+    r3 = _luigi("--module", "tasks", "TrainWhere2act", "--profile", "smoke", simremote=True)
+    assert r3.returncode == 0, r3.stderr[-3000:]
+    assert '"stage": "manipulation"' not in r3.stderr, "the oracle's train-split store is reused, not rebuilt"
+    trials = stores.open("trials")
+    assert trials.meta.upstream["oracle"] == cell.meta.upstream["oracle"]
+    ids, lab = trials.read("object_id"), trials.read("label")
+    assert set(map(str, ids)) <= {str(o) for o, ok in zip(train.read("object_id"), train.read("success"),
+                                                            strict=True) if ok}, "completed train scenes only"
+    n = len(lab)
+    assert 0 < n <= 2 * int(train.read("success").sum()) and trials.read("points").shape == (n, 256, 3)
+    assert trials.read("movable")[:, 0].all(), "the contact, the first point, lies on a link a joint moves"
+    assert np.all(np.abs(np.linalg.norm(trials.read("approach"), axis=1) - 1) < 1e-6)
+    assert not (lab & np.isin(trials.read("failure"), ["unreachable", "ik failure", "arm blocked"])).any()
+    w2a = stores.open("where2act")
+    assert w2a.meta.upstream["trials"] == trials.fingerprint and (w2a.stage_meta or {})["epochs_run"] == 2
+    assert any(k.startswith("weights/net/") for k, _ in w2a.arrays())
 
 
 def test_one_oracle_task_serves_every_method() -> None:

@@ -29,16 +29,16 @@ from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint
 from pipeline.manipulation.estimate_noise import EstimateNoise, noise_rng, noisy_estimate
 from pipeline.manipulation.grasp_retry import GRASP_RETRIES, retry_plan
 from pipeline.manipulation.observed import link_points, scene_points
-from pipeline.manipulation.placement import object_scale, reach_point
+from pipeline.manipulation.placement import reach_point
 from pipeline.manipulation.policies import Plan
 from pipeline.manipulation.roll_out import RollOut, best_plan, choose_placement, kinematic_arm
 from pipeline.manipulation.start_state import (
     anchor_point,
+    episode_scale,
     motion_sign,
     object_boxes,
     object_points,
     oracle_estimate,
-    part_swing_scale,
     slack_estimates,
     start_qpos,
 )
@@ -143,7 +143,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         if cls != spec.part_class:
             raise ValueError(f"link {ep.link!r} is class {cls}, not the {ep.task} class {spec.part_class}")
         points = object_points(info, q0, boxes)
-        scale = min(object_scale(np.ptp(points, axis=0)), part_swing_scale(boxes, ep.link, ep.task))
+        scale = episode_scale(points, boxes, ep.link, ep.task)
         anchor, approach, outward = anchor_point(boxes, ep.link, ep.task, scale)
         if ep.placement is not None:
             T = np.asarray(ep.placement, np.float64).reshape(4, 4)

@@ -87,6 +87,8 @@ class EpisodeScene:
         self.object.set_qpos(q.astype(np.float32))
         self.object.set_qvel(np.zeros(len(q), np.float32))
         self.robot: Franka | None = None
+        self.camera_pose: np.ndarray | None = None
+        """(4,4) the observation camera's world pose (OpenCV axes), once `observe` has drawn it"""
 
     # -- object state ----------------------------------------------------------------------------------------------
     def qpos(self, joint: str) -> float:
@@ -111,6 +113,17 @@ class EpisodeScene:
         local = {k: inv @ T for k, T in poses.items()}
         verts = {k: v * self.scale for k, v in link_vertices(self.info.visuals).items()}
         T_cam = self.T_object @ sample_camera(rng, self.info.category, posed_vertices(verts, local), fovy_deg)
+        self.camera_pose = T_cam
+        return self._picture(T_cam, size, fovy_deg)
+
+    def reobserve(self, size: int, fovy_deg: float) -> Observation:
+        """Another picture from the viewpoint of `observe` (which must have run), the arm in it: its pixels are
+        background in `link_seg` (they belong to no object link), and what it hides is not seen."""
+        if self.camera_pose is None:
+            raise RuntimeError("reobserve needs the viewpoint of an earlier observe")
+        return self._picture(self.camera_pose, size, fovy_deg)
+
+    def _picture(self, T_cam: np.ndarray, size: int, fovy_deg: float) -> Observation:
         cam = self.scene.add_camera("observation", int(size), int(size), float(np.radians(fovy_deg)), 0.01, 100.0)
         try:
             link_index = {name: i for i, name in enumerate(self.info.links)}

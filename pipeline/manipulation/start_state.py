@@ -17,7 +17,7 @@ from pipeline.geometry.kinematics import link_poses
 from pipeline.manipulation.episode_scene import start_position
 from pipeline.manipulation.estimate_noise import EstimateNoise, noisy_estimate
 from pipeline.manipulation.part_estimate import estimate
-from pipeline.manipulation.placement import VERTICAL_COS, off_axis, swing_scale
+from pipeline.manipulation.placement import VERTICAL_COS, object_scale, off_axis, swing_scale
 from pipeline.manipulation.roll_out import SLACK_DRAWS, SLACK_SHIFT, SLACK_TURN
 from pipeline.manipulation.targets import HANDLE_CLASSES, Box, PartEstimate, attach_handle
 from pipeline.manipulation.task_spec import plan, task_spec
@@ -63,6 +63,12 @@ def part_swing_scale(boxes: dict[str, tuple[int, Box]], link: str, task: str) ->
     est = oracle_estimate(boxes, link, task, np.eye(4), 1.0)
     box = boxes[link][1]
     return swing_scale(task, box_corners(box.R, box.t, box.size), est.joint_axis, est.joint_origin)
+
+
+def episode_scale(points: np.ndarray, boxes: dict[str, tuple[int, Box]], link: str, task: str) -> float:
+    """The object's scale in an episode: `object_scale` of its points (M,3) (object frame, unscaled) and at most
+    the target part's `part_swing_scale`."""
+    return min(object_scale(np.ptp(points, axis=0)), part_swing_scale(boxes, link, task))
 
 
 def motion_sign(info: ObjectInfo, link: str, cls: int, box: Box) -> bool:

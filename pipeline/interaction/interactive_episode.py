@@ -1,0 +1,121 @@
+"""An episode driven by an interactive policy (docs/conventions.md §12): Where2act at test time.
+
+The episode's scene is the oracle's (its placement is required: every method runs in the oracle's scene), the
+first observation the same as every method's. Then, for up to `ROUNDS` rounds: the policy picks an action on
+what the camera sees (`Observation` -> `primitives.Action`, or None: nothing worth acting on), the arm performs
+it (`trial.perform`: the same plan shapes, transit, IK and checks as the trials), opens its fingers and backs
+off; the next round re-observes from the same viewpoint (the arm's own pixels are background). It stops when
+the task's success rule holds on the progress so far, when the step budget is spent, or when a round could not
+run (a policy with nothing to act on is a perception miss; an unreachable action ends it too). The judge reads
+the target part's progress trace, as for every other method; the policy never sees which part is the target.
+"""
+
+from __future__ import annotations
+
+import logging
+import traceback
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.assets.gapartnet_io import read_object
+from pipeline.assets.taxonomy import PART_BY_NAME
+from pipeline.interaction.primitives import Action
+from pipeline.interaction.trial import perform
+from pipeline.manipulation.control import execute
+from pipeline.manipulation.episode import DEFAULT_RULE, Episode, EpisodeResult
+from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
+from pipeline.manipulation.observed import scene_points
+from pipeline.manipulation.policies import CLOSE_STEPS, LINEAR_SPEED, Plan, Segment, hold, line, moved_back, steps_for
+from pipeline.manipulation.start_state import episode_scale, motion_sign, object_boxes, object_points, start_qpos
+from pipeline.manipulation.success import JointRange, SuccessRule, judge
+from pipeline.sim.franka import GRIPPER_OPEN
+from pipeline.sim.sapien_scene import pose_matrix
+
+log = logging.getLogger(__name__)
+ROUNDS = 5
+"""interactions an episode may take (Where2act's test-time loop: act, re-observe, act again)"""
+ROUND_DISTANCE = {"pull": 0.25, "push": 0.05}
+"""metres a round's primitive moves the hand, when the policy leaves it open: a round's pull goes on to a quarter
+metre (the trials' 8 cm open a 45 cm drawer by a sixth a round, and four rounds of some 250 control steps each
+reach 70 % of it within the 1,000-step budget); the stall at the end of a part's travel stops it earlier"""
+BACK_OFF = 0.08
+"""metres the open hand backs off along its approach after a round"""
+BUTTON_CLASS = PART_BY_NAME["slider_button"].id
+
+InteractivePolicy = Callable[[Observation], Action | None]
+
+
+def release_plan(tcp: np.ndarray) -> Plan:
+    """Open the fingers where the hand is (TCP pose (4,4)) and back off `BACK_OFF` along its approach."""
+    back = moved_back(tcp, BACK_OFF)
+    return Plan([Segment("release", hold(tcp, CLOSE_STEPS), GRIPPER_OPEN),
+                 Segment("back off", line(tcp, back, steps_for(BACK_OFF, LINEAR_SPEED)), GRIPPER_OPEN)], tcp, tcp)
+
+
+def run_interactive_episode(ep: Episode, policy: InteractivePolicy, rule: SuccessRule = DEFAULT_RULE,
+                            rounds: int = ROUNDS) -> EpisodeResult:
+    """Run one episode with `policy` (the module's loop). `ep.placement` is required. Never raises for a failure
+    inside the episode."""
+    if ep.placement is None:
+        raise ValueError("an interactive episode runs in the oracle's scene: give its placement")
+    progress: list[float] = []
+    jr = JointRange(1.0, False)
+    failure = ""
+    scene: EpisodeScene | None = None
+    obs: Observation | None = None
+    try:
+        info = read_object(Path(ep.folder))
+        q0 = start_qpos(info)
+        boxes = object_boxes(info, q0)
+        cls, box = boxes[ep.link]
+        springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
+        T = np.asarray(ep.placement, np.float64).reshape(4, 4)
+        scale = episode_scale(object_points(info, q0, boxes), boxes, ep.link, ep.task)  # as the oracle's episode
+        scene = EpisodeScene(info, T, scale, q0, springs)
+        joint = joint_of_link(scene, ep.link)
+        lo, hi = scene.joint_limits(joint.name)
+        jr = JointRange(hi - lo, str(joint.type).startswith("revolute"))
+        along = motion_sign(info, ep.link, cls, box)
+        start, span = (lo, hi - lo) if along else (hi, lo - hi)
+
+        def read_progress() -> float:
+            return (scene.qpos(joint.name) - start) / span  # type: ignore[union-attr]
+
+        def still(trace: list[float]) -> bool:
+            return rule.is_still(np.asarray(trace), jr)
+
+        obs = scene.observe(np.random.default_rng(ep.seed), ep.image_size, ep.fov_deg)
+        robot = scene.add_robot()
+        for k in range(rounds):
+            if k:
+                obs = scene.reobserve(ep.image_size, ep.fov_deg)
+            action = policy(obs)
+            if action is None:
+                failure = "perception miss"
+                break
+            if action.distance is None:
+                action = replace(action, distance=ROUND_DISTANCE[action.primitive])
+            failure = perform(scene, robot, action, ep.link, read_progress, progress, still,
+                              rule.max_steps - len(progress), scene_points(obs))
+            if failure in ("unreachable", "simulation error", "too many steps"):
+                break  # nothing moved the scene, or nothing more may run
+            released = execute(scene, robot, release_plan(pose_matrix(robot.tcp_pose())), read_progress,
+                               progress, ep.link, None, 0, still, rule.max_steps - len(progress))
+            if released in ("simulation error", "too many steps"):
+                failure = released
+                break
+            if judge(np.asarray(progress), jr, rule).success:
+                failure = ""
+                break
+    except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
+        log.warning("interactive episode %s %s %s: %s\n%s", Path(ep.folder).name, ep.link, ep.task, exc,
+                    traceback.format_exc())
+        failure = "simulation error"
+    finally:
+        if scene is not None:
+            scene.close()
+    trace = np.asarray(progress, np.float64)
+    return EpisodeResult(judge(trace, jr, rule, failure), trace, None, [], obs, jr, ep.placement, float("nan"))

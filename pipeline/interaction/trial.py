@@ -1,0 +1,170 @@
+"""One interaction trial in SAPIEN (docs/conventions.md §12): an object in an episode's scene, observed, one action on
+a movable part's observed surface executed by the Franka controller, and its label (`trial_label`).
+
+The scene is an episode's (`EpisodeScene`: the object placed where the oracle's episode placed it, every joint at
+its closed end, the observation taken before the arm is added). The contact is drawn among the observed pixels of
+links that an active joint moves (Where2act's movable-link mask, from the simulator's segmentation: trials are
+training data); the action by `primitives.sample_action`, or given. The arm goes from its rest pose to the
+action's ready pose along a collision-checked transit and follows the action's plan (`control.execute`); the
+touched point is carried with its link to measure where it went.
+"""
+
+from __future__ import annotations
+
+import logging
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.assets.gapartnet_io import read_object
+from pipeline.assets.taxonomy import PART_BY_NAME
+from pipeline.generate.builtin import surface_normals
+from pipeline.geometry.camera import backproject
+from pipeline.interaction.primitives import Action, action_plan, sample_action
+from pipeline.interaction.trial_label import WHERE2ACT, LabelRule, TrialOutcome, label_trial
+from pipeline.manipulation.control import execute, follow_joints
+from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
+from pipeline.manipulation.observed import scene_points
+from pipeline.manipulation.roll_out import best_plan
+from pipeline.manipulation.start_state import object_boxes, start_qpos
+from pipeline.manipulation.success import JointRange, SuccessRule
+from pipeline.manipulation.transit import transit_path
+from pipeline.sim.franka import ARM_DOF, Franka
+from pipeline.sim.sapien_scene import pose_matrix
+
+log = logging.getLogger(__name__)
+BUTTON_CLASS = PART_BY_NAME["slider_button"].id
+TRIAL_STEPS = 600
+"""control steps a trial may take (transit, approach and a primitive take under 300)"""
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """One trial: the object folder, its root's world pose (4,4) and scale (the oracle episode's placement), the
+    trial's seed (viewpoint, contact and action), the primitive, the observation's size and field of view."""
+
+    folder: str
+    placement: np.ndarray
+    scale: float
+    seed: int
+    primitive: str
+    image_size: int = 128
+    fov_deg: float = 35.0
+
+
+@dataclass
+class TrialRecord:
+    """What one trial observed, did and measured: the object's observed points (M,3) and normals (M,3), world
+    metres; the index of the contact among them, the link it lies on, which points lie on a link a joint moves
+    (M,) bool (the movable-link mask), the action, the outcome and the label."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    contact: int
+    link: str
+    movable: np.ndarray
+    action: Action
+    outcome: TrialOutcome
+    label: bool
+
+
+def observed_pixels(obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The observed pixels of the object: world points (M,3) metres, unit normals (M,3) facing the camera (from the
+    depth image's neighbours, `generate.builtin.surface_normals`) and each one's link index (M,) into the object's
+    link list (`Observation.link_seg`)."""
+    cam = backproject(obs.depth, obs.K)
+    keep = (obs.depth > 0) & (obs.link_seg >= 0)
+    n_cam = surface_normals(cam, obs.depth > 0)
+    R, t = obs.cam2world[:3, :3], obs.cam2world[:3, 3]
+    return cam[keep] @ R.T + t, n_cam[keep] @ R.T, obs.link_seg[keep].astype(np.int64)
+
+
+def run_trial(setup: TrialSetup, action: Action | None = None, rule: LabelRule = WHERE2ACT,
+              n_points: int | None = None) -> TrialRecord | None:
+    """Run one trial; None when the view shows no movable link. `action`: the action to take instead of a sampled
+    one (its point need not be an observed one; the contact is then the nearest observed movable point).
+    `n_points`: keep that many of the observed points (drawn by the trial's seed, the contact always kept; None:
+    all). Never raises for what happens in the simulation: an exception there is the trial's 'simulation error'."""
+    info = read_object(Path(setup.folder))
+    q0 = start_qpos(info)
+    boxes = object_boxes(info, q0)
+    springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
+    scene = EpisodeScene(info, setup.placement, setup.scale, q0, springs)
+    try:
+        rng = np.random.default_rng(setup.seed)
+        obs = scene.observe(rng, setup.image_size, setup.fov_deg)
+        movable_links = {j.child_link.name for j in scene.joints if j.child_link is not None}
+        points, normals, which = observed_pixels(obs)
+        movable = np.isin(which, [i for i, name in enumerate(info.links) if name in movable_links])
+        if not movable.any():
+            return None
+        idx = np.flatnonzero(movable)
+        if action is None:
+            k, action = sample_action(points[idx], normals[idx], rng, setup.primitive)
+            contact = int(idx[k])
+        else:
+            contact = int(idx[np.argmin(np.linalg.norm(points[idx] - action.point, axis=1))])
+        link = info.links[int(which[contact])]
+        outcome, label = _act(scene, link, action, rule, scene_points(obs))
+        keep = np.arange(len(points))
+        if n_points is not None:
+            others = np.delete(keep, contact)
+            keep = np.concatenate([[contact], rng.choice(others, min(n_points - 1, len(others)),
+                                                         replace=len(others) < n_points - 1)])
+            contact = 0
+        return TrialRecord(points[keep], normals[keep], contact, link, movable[keep], action, outcome, label)
+    finally:
+        scene.close()
+
+
+def perform(scene: EpisodeScene, robot: Franka, action: Action, link: str, read_progress: Callable[[], float],
+            progress: list[float], still: Callable[[list[float]], bool], max_steps: int, seen: np.ndarray) -> str:
+    """Execute `action` on `link` with the arm, from wherever it is: the action's plan (`primitives.action_plan`),
+    its roll-out, the collision-checked transit to its ready pose clear of the observed points `seen` (M,3), then
+    the plan (`control.execute`), the target's progress appended per control step, at most `max_steps` of them.
+    Returns the failure reason ('' when it ran to its end)."""
+    p, r = best_plan(robot, [action_plan(action)])
+    if r.ready is None:
+        return "unreachable"
+    ready = r.ready.copy()
+    ready[ARM_DOF:] = p.segments[0].gripper
+    way = transit_path(robot, robot.qpos, ready, seen)
+    if way is None:
+        return "unreachable"
+    start = len(progress)
+    failure = follow_joints(robot, way, p.segments[0].gripper, read_progress, progress, None, 0, max_steps)
+    return failure or execute(scene, robot, p, read_progress, progress, link, None, 0, still,
+                              max_steps - (len(progress) - start), r.path)
+
+
+def _act(scene: EpisodeScene, link: str, action: Action, rule: LabelRule, seen: np.ndarray
+         ) -> tuple[TrialOutcome, bool]:
+    """Execute `action` on `link` in the scene (arm added here), measure and label it."""
+    joint = joint_of_link(scene, link)
+    lo, hi = scene.joint_limits(joint.name)
+    span = hi - lo
+    q_start = scene.qpos(joint.name)
+    link_entity = next(lk for lk in scene.object.links if lk.name == link)
+    local = np.linalg.inv(pose_matrix(link_entity.entity_pose)) @ np.append(action.point, 1.0)
+    progress: list[float] = []
+    jr = JointRange(span, str(joint.type).startswith("revolute"))
+    judge_rule = SuccessRule(max_steps=TRIAL_STEPS)
+
+    def read_progress() -> float:
+        return (scene.qpos(joint.name) - lo) / span
+
+    def still(trace: list[float]) -> bool:
+        return judge_rule.is_still(np.asarray(trace), jr)
+
+    try:
+        failure = perform(scene, scene.add_robot(), action, link, read_progress, progress, still, TRIAL_STEPS, seen)
+    except Exception as exc:  # noqa: BLE001 - a crash inside the simulation is the trial's failure
+        log.warning("trial on %s: %s\n%s", link, exc, traceback.format_exc())
+        failure = "simulation error"
+    touch_end = (pose_matrix(link_entity.entity_pose) @ local)[:3]
+    outcome = TrialOutcome(action.primitive, q_start, scene.qpos(joint.name), span, np.asarray(action.point),
+                           touch_end, np.asarray(action.approach), failure)
+    return outcome, label_trial(outcome, rule)

@@ -1,0 +1,39 @@
+"""Where2act at test time (docs/conventions.md §12): a trained `Where2actNet` as an interactive policy for
+`interactive_episode.run_interactive_episode`.
+
+Each round: the object's observed pixels (no label of which part is which: the whole cloud, as the trials' clouds
+are, `trial.observed_pixels`), `n_points` of them kept (drawn by the episode's seed and the round), the network's
+best action on them (`where2act_training.best_action`), with the task's primitive (`trial_item.TASK_PRIMITIVE`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from models.where2act_net import Where2actNet
+from pipeline.interaction.interactive_episode import InteractivePolicy
+from pipeline.interaction.primitives import Action
+from pipeline.interaction.trial import observed_pixels
+from pipeline.interaction.trial_item import TASK_PRIMITIVE
+from pipeline.interaction.where2act_training import best_action
+from pipeline.manipulation.episode_scene import Observation
+from pipeline.seeding import derive_seed
+
+
+def where2act_policy(net: Where2actNet, voxel: float, task: str, n_points: int, seed: int,
+                     top_points: int = 32) -> InteractivePolicy:
+    """The policy of the module for `task`, its rounds' point draws seeded by `seed`."""
+    primitive = TASK_PRIMITIVE[task]
+    rounds = [0]
+
+    def policy(obs: Observation) -> Action | None:
+        points, normals, _ = observed_pixels(obs)
+        if len(points) < 16:
+            return None
+        rng = np.random.default_rng(derive_seed(seed, "where2act", f"round/{rounds[0]}"))
+        rounds[0] += 1
+        keep = rng.choice(len(points), min(n_points, len(points)), replace=False)
+        choice = best_action(net, points[keep], normals[keep], voxel, top_points)
+        return Action(points[keep][choice.point], choice.approach, choice.close, primitive)
+
+    return policy

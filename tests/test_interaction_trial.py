@@ -1,0 +1,117 @@
+"""Interaction trials in the real SAPIEN physics (`pipeline.interaction`): a pull on a generated drawer's handle
+opens it and is labelled positive, a push on its closed front moves nothing and is negative, a sampled trial
+draws its contact on a movable link and is reproducible from its seed; and the actions' plans."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.assets.gapartnet_io import read_object
+from pipeline.assets.generate import write_generated
+from pipeline.interaction.primitives import (
+    APPROACH_CONE,
+    PULL_DISTANCE,
+    Action,
+    action_plan,
+    sample_action,
+    unit_orthogonal,
+)
+from pipeline.interaction.trial import TrialSetup, run_trial
+from pipeline.manipulation.episode import Episode, run_episode
+from pipeline.manipulation.policies import FINGERTIPS, GRIP_DEPTH, PRE_GRASP, READY_BACK
+from pipeline.manipulation.start_state import object_boxes, oracle_estimate, start_qpos
+from pipeline.manipulation.targets import PartEstimate
+
+DRAWER_TABLE_SEED = 1  # the generated Table whose drawer the oracle opens (tests/test_manipulation_episode.py)
+
+
+@pytest.fixture(scope="module")
+def drawer(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, np.ndarray, float]:
+    """The Table's folder and the placement and scale of the oracle's episode on its drawer."""
+    folder = write_generated("Table", "Table-t", DRAWER_TABLE_SEED, tmp_path_factory.mktemp("objects") / "Table-t")
+    r = run_episode(Episode(str(folder), "link_1", "open_drawer", seed=3))
+    assert r.outcome.success and r.placement is not None, r.outcome
+    return folder, r.placement, r.scale
+
+
+def _estimate(folder: Path, T: np.ndarray, scale: float) -> PartEstimate:
+    info = read_object(folder)
+    return oracle_estimate(object_boxes(info, start_qpos(info)), "link_1", "open_drawer", T, scale)
+
+
+def test_a_pull_on_the_drawer_handle_opens_it_and_is_positive(drawer: tuple[Path, np.ndarray, float]) -> None:
+    folder, T, scale = drawer
+    est = _estimate(folder, T, scale)
+    assert est.handle is not None
+    out = est.box.R[:, 0]  # the drawer pulls out along its box x, towards the arm
+    h = est.handle
+    k = int(np.argmax(np.abs(h.R.T @ out)))
+    face = h.t + out * h.size[k] / 2  # the handle's front face, where the fingers meet it
+    close = h.R[:, next(i for i in np.argsort(h.size) if abs(h.R[:, i] @ out) < 0.7)]
+    rec = run_trial(TrialSetup(str(folder), T, scale, seed=5, primitive="pull"),
+                    Action(face, -out, close, "pull"))
+    assert rec is not None
+    o = rec.outcome
+    assert o.q_end - o.q_start > 0.02, o  # the drawer came out, the touched point with it...
+    assert (o.touch_end - o.touch_start) @ out > 0.02
+    assert rec.label, o  # ...so Where2act's rule calls it a positive
+
+
+def test_a_push_on_the_closed_drawer_front_is_negative(drawer: tuple[Path, np.ndarray, float]) -> None:
+    folder, T, scale = drawer
+    b = _estimate(folder, T, scale).box
+    out = b.R[:, 0]
+    front = b.t + out * b.size[0] / 2 + b.R[:, 1] * b.size[1] / 4  # beside the handle
+    rec = run_trial(TrialSetup(str(folder), T, scale, seed=5, primitive="push"),
+                    Action(front, -out, unit_orthogonal(out, np.random.default_rng(0)), "push"))
+    assert rec is not None
+    assert abs(rec.outcome.q_end - rec.outcome.q_start) < 0.005, rec.outcome  # closed: it cannot go further in
+    assert not rec.label
+
+
+def test_a_sampled_trial_touches_a_movable_link_and_repeats_from_its_seed(
+        drawer: tuple[Path, np.ndarray, float]) -> None:
+    folder, T, scale = drawer
+    setup = TrialSetup(str(folder), T, scale, seed=11, primitive="pull")
+    a, b = run_trial(setup), run_trial(setup)
+    assert a is not None and b is not None
+    info = read_object(folder)
+    assert info.joints[a.link].type != "fixed"  # the contact lies on a link a joint moves
+    assert a.contact == b.contact and a.link == b.link
+    np.testing.assert_array_equal(a.action.approach, b.action.approach)
+    assert a.action.approach @ a.normals[a.contact] <= 0  # into the surface
+    assert a.outcome.q_end == pytest.approx(b.outcome.q_end, abs=1e-6) and a.label == b.label
+
+
+def test_the_action_plans_start_behind_the_contact_and_move_along_the_approach() -> None:
+    p = np.array([0.6, 0.0, 0.4])
+    approach, close = np.array([-1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    pull = action_plan(Action(p, approach, close, "pull"))
+    np.testing.assert_allclose(pull.grasp[:3, 3], p + GRIP_DEPTH * approach)
+    np.testing.assert_allclose(pull.grasp[:3, 2], approach)  # TCP z = approach
+    np.testing.assert_allclose(pull.grasp[:3, 1], close)  # TCP y = the closing direction
+    np.testing.assert_allclose(pull.ready[:3, 3], pull.grasp[:3, 3] - (PRE_GRASP + READY_BACK) * approach)
+    seg = {s.name: s for s in pull.segments}
+    assert [s.name for s in pull.segments] == ["transit", "approach", "settle", "close", "pull", "hold"]
+    np.testing.assert_allclose(seg["pull"].poses[-1][:3, 3], pull.grasp[:3, 3] - PULL_DISTANCE * approach)
+    assert seg["pull"].grasping and not seg["approach"].grasping
+    push = action_plan(Action(p, approach, close, "push"))
+    np.testing.assert_allclose(push.grasp[:3, 3] + push.grasp[:3, :3] @ FINGERTIPS, p, atol=1e-12)  # tips at p
+    moves = [s for s in push.segments if s.name == "push"][0].poses[:, :3, 3]
+    assert np.all(np.diff(moves @ approach) > 0)  # on into the surface
+    assert all(s.gripper == push.segments[0].gripper for s in push.segments)  # fingers closed throughout
+
+
+def test_sampled_actions_face_into_the_surface() -> None:
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(50, 3))
+    normals = np.tile([0.0, 0.0, 1.0], (50, 1))
+    for _ in range(40):
+        i, a = sample_action(pts, normals, rng, "push")
+        assert 0 <= i < 50 and a.approach @ normals[i] <= -np.cos(APPROACH_CONE) + 1e-9  # into it, in the cone
+        assert abs(a.close @ a.approach) < 1e-9 and np.isclose(np.linalg.norm(a.close), 1.0)
+    with pytest.raises(ValueError):
+        sample_action(np.zeros((0, 3)), np.zeros((0, 3)), rng, "pull")
