@@ -57,11 +57,9 @@ class GeneratedMeta(StageMeta):
     steps: int = 0
 
 
-class TrainingMeta(StageMeta):
-    """What every training stage records besides its curves and weights."""
+class FitMeta(StageMeta):
+    """What every run of `pipeline.perception.fit.fit` records besides its curves and weights."""
 
-    n_train_views: int
-    n_val_views: int
     val_objects: list[str]
     epochs_run: int
     best_epoch: int
@@ -70,6 +68,13 @@ class TrainingMeta(StageMeta):
     resumed_epochs: int = 0
     device: str
     seconds_per_epoch: float
+
+
+class TrainingMeta(FitMeta):
+    """What every training stage on views records besides its curves and weights."""
+
+    n_train_views: int
+    n_val_views: int
     val_miou: float
     """validation semantic mIoU of the stored weights"""
 
@@ -144,19 +149,12 @@ class TrialsMeta(StageMeta):
     """fingerprint of the oracle's train-split manipulation store whose scenes the trials ran in"""
 
 
-class Where2actMeta(StageMeta):
+class Where2actMeta(FitMeta):
     STAGE = "where2act"
     n_train_trials: int
     n_val_trials: int
     n_positive: int
     """positive trials among those trained on and held out"""
-    val_objects: list[str]
-    epochs_run: int
-    best_epoch: int
-    stopped_early: bool
-    resumed_epochs: int = 0
-    device: str
-    seconds_per_epoch: float
     val_accuracy: float
     """the critic's accuracy on the held-out trials, stored weights"""
     feature_dim: int

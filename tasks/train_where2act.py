@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 
@@ -16,7 +15,7 @@ from schemas import Where2actMeta, stages
 from stores import Store, StoreWriter
 from tasks.base import StageTask
 from tasks.interaction import CollectTrials
-from tasks.training_stage import TrainingStage, device
+from tasks.training_stage import TrainingStage, fit_fields
 
 
 def read_trials(store: Store) -> Trials:
@@ -51,13 +50,8 @@ class TrainWhere2act(TrainingStage):
         self.write_run(writer, result, {"net": net}, f"TrainWhere2act ({self.profile_name})")
         train, val = split_trials(trials.group, cfg.val_fraction, cfg.seed)
         self._n_objects = len(set(trials.group))
-        seconds = result.curves.get("seconds", [0.0])
-        fields: dict[str, Any] = {
-            "n_train_trials": len(train), "n_val_trials": len(val), "n_positive": int(trials.label.sum()),
-            "val_objects": sorted(set(trials.group[val])), "epochs_run": result.epochs_run,
-            "best_epoch": result.best_epoch, "stopped_early": result.stopped_early,
-            "resumed_epochs": result.resumed_epochs, "device": device(),
-            "seconds_per_epoch": float(np.mean(seconds)) if seconds else 0.0,
-            "val_accuracy": float(result.curves["val_accuracy"][result.best_epoch])}
-        return Where2actMeta(**fields, feature_dim=cfg.feature_dim, levels=cfg.levels, proposals=cfg.proposals,
+        return Where2actMeta(**fit_fields(result, sorted(set(trials.group[val]))), n_train_trials=len(train),
+                             n_val_trials=len(val), n_positive=int(trials.label.sum()),
+                             val_accuracy=float(result.curves["val_accuracy"][result.best_epoch]),
+                             feature_dim=cfg.feature_dim, levels=cfg.levels, proposals=cfg.proposals,
                              voxel=cfg.voxel, trials=inputs["trials"].fingerprint)

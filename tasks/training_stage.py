@@ -74,6 +74,14 @@ def view_arrays(inputs: Mapping[str, Store]) -> ViewArrays:
                       generated_rgb=gen["rgb"] if gen is not None else None, generated_row=rows)
 
 
+def fit_fields(result: FitResult, val_objects: Sequence[str]) -> dict[str, Any]:
+    """The `schemas.stages.FitMeta` fields of a run."""
+    seconds = result.curves.get("seconds", [0.0])
+    return {"val_objects": list(val_objects), "epochs_run": result.epochs_run, "best_epoch": result.best_epoch,
+            "stopped_early": result.stopped_early, "resumed_epochs": result.resumed_epochs, "device": device(),
+            "seconds_per_epoch": float(np.mean(seconds)) if seconds else 0.0}
+
+
 class TrainingStage(StageTask):
     """Base of a training stage: set `contract`; `build` calls `train` and `write_run`."""
 
@@ -115,13 +123,8 @@ class TrainingStage(StageTask):
         (writer.path / FIGURE).write_bytes(figure_png(fig, dpi=90))
 
     def meta_fields(self, result: FitResult, selection: ViewSelection) -> dict[str, Any]:
-        seconds = result.curves.get("seconds", [0.0])
-        return {"n_train_views": len(selection.train), "n_val_views": len(selection.val),
-                "val_objects": selection.val_objects, "epochs_run": result.epochs_run,
-                "best_epoch": result.best_epoch, "stopped_early": result.stopped_early,
-                "resumed_epochs": result.resumed_epochs, "device": device(),
-                "seconds_per_epoch": float(np.mean(seconds)) if seconds else 0.0,
-                "val_miou": float(result.curves["val_miou"][result.best_epoch])}
+        return {**fit_fields(result, selection.val_objects), "n_train_views": len(selection.train),
+                "n_val_views": len(selection.val), "val_miou": float(result.curves["val_miou"][result.best_epoch])}
 
     def after_commit(self) -> None:
         shutil.rmtree(self.checkpoint.parent, ignore_errors=True)
