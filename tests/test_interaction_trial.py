@@ -84,6 +84,10 @@ def test_a_sampled_trial_touches_a_movable_link_and_repeats_from_its_seed(
     np.testing.assert_array_equal(a.action.approach, b.action.approach)
     assert a.action.approach @ a.normals[a.contact] <= 0  # into the surface
     assert a.outcome.q_end == pytest.approx(b.outcome.q_end, abs=1e-6) and a.label == b.label
+    kept = run_trial(setup, n_points=64)  # the stored form: that many points, the contact first
+    assert kept is not None and len(kept.points) == 64 and kept.contact == 0 and kept.movable[0]
+    np.testing.assert_array_equal(kept.points[0], kept.action.point)
+    np.testing.assert_array_equal(kept.action.approach, a.action.approach)  # the same trial, fewer points
 
 
 def test_the_action_plans_start_behind_the_contact_and_move_along_the_approach() -> None:

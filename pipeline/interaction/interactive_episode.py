@@ -21,15 +21,21 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
-from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.interaction.primitives import Action
 from pipeline.interaction.trial import perform
 from pipeline.manipulation.control import execute
-from pipeline.manipulation.episode import DEFAULT_RULE, Episode, EpisodeResult
+from pipeline.manipulation.episode import DEFAULT_RULE, Episode, EpisodeResult, progress_reader
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.observed import scene_points
 from pipeline.manipulation.policies import CLOSE_STEPS, LINEAR_SPEED, Plan, Segment, hold, line, moved_back, steps_for
-from pipeline.manipulation.start_state import episode_scale, motion_sign, object_boxes, object_points, start_qpos
+from pipeline.manipulation.start_state import (
+    button_springs,
+    episode_scale,
+    motion_sign,
+    object_boxes,
+    object_points,
+    start_qpos,
+)
 from pipeline.manipulation.success import JointRange, SuccessRule, judge
 from pipeline.sim.franka import GRIPPER_OPEN
 from pipeline.sim.sapien_scene import pose_matrix
@@ -43,7 +49,6 @@ metre (the trials' 8 cm open a 45 cm drawer by a sixth a round, and four rounds 
 reach 70 % of it within the 1,000-step budget); the stall at the end of a part's travel stops it earlier"""
 BACK_OFF = 0.08
 """metres the open hand backs off along its approach after a round"""
-BUTTON_CLASS = PART_BY_NAME["slider_button"].id
 
 InteractivePolicy = Callable[[Observation], Action | None]
 
@@ -71,18 +76,14 @@ def run_interactive_episode(ep: Episode, policy: InteractivePolicy, rule: Succes
         q0 = start_qpos(info)
         boxes = object_boxes(info, q0)
         cls, box = boxes[ep.link]
-        springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
+        springs = button_springs(info, boxes)
         T = np.asarray(ep.placement, np.float64).reshape(4, 4)
         scale = episode_scale(object_points(info, q0, boxes), boxes, ep.link, ep.task)  # as the oracle's episode
         scene = EpisodeScene(info, T, scale, q0, springs)
         joint = joint_of_link(scene, ep.link)
         lo, hi = scene.joint_limits(joint.name)
         jr = JointRange(hi - lo, str(joint.type).startswith("revolute"))
-        along = motion_sign(info, ep.link, cls, box)
-        start, span = (lo, hi - lo) if along else (hi, lo - hi)
-
-        def read_progress() -> float:
-            return (scene.qpos(joint.name) - start) / span  # type: ignore[union-attr]
+        read_progress = progress_reader(scene, joint.name, motion_sign(info, ep.link, cls, box))
 
         def still(trace: list[float]) -> bool:
             return rule.is_still(np.asarray(trace), jr)

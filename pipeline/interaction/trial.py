@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
-from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.generate.builtin import surface_normals
 from pipeline.geometry.camera import backproject
 from pipeline.interaction.primitives import Action, action_plan, sample_action
@@ -29,14 +28,13 @@ from pipeline.manipulation.control import execute, follow_joints
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.observed import scene_points
 from pipeline.manipulation.roll_out import best_plan
-from pipeline.manipulation.start_state import object_boxes, start_qpos
+from pipeline.manipulation.start_state import button_springs, object_boxes, start_qpos
 from pipeline.manipulation.success import JointRange, SuccessRule
 from pipeline.manipulation.transit import transit_path
 from pipeline.sim.franka import ARM_DOF, Franka
 from pipeline.sim.sapien_scene import pose_matrix
 
 log = logging.getLogger(__name__)
-BUTTON_CLASS = PART_BY_NAME["slider_button"].id
 TRIAL_STEPS = 600
 """control steps a trial may take (transit, approach and a primitive take under 300)"""
 
@@ -91,7 +89,7 @@ def run_trial(setup: TrialSetup, action: Action | None = None, rule: LabelRule =
     info = read_object(Path(setup.folder))
     q0 = start_qpos(info)
     boxes = object_boxes(info, q0)
-    springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
+    springs = button_springs(info, boxes)
     scene = EpisodeScene(info, setup.placement, setup.scale, q0, springs)
     try:
         rng = np.random.default_rng(setup.seed)

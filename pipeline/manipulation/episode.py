@@ -23,7 +23,6 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
-from pipeline.assets.taxonomy import PART_BY_NAME
 from pipeline.manipulation.control import Recorder, execute, follow_joints
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.estimate_noise import EstimateNoise, noise_rng, noisy_estimate
@@ -34,6 +33,7 @@ from pipeline.manipulation.policies import Plan
 from pipeline.manipulation.roll_out import RollOut, best_plan, choose_placement, kinematic_arm
 from pipeline.manipulation.start_state import (
     anchor_point,
+    button_springs,
     episode_scale,
     motion_sign,
     object_boxes,
@@ -50,7 +50,6 @@ from pipeline.sim.franka import ARM_DOF
 from pipeline.sim.sapien_scene import pose_matrix
 
 log = logging.getLogger(__name__)
-BUTTON_CLASS = PART_BY_NAME["slider_button"].id
 DEFAULT_RULE = SuccessRule()
 
 @dataclass(frozen=True)
@@ -113,7 +112,9 @@ class EpisodeResult:
     """metres between the estimated and the true target part's box centre (world); NaN without an estimate"""
 
 
-def _progress_fn(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], float]:
+def progress_reader(scene: EpisodeScene, joint: str, along: bool) -> Callable[[], float]:
+    """The target's progress now: the fraction of `joint`'s range covered from its closed end (`along`: the
+    task's motion is the joint's positive one)."""
     lo, hi = scene.joint_limits(joint)
     start, span = (lo, hi - lo) if along else (hi, lo - hi)
     return lambda: (scene.qpos(joint) - start) / span
@@ -155,11 +156,11 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
                                                                                     scale, ep.seed)])
         placed = (T, scale)
         truth = boxes[ep.link][1].transformed(T, scale).t
-        springs = tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == BUTTON_CLASS and lk in info.joints)
+        springs = button_springs(info, boxes)
         scene = seams.scene(info, T, scale, q0, springs)
         joint = joint_of_link(scene, ep.link)
         along = motion_sign(info, ep.link, cls, boxes[ep.link][1])
-        read_progress = _progress_fn(scene, joint.name, along)
+        read_progress = progress_reader(scene, joint.name, along)
         lo, hi = scene.joint_limits(joint.name)
         jr = JointRange(hi - lo, str(joint.type).startswith("revolute"))
         rng = np.random.default_rng(ep.seed)

@@ -65,6 +65,12 @@ def part_swing_scale(boxes: dict[str, tuple[int, Box]], link: str, task: str) ->
     return swing_scale(task, box_corners(box.R, box.t, box.size), est.joint_axis, est.joint_origin)
 
 
+def button_springs(info: ObjectInfo, boxes: dict[str, tuple[int, Box]]) -> tuple[str, ...]:
+    """The joints (names) of the object's buttons: they get a return spring in an episode's scene."""
+    button = PART_BY_NAME["slider_button"].id
+    return tuple(info.joints[lk].name for lk, (c, _) in boxes.items() if c == button and lk in info.joints)
+
+
 def episode_scale(points: np.ndarray, boxes: dict[str, tuple[int, Box]], link: str, task: str) -> float:
     """The object's scale in an episode: `object_scale` of its points (M,3) (object frame, unscaled) and at most
     the target part's `part_swing_scale`."""
