@@ -5,6 +5,7 @@ from schemas.profile import PROFILES, Profile, get_profile
 from schemas.stages import (
                             AnnotateMeta,
                             AssetsMeta,
+                            BehaviourCloningMeta,
                             EvaluateMeta,
                             GeneratedMeta,
                             ManipulationMeta,
@@ -40,6 +41,7 @@ __all__ = [
     "TeacherMeta",
     "TrainingMeta",
     "TrialsMeta",
+    "BehaviourCloningMeta",
     "Where2actMeta",
     "all_contracts",
     "contract",

@@ -86,6 +86,12 @@ class Profile(BaseModel):
     where2act_epochs: int = Field(default=30, ge=1, description="epoch limit of TrainWhere2act")
     where2act_batch_size: int = Field(default=8, ge=1, description="trials per optimisation step")
     where2act_learning_rate: float = Field(default=1e-3, gt=0, description="Adam, for TrainWhere2act")
+    # learning from demonstrations (TrainBehaviourCloning; docs/conventions.md §13)
+    demo_points: int = Field(default=512, ge=8, description="observed object points per observation of a "
+                             "demonstration and of the behaviour-cloned policy")
+    bc_epochs: int = Field(default=150, ge=1, description="epoch limit of TrainBehaviourCloning")
+    bc_batch_size: int = Field(default=64, ge=1, description="observation-action pairs per optimisation step")
+    bc_learning_rate: float = Field(default=1e-3, gt=0, description="Adam, for TrainBehaviourCloning")
 
 
 PROFILES: dict[str, Profile] = {
@@ -122,6 +128,9 @@ PROFILES: dict[str, Profile] = {
         trial_points=256,
         where2act_epochs=2,
         where2act_batch_size=2,
+        demo_points=64,
+        bc_epochs=2,
+        bc_batch_size=16,
     ),
     "quick": Profile(
         name="quick",
@@ -153,6 +162,8 @@ PROFILES: dict[str, Profile] = {
         pose_face_classes=["hinge_door", "hinge_lid", "slider_lid"],
         manipulation_candidates=4,
         manipulation_spares=2,
+        where2act_epochs=8,
+        bc_epochs=100,
     ),
     "paper": Profile(
         name="paper",

@@ -123,7 +123,8 @@ class ManipulationMeta(StageMeta):
     distill_weight: float
     splits: list[str]
     perception: str
-    """fingerprint of the perception store the method used ('' for the oracle)"""
+    """fingerprint of the store of the network the method used (perception, or a learned baseline's policy; ''
+    for the oracle)"""
     n_episodes: int
     success_rate: dict[str, dict[str, float]]
     """task -> split -> fraction of episodes that succeeded (NaN: no episode)"""
@@ -163,6 +164,18 @@ class Where2actMeta(FitMeta):
     voxel: float
     trials: str
     """fingerprint of the trials store"""
+
+
+class BehaviourCloningMeta(FitMeta):
+    STAGE = "bc"
+    n_demonstrations: int
+    """the oracle's successful train-split episodes learned from (and held out)"""
+    n_train_samples: int
+    n_val_samples: int
+    """observation-action pairs trained on and held out"""
+    width: int
+    oracle: str
+    """fingerprint of the exact oracle's train-split manipulation store (the demonstrations)"""
 
 
 class ReportMeta(StageMeta):
@@ -336,6 +349,16 @@ MANIPULATION = register(StageContract(
           doc="report-camera key frames of the recorded episodes"),
         A("frame_episode", "int32", FRAME, doc="row of the episode the frame belongs to"),
         A("frame_step", "int32", FRAME, doc="control step of the frame"),
+        A("demo_points", "float32", ("demo", "point", "xyz"), chunk_lead=256,
+          doc="the exact oracle's train-split episodes as demonstrations (docs/conventions.md §13): the object's "
+              "observed points (world metres) of each observation, every DEMO_EVERY control steps"),
+        A("demo_state", "float32", ("demo", "state"), doc="the robot's state (joints 9, TCP position 3, TCP "
+                                                          "rotation's first two columns 6)"),
+        A("demo_action", "float32", ("demo", "action"),
+          doc="the commanded TCP pose at the next observation from the TCP now (translation metres, rotation "
+              "vector radians, world) and the fingers' commanded width over their open width"),
+        A("demo_episode", "int32", ("demo",), doc="row of the episode the observation belongs to"),
+        A("demo_step", "int32", ("demo",), doc="control step of the observation"),
     )))
 
 TRIAL = ("trial",)
@@ -371,6 +394,15 @@ WHERE2ACT = register(StageContract(
             A("val_loss", "float64", EPOCH, doc="the critic's term on the held-out trials (early stopping)"),
             *(A(f"val_{t}", "float64", EPOCH, doc="validation loss term") for t in ("actor", "actionability")),
             A("val_accuracy", "float64", EPOCH, doc="the critic's accuracy on the held-out trials"),
+            A("seconds", "float64", EPOCH, doc="wall time of the epoch, validation included"))))
+
+BEHAVIOUR_CLONING = register(StageContract(
+    stage="bc", task="TrainBehaviourCloning", meta=BehaviourCloningMeta,
+    doc="the behaviour-cloned point-cloud policy (PointNet, docs/conventions.md §13) trained on the oracle's "
+        "demonstrations. weights/net/<parameter>: the best epoch's state dict; figure curves.png: the curves",
+    arrays=(A("epoch", "int32", EPOCH, doc="0-based"), A("train_loss", "float64", EPOCH),
+            A("val_loss", "float64", EPOCH, doc="smooth L1 per standardised action number on the held-out "
+                                                "objects' demonstrations (early stopping)"),
             A("seconds", "float64", EPOCH, doc="wall time of the epoch, validation included"))))
 
 REPORT = register(StageContract(

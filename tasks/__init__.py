@@ -17,6 +17,7 @@ from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.report import RunBenchmark
 from tasks.runner import Item, PerItemStage
+from tasks.train_bc import TrainBehaviourCloning
 from tasks.train_perception import TrainPerception
 from tasks.train_teacher import TrainTeacher2D
 from tasks.train_where2act import TrainWhere2act
@@ -38,6 +39,7 @@ __all__ = [
     "RunBenchmark",
     "SamplePoints",
     "SkipObject",
+    "TrainBehaviourCloning",
     "StageTask",
     "StoreTarget",
     "TrainPerception",

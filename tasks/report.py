@@ -13,6 +13,7 @@ import numpy as np
 
 from pipeline.choices import parse_choices
 from pipeline.report import report_markdown as rm
+from pipeline.report.learned_report import LearnedSummary, bc_summary, where2act_summary
 from pipeline.report.tolerance_report import cell_params, grid_cells, success_by_cell
 from schemas import ReportMeta
 from stores import Store, StoreWriter
@@ -20,13 +21,31 @@ from tasks.annotate import Annotate
 from tasks.base import StageTask
 from tasks.evaluate import Evaluate
 from tasks.generate import GenerateImages
+from tasks.interaction import CollectTrials
 from tasks.manipulation import ORACLE, ManipulationBenchmark
 from tasks.points import SamplePoints
 from tasks.render import Render
+from tasks.train_bc import TrainBehaviourCloning
 from tasks.train_perception import TrainPerception
 from tasks.train_teacher import TrainTeacher2D
+from tasks.train_where2act import TrainWhere2act
 
 log = logging.getLogger(__name__)
+
+
+def learned_summaries(inputs: Mapping[str, Store], seconds: Mapping[str, Any], learned: list[str]
+                      ) -> dict[str, LearnedSummary]:
+    """The report's summary of each learned baseline in `learned`, from its upstream stores' metas and times."""
+    out: dict[str, LearnedSummary] = {}
+    for n in learned:
+        fit, label = inputs[f"policy_{n}"].stage_meta or {}, rm.METHOD_LABELS[n]
+        own = {k: np.asarray(inputs[f"train_{n}"].read(k)) for k in ("task", "split", "success")}
+        if n == "where2act":
+            out[label] = where2act_summary(inputs["trials"].stage_meta or {}, seconds.get("trials"), fit,
+                                           seconds.get("policy_where2act"), own)
+        else:
+            out[label] = bc_summary(seconds.get("oracle_train"), fit, seconds.get("policy_maniskill"), own)
+    return out
 
 
 class RunBenchmark(StageTask):
@@ -35,17 +54,28 @@ class RunBenchmark(StageTask):
 
     STAGE = "report"
     SEEDED = False
-    methods = luigi.Parameter(default=",".join(rm.METHOD_RUNS), description="comma-separated trained rows of the "
-                              f"report, of {', '.join(rm.METHOD_RUNS)} (the oracle always runs)")
+    methods = luigi.Parameter(default=",".join([*rm.METHOD_RUNS, *rm.LEARNED_RUNS]),
+                              description="comma-separated trained rows of the report, of "
+                              f"{', '.join([*rm.METHOD_RUNS, *rm.LEARNED_RUNS])} (the oracle always runs)")
     tolerance = luigi.BoolParameter(default=True, parsing=luigi.BoolParameter.EXPLICIT_PARSING,
                                     description="run the profile's tolerance grid (noisy oracles on train)")
 
+    def chosen(self) -> list[str]:
+        """`--methods` parsed (`parse_choices`: ValueError naming the choices for an unknown one)."""
+        return parse_choices(str(self.methods), [*rm.METHOD_RUNS, *rm.LEARNED_RUNS], "--methods")
+
     def method_runs(self) -> dict[str, dict[str, Any]]:
-        """The trained rows asked for by `--methods`, in `rm.METHOD_RUNS` order (`parse_choices`)."""
-        return {n: rm.METHOD_RUNS[n] for n in parse_choices(str(self.methods), list(rm.METHOD_RUNS), "--methods")}
+        """The perception rows asked for by `--methods`, in `rm.METHOD_RUNS` order."""
+        chosen = self.chosen()
+        return {n: p for n, p in rm.METHOD_RUNS.items() if n in chosen}
+
+    def learned_runs(self) -> dict[str, dict[str, Any]]:
+        """The learned baselines asked for by `--methods`, in `rm.LEARNED_RUNS` order."""
+        chosen = self.chosen()
+        return {n: p for n, p in rm.LEARNED_RUNS.items() if n in chosen}
 
     def own_params(self) -> dict[str, Any]:  # "disco,baseline" is the report "baseline,disco" is
-        return {**super().own_params(), "methods": list(self.method_runs())}
+        return {**super().own_params(), "methods": [*self.method_runs(), *self.learned_runs()]}
 
     def upstream(self) -> dict[str, StageTask]:
         runs = self.method_runs()
@@ -57,7 +87,18 @@ class RunBenchmark(StageTask):
             "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
             **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()},
             **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **{**ORACLE, **cell_params(g)})
-               for i, g in enumerate(self.prof.tolerance_grid if self.tolerance else [])}}
+               for i, g in enumerate(self.prof.tolerance_grid if self.tolerance else [])},
+            **{f"manipulation_{n}": self.clone(ManipulationBenchmark, **params) for n, params in
+               self.learned_runs().items()},
+            **{f"train_{n}": self.clone(ManipulationBenchmark, **params, splits="train") for n, params in
+               self.learned_runs().items()}}
+        learned = self.learned_runs()
+        if learned:
+            up["oracle_train"] = self.clone(ManipulationBenchmark, **{**ORACLE, "splits": "train"})
+        if "where2act" in learned:
+            up["trials"], up["policy_where2act"] = self.clone(CollectTrials), self.clone(TrainWhere2act)
+        if "maniskill" in learned:
+            up["policy_maniskill"] = self.clone(TrainBehaviourCloning)
         if any(up[f"perception_{n}"].distills for n in runs):  # type: ignore[attr-defined]
             up["teacher"] = self.clone(TrainTeacher2D)
         return up
@@ -70,8 +111,9 @@ class RunBenchmark(StageTask):
         writer.attrs["summary"], writer.attrs["training"] = json.dumps(rows), json.dumps(training)
         runs = self.method_runs()
         evaluated = {n: {k: np.asarray(inputs[f"evaluate_{n}"].read(k)) for k in rm.TABLE1_COLUMNS} for n in runs}
+        learned = self.learned_runs()
         manip = {n: {k: np.asarray(inputs[f"manipulation_{n}"].read(k)) for k in rm.EPISODE_COLUMNS +
-                     (rm.FRAME_COLUMNS if n == "oracle" else ())} for n in ("oracle", *runs)}
+                     (rm.FRAME_COLUMNS if n == "oracle" else ())} for n in ("oracle", *learned, *runs)}
         table1, table2, by_label = rm.report_tables(evaluated, manip)
         (writer.path / "table1.md").write_text(table1)
         writer.attrs["table1"], writer.attrs["table2"] = table1, table2
@@ -85,7 +127,8 @@ class RunBenchmark(StageTask):
                                      for i, c in enumerate(grid_cells(self.prof.tolerance_grid if self.tolerance else []))})
         figures = rm.method_figures({n: (inputs[f"perception_{n}"].path, inputs[f"evaluate_{n}"].path) for n in runs})
         report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, by_label,
-                                 rm.METHOD_LABELS["oracle"], poses, samples, tolerance, figures)
+                                 rm.METHOD_LABELS["oracle"], poses, samples, tolerance, figures,
+                                 learned_summaries(inputs, seconds, list(learned)))
         for name, content in rm.report_files(report).items():  # on whatever filesystem the root is
             (writer.path / name).write_bytes(content)
         return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})

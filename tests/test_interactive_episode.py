@@ -1,7 +1,7 @@
 """Interactive episodes in the real SAPIEN physics (`pipeline.interaction.interactive_episode`, Where2act's test-time
 loop): a policy that pulls a generated drawer's handle where the camera sees it opens the drawer over several
-rounds of act, release, re-observe; a policy with nothing to act on is a perception miss; an episode needs the
-oracle's scene."""
+rounds of act, release, re-observe (its first round ranking an action out of reach first: the episode goes on to
+the next); a policy with nothing to act on is a perception miss; an episode needs the oracle's scene."""
 
 from __future__ import annotations
 
@@ -43,8 +43,9 @@ def test_a_policy_pulling_the_seen_handle_opens_the_drawer_in_rounds(
     seen: list[int] = []
     robot_pixels: list[int] = []
 
-    def policy(obs: Observation) -> Action | None:
-        """Test-only: reads the segmentation to find the handle; pulls at its front-most observed point."""
+    def policy(obs: Observation) -> list[Action] | None:
+        """Test-only: reads the segmentation to find the handle; pulls at its front-most observed point (the first
+        round ranks a contact two metres beyond it first)."""
         pts = link_points(obs, info.links).get(handle)
         robot_pixels.append(int(((obs.depth > 0) & (obs.link_seg < 0)).sum()))
         seen.append(0 if pts is None else len(pts))
@@ -52,7 +53,9 @@ def test_a_policy_pulling_the_seen_handle_opens_the_drawer_in_rounds(
             return None
         front = pts[np.argmax(pts @ out)]
         close = est.handle.R[:, int(np.argmin(est.handle.size))]
-        return Action(front, -out, close - (close @ out) * out, "pull")
+        pull = Action(front, -out, close - (close @ out) * out, "pull")
+        far = Action(front + 2.0 * out, -out, pull.close, "pull")
+        return [far, pull] if len(seen) == 1 else [pull]
 
     res = run_interactive_episode(Episode(str(folder), "link_1", "open_drawer", seed=3, placement=T), policy)
     assert res.outcome.success, (res.outcome, seen)

@@ -162,16 +162,17 @@ def test_failing_task_exits_nonzero() -> None:
 
 
 def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """`make benchmark`'s command, the whole smoke DAG: two Luigi workers, with one of the three trained rows
-    (`--methods baseline`; the ablation row is the distilled one's path at w = 0, and the distilled row's teacher
-    and training run in test_training_stages), on a non-local root (`simremote://`: stores committed in place,
+    """`make benchmark`'s command, the whole smoke DAG: two Luigi workers, with one of the three perception rows
+    and both learned baselines (`--methods baseline,where2act,maniskill`; the ablation row is the distilled one's
+    path at w = 0, and the distilled row's teacher and training run in test_training_stages), on a non-local root (`simremote://`: stores committed in place,
     the lease lock for flock, object folders mirrored to a local disk for SAPIEN; the data half on a `memory://`
     root is test_fsspec_root's)."""
     sim_remote_fs.register()
     url = f"simremote://{tmp_path}/stores"
     monkeypatch.setenv("DISCO_STORE_ROOT", url)
     monkeypatch.setenv("DISCO_LOCAL_DIR", str(tmp_path / "local"))
-    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods", "baseline",
+    methods = "baseline,where2act,maniskill"
+    r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods", methods,
                simremote=True)
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"stage": "report"' in r.stderr
@@ -207,7 +208,7 @@ def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
         "task", "object_id", "link", "placement", "success")), strict=True) if ok}
     for t, o, lk, T in zip(*(cell.read(k) for k in ("task", "object_id", "link", "placement")), strict=True):
         assert np.array_equal(T, won[(t, o, lk)])  # its completed episodes only, in its scenes
-    for name in ("baseline",):  # the other methods run the oracle's completed candidates only
+    for name in ("baseline", "where2act", "maniskill"):  # the other methods run the oracle's completed candidates only
         other = stores.open("manipulation", fingerprint=report.meta.upstream[f"manipulation_{name}"])
         assert len(other.read("task")) == done and set(other.read("method")) <= {name}
         where = {(t, o, lk): T for t, o, lk, T in zip(*(oracle.read(k) for k in ("task", "object_id", "link",
@@ -217,18 +218,21 @@ def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
         fail, why, off = (np.asarray(other.read(k)) for k in ("failure", "detail", "estimate_offset"))
         miss = fail == "perception miss"
         assert all(why[miss]) and not any(why[~miss]), "a miss says why, nothing else has a detail"
-        assert np.isnan(off[miss]).all() and np.isfinite(off[~miss & (fail != "simulation error")]).all()
+        if name == "baseline":  # the learned baselines estimate no part box
+            assert np.isnan(off[miss]).all() and np.isfinite(off[~miss & (fail != "simulation error")]).all()
     assert "### What each method's estimate was" in text and "| miss: class not predicted |" in text
     if len(oracle.read("frame_episode")):  # recorded episodes: key frames and one video per task
         assert "![key frames](key_frames.png)" in text and (report.path / "key_frames.png").is_file()
         assert list(report.path.glob("episode_*.mp4"))
-    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--methods", "baseline", simremote=True)
+    r2 = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--methods", methods, simremote=True)
     assert r2.returncode == 0 and '"stage": "report"' not in r2.stderr, "a cached DAG re-runs nothing"
-    # Where2act's data and network on the same root: the trials run in the exact oracle's train-split scenes
-    r3 = _luigi("--module", "tasks", "TrainWhere2act", "--profile", "smoke", simremote=True)
-    assert r3.returncode == 0, r3.stderr[-3000:]
-    assert '"stage": "manipulation"' not in r3.stderr, "the oracle's train-split store is reused, not rebuilt"
-    trials = stores.open("trials")
+    for row in ("| where2act (interaction) |", "| maniskill (behaviour cloning) |", "Where2act (published)"):
+        assert row in text, row
+    assert "### Learned baselines: their data, training and own train objects" in text
+    # Where2act's data and network: the trials run in the exact oracle's train-split scenes
+    up = report.meta.upstream
+    assert up["oracle_train"] == cell.meta.upstream["oracle"]
+    trials = stores.open("trials", fingerprint=up["trials"])
     assert trials.meta.upstream["oracle"] == cell.meta.upstream["oracle"]
     ids, lab = trials.read("object_id"), trials.read("label")
     assert set(map(str, ids)) <= {str(o) for o, ok in zip(train.read("object_id"), train.read("success"),
@@ -238,9 +242,24 @@ def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     assert trials.read("movable")[:, 0].all(), "the contact, the first point, lies on a link a joint moves"
     assert np.all(np.abs(np.linalg.norm(trials.read("approach"), axis=1) - 1) < 1e-6)
     assert not (lab & np.isin(trials.read("failure"), ["unreachable", "ik failure", "arm blocked"])).any()
-    w2a = stores.open("where2act")
+    w2a = stores.open("where2act", fingerprint=up["policy_where2act"])
     assert w2a.meta.upstream["trials"] == trials.fingerprint and (w2a.stage_meta or {})["epochs_run"] == 2
     assert any(k.startswith("weights/net/") for k, _ in w2a.arrays())
+    # the behaviour-cloned policy: the exact oracle's train-split episodes are its demonstrations
+    episode, split = train.read("demo_episode"), np.array(list(map(str, train.read("split"))))
+    assert len(episode) and set(split[episode]) == {"train"} and train.read("demo_points").shape[1:] == (64, 3)
+    steps = train.read("demo_step")
+    assert all(np.array_equal(steps[episode == e], np.arange((episode == e).sum()) * 10) for e in set(episode))
+    assert len(oracle.read("demo_episode")) == 0, "the test splits' episodes are not demonstrations"
+    bc = stores.open("bc", fingerprint=up["policy_maniskill"])
+    assert bc.meta.upstream["oracle"] == up["oracle_train"] and (bc.stage_meta or {})["epochs_run"] == 2
+    meta = bc.stage_meta or {}
+    won = {int(e) for e in episode if train.read("success")[e]}
+    assert meta["n_demonstrations"] == len(won) and meta["n_train_samples"] + meta["n_val_samples"] == int(
+        np.isin(episode, list(won)).sum()), "the successful episodes' observations, all of them"
+    for name in ("where2act", "maniskill"):  # and each on its own train objects, in the oracle's train scenes
+        own = stores.open("manipulation", fingerprint=up[f"train_{name}"])
+        assert set(own.read("split")) <= {"train"} and len(own.read("task")) == int(train.read("success").sum())
 
 
 def test_one_oracle_task_serves_every_method() -> None:
@@ -252,7 +271,7 @@ def test_one_oracle_task_serves_every_method() -> None:
     ups = [t for n, t in RunBenchmark(profile="smoke").upstream().items() if n.startswith("manipulation_")]
     oracles = {u.task_id for t in ups for u in [t, *t.upstream().values()]
                if isinstance(u, ManipulationBenchmark) and u.method == "oracle"}
-    assert len(ups) == 4 and len(oracles) == 1, oracles
+    assert len(ups) == 6 and len(oracles) == 1, oracles
 
 
 def test_the_tolerance_cells_are_noisy_oracles_on_the_train_split() -> None:

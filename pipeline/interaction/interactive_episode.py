@@ -1,9 +1,10 @@
 """An episode driven by an interactive policy (docs/conventions.md §12): Where2act at test time.
 
 The episode's scene is the oracle's (its placement is required: every method runs in the oracle's scene), the
-first observation the same as every method's. Then, for up to `ROUNDS` rounds: the policy picks an action on
-what the camera sees (`Observation` -> `primitives.Action`, or None: nothing worth acting on), the arm performs
-it (`trial.perform`: the same plan shapes, transit, IK and checks as the trials), opens its fingers and backs
+first observation the same as every method's. Then, for up to `ROUNDS` rounds: the policy ranks actions on
+what the camera sees (`Observation` -> `primitives.Action`s best first, one action, or None: nothing worth
+acting on), the arm performs the first of them (at most `TRIES`) it can reach (`trial.perform`: the same plan
+shapes, transit, IK and checks as the trials; an unreachable one moves nothing), opens its fingers and backs
 off; the next round re-observes from the same viewpoint (the arm's own pixels are background). It stops when
 the task's success rule holds on the progress so far, when the step budget is spent, or when a round could not
 run (a policy with nothing to act on is a perception miss; an unreachable action ends it too). The judge reads
@@ -14,28 +15,20 @@ from __future__ import annotations
 
 import logging
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.assets.gapartnet_io import read_object
 from pipeline.interaction.primitives import Action
 from pipeline.interaction.trial import perform
 from pipeline.manipulation.control import execute
-from pipeline.manipulation.episode import DEFAULT_RULE, Episode, EpisodeResult, progress_reader
-from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
+from pipeline.manipulation.episode import DEFAULT_RULE, Episode, EpisodeResult
+from pipeline.manipulation.episode_scene import EpisodeScene, Observation
 from pipeline.manipulation.observed import scene_points
 from pipeline.manipulation.policies import CLOSE_STEPS, LINEAR_SPEED, Plan, Segment, hold, line, moved_back, steps_for
-from pipeline.manipulation.start_state import (
-    button_springs,
-    episode_scale,
-    motion_sign,
-    object_boxes,
-    object_points,
-    start_qpos,
-)
+from pipeline.manipulation.scene_setup import open_oracle_scene
 from pipeline.manipulation.success import JointRange, SuccessRule, judge
 from pipeline.sim.franka import GRIPPER_OPEN
 from pipeline.sim.sapien_scene import pose_matrix
@@ -47,10 +40,20 @@ ROUND_DISTANCE = {"pull": 0.25, "push": 0.05}
 """metres a round's primitive moves the hand, when the policy leaves it open: a round's pull goes on to a quarter
 metre (the trials' 8 cm open a 45 cm drawer by a sixth a round, and four rounds of some 250 control steps each
 reach 70 % of it within the 1,000-step budget); the stall at the end of a part's travel stops it earlier"""
+TRIES = 8
+"""ranked actions a round tries, best first, until one is reachable (the arm's base is fixed: a best-scored
+contact can lie beyond its reach)"""
 BACK_OFF = 0.08
 """metres the open hand backs off along its approach after a round"""
 
-InteractivePolicy = Callable[[Observation], Action | None]
+InteractivePolicy = Callable[[Observation], Action | Sequence[Action] | None]
+
+
+def ranked(got: Action | Sequence[Action] | None) -> list[Action]:
+    """A policy's answer as a list of actions, best first (empty: nothing to act on)."""
+    if got is None:
+        return []
+    return [got] if isinstance(got, Action) else list(got)
 
 
 def release_plan(tcp: np.ndarray) -> Plan:
@@ -72,18 +75,8 @@ def run_interactive_episode(ep: Episode, policy: InteractivePolicy, rule: Succes
     scene: EpisodeScene | None = None
     obs: Observation | None = None
     try:
-        info = read_object(Path(ep.folder))
-        q0 = start_qpos(info)
-        boxes = object_boxes(info, q0)
-        cls, box = boxes[ep.link]
-        springs = button_springs(info, boxes)
-        T = np.asarray(ep.placement, np.float64).reshape(4, 4)
-        scale = episode_scale(object_points(info, q0, boxes), boxes, ep.link, ep.task)  # as the oracle's episode
-        scene = EpisodeScene(info, T, scale, q0, springs)
-        joint = joint_of_link(scene, ep.link)
-        lo, hi = scene.joint_limits(joint.name)
-        jr = JointRange(hi - lo, str(joint.type).startswith("revolute"))
-        read_progress = progress_reader(scene, joint.name, motion_sign(info, ep.link, cls, box))
+        opened = open_oracle_scene(ep)
+        scene, jr, read_progress = opened.scene, opened.joint, opened.read_progress
 
         def still(trace: list[float]) -> bool:
             return rule.is_still(np.asarray(trace), jr)
@@ -93,14 +86,17 @@ def run_interactive_episode(ep: Episode, policy: InteractivePolicy, rule: Succes
         for k in range(rounds):
             if k:
                 obs = scene.reobserve(ep.image_size, ep.fov_deg)
-            action = policy(obs)
-            if action is None:
+            actions = ranked(policy(obs))
+            if not actions:
                 failure = "perception miss"
                 break
-            if action.distance is None:
-                action = replace(action, distance=ROUND_DISTANCE[action.primitive])
-            failure = perform(scene, robot, action, ep.link, read_progress, progress, still,
-                              rule.max_steps - len(progress), scene_points(obs))
+            for action in actions[:TRIES]:
+                if action.distance is None:
+                    action = replace(action, distance=ROUND_DISTANCE[action.primitive])
+                failure = perform(scene, robot, action, ep.link, read_progress, progress, still,
+                                  rule.max_steps - len(progress), scene_points(obs))
+                if failure != "unreachable":
+                    break
             if failure in ("unreachable", "simulation error", "too many steps"):
                 break  # nothing moved the scene, or nothing more may run
             released = execute(scene, robot, release_plan(pose_matrix(robot.tcp_pose())), read_progress,

@@ -3,7 +3,8 @@
 
 Each round: the object's observed pixels (no label of which part is which: the whole cloud, as the trials' clouds
 are, `trial.observed_pixels`), `n_points` of them kept (drawn by the episode's seed and the round), the network's
-best action on them (`where2act_training.best_action`), with the task's primitive (`trial_item.TASK_PRIMITIVE`).
+ranked actions on them, best first
+(`where2act_training.ranked_actions`: the episode performs the first the arm can reach), with the task's primitive (`trial_item.TASK_PRIMITIVE`).
 """
 
 from __future__ import annotations
@@ -11,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 from models.where2act_net import Where2actNet
-from pipeline.interaction.interactive_episode import InteractivePolicy
+from pipeline.interaction.interactive_episode import TRIES, InteractivePolicy
 from pipeline.interaction.primitives import Action
 from pipeline.interaction.trial import observed_pixels
 from pipeline.interaction.trial_item import TASK_PRIMITIVE
-from pipeline.interaction.where2act_training import best_action
+from pipeline.interaction.where2act_training import ranked_actions
 from pipeline.manipulation.episode_scene import Observation
 from pipeline.seeding import derive_seed
 
@@ -26,14 +27,14 @@ def where2act_policy(net: Where2actNet, voxel: float, task: str, n_points: int, 
     primitive = TASK_PRIMITIVE[task]
     rounds = [0]
 
-    def policy(obs: Observation) -> Action | None:
+    def policy(obs: Observation) -> list[Action] | None:
         points, normals, _ = observed_pixels(obs)
         if len(points) < 16:
             return None
         rng = np.random.default_rng(derive_seed(seed, "where2act", f"round/{rounds[0]}"))
         rounds[0] += 1
         keep = rng.choice(len(points), min(n_points, len(points)), replace=False)
-        choice = best_action(net, points[keep], normals[keep], voxel, top_points)
-        return Action(points[keep][choice.point], choice.approach, choice.close, primitive)
+        return [Action(points[keep][c.point], c.approach, c.close, primitive)
+                for c in ranked_actions(net, points[keep], normals[keep], voxel, top_points, n=TRIES)]
 
     return policy

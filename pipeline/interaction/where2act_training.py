@@ -115,27 +115,35 @@ class Choice:
 
 
 @torch.no_grad()
-def best_action(net: Where2actNet, points: np.ndarray, normals: np.ndarray, voxel: float, top_points: int = 32,
-                allowed: np.ndarray | None = None) -> Choice:
-    """The best action on a cloud points (N,3) world metres with normals (N,3) (the module's inference); `allowed`
-    (N,) bool: the points it may act on (None: all)."""
+def ranked_actions(net: Where2actNet, points: np.ndarray, normals: np.ndarray, voxel: float, top_points: int = 32,
+                   allowed: np.ndarray | None = None, n: int = 8) -> list[Choice]:
+    """The `n` best actions on a cloud points (N,3) world metres with normals (N,3), best first (the module's
+    inference): the `top_points` most actionable points, each point's best-scored proposal, ranked by the critic;
+    `allowed` (N,) bool: the points it may act on (None: all)."""
     net.eval()
     xyz, _, _ = unit_ball(points)
     t = torch.float32
     f = point_features(net, torch.from_numpy(xyz).to(t), torch.from_numpy(np.asarray(normals)).to(t),
                        torch.zeros(len(points), dtype=torch.int64), voxel)
     act = net.actionability_logit(f)
-    n = len(act)
+    m = len(act)
     if allowed is not None:
         ok = torch.from_numpy(np.asarray(allowed, bool))
         if not bool(ok.any()):
             raise ValueError("no point is allowed")
-        act, n = act.masked_fill(~ok, -torch.inf), int(ok.sum())
-    top = torch.topk(act, min(top_points, n)).indices
+        act, m = act.masked_fill(~ok, -torch.inf), int(ok.sum())
+    top = torch.topk(act, min(top_points, m)).indices
     p, a, c = net.proposal_scores(f[top])
-    i, k = divmod(int(p.argmax()), p.shape[1])
-    return Choice(int(top[i]), a[i, k].numpy().astype(np.float64), c[i, k].numpy().astype(np.float64),
-                  float(p[i, k]))
+    best, k = p.max(dim=1)
+    order = torch.argsort(best, descending=True)[:n]
+    return [Choice(int(top[i]), a[i, k[i]].numpy().astype(np.float64), c[i, k[i]].numpy().astype(np.float64),
+                   float(best[i])) for i in order.tolist()]
+
+
+def best_action(net: Where2actNet, points: np.ndarray, normals: np.ndarray, voxel: float, top_points: int = 32,
+                allowed: np.ndarray | None = None) -> Choice:
+    """The best of `ranked_actions`."""
+    return ranked_actions(net, points, normals, voxel, top_points, allowed, 1)[0]
 
 
 @dataclass(frozen=True)
@@ -179,12 +187,14 @@ class Trials:
                            self.close[r], np.asarray(self.label[r], np.float32))
 
 
-def split_trials(group: np.ndarray, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of the training and the validation trials: the validation holds the trials of about `val_fraction` of
-    the objects (drawn by seed; at least one object when there are two or more; none with one)."""
+def split_trials(group: np.ndarray, val_fraction: float, seed: int, stage: str = SEED_STAGE
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of the training and the validation trials (or any rows grouped by object, `group` (M,)): the
+    validation holds the rows of about `val_fraction` of the objects (drawn by (seed, `stage`); at least one object
+    when there are two or more; none with one)."""
     objects = sorted(set(map(str, group)))
     n_val = min(len(objects) - 1, max(1, round(val_fraction * len(objects)))) if len(objects) > 1 else 0
-    rng = np.random.default_rng(derive_seed(seed, SEED_STAGE, "validation"))
+    rng = np.random.default_rng(derive_seed(seed, stage, "validation"))
     val = set(rng.permutation(objects)[:n_val].tolist())
     is_val = np.array([str(g) in val for g in group], bool)
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)

@@ -141,8 +141,9 @@ def stage_episodes(read_assets: Callable[[str], Any], read_oracle: Callable[[str
 
 def method_params(params: dict[str, Any], method: str, noise: EstimateNoise) -> dict[str, Any]:
     """A ManipulationBenchmark's parameters as its fingerprint reads them: the noise as numbers ('0.02,10' is
-    '0.020,10.0'); no network settings for the oracle (they do not change its episodes), no distillation weight
-    for the baseline."""
+    '0.020,10.0'); no perception network settings for the oracle and the learned baselines (they do not change
+    their episodes), no distillation weight for the baseline."""
     params = {**params, "estimate_noise": [noise.shift, noise.turn]}
-    drop = {"oracle": ("feature_dim", "distill_weight"), "baseline": ("distill_weight",)}.get(method, ())
+    no_net = ("feature_dim", "distill_weight")
+    drop = {"oracle": no_net, "where2act": no_net, "maniskill": no_net, "baseline": ("distill_weight",)}.get(method, ())
     return {k: v for k, v in params.items() if k not in drop}

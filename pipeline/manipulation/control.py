@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterable, Iterator
+from typing import Protocol
 
 import numpy as np
 
@@ -38,6 +39,26 @@ EMPTY_GRIP = 0.002
 """metres: fingers closer than this after closing hold nothing"""
 
 
+class Grabber(Protocol):
+    """Something the control loop calls every `record_every` control steps (a camera, a demonstration)."""
+
+    def grab(self) -> None: ...
+
+
+class Recorders:
+    """Grabbers at their own rates (grabber, every so many control steps), the steps counted over the whole
+    episode (its transit and every plan after it): the control loop calls `grab` every step (`record_every` 1)."""
+
+    def __init__(self, *rates: tuple[Grabber, int]) -> None:
+        self.rates, self.step = rates, 0
+
+    def grab(self) -> None:
+        self.step += 1
+        for grabber, every in self.rates:
+            if self.step % every == 0:
+                grabber.grab()
+
+
 class Recorder:
     """A fixed report camera beside the arm, looking at the reach area."""
 
@@ -59,7 +80,7 @@ class Recorder:
 
 
 def follow_joints(arm: Franka, path: np.ndarray, gripper: float, read_progress: Callable[[], float],
-                  progress: list[float], recorder: Recorder | None, record_every: int, max_steps: int) -> str:
+                  progress: list[float], recorder: Grabber | None, record_every: int, max_steps: int) -> str:
     """Drive the arm along the joint positions `path` (n,9), one per control step (a transit,
     `transit.transit_path`), the fingers at `gripper`, appending the target's progress per step; returns the
     failure reason ('' when it ran to its end; 'too many steps' when `max_steps` steps ran out first, 'simulation
@@ -96,7 +117,7 @@ def hold_until_still(poses: np.ndarray, progress: list[float], still: Callable[[
 
 
 def execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[], float], progress: list[float],
-             link: str, recorder: Recorder | None, record_every: int, still: Callable[[list[float]], bool],
+             link: str, recorder: Grabber | None, record_every: int, still: Callable[[list[float]], bool],
              max_steps: int, path: list[np.ndarray] | None = None) -> str:
     """Follow the plan step by step, appending the target's progress per control step; returns the failure reason
     ('' when the plan ran to its end; 'too many steps' when `max_steps` steps ran out before it did; 'simulation

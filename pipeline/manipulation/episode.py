@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
-from pipeline.manipulation.control import Recorder, execute, follow_joints
+from pipeline.imitation.demonstration import DEMO_EVERY, DemoRecorder, DemoRequest
+from pipeline.manipulation.control import Grabber, Recorder, Recorders, execute, follow_joints
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.estimate_noise import EstimateNoise, noise_rng, noisy_estimate
 from pipeline.manipulation.grasp_retry import GRASP_RETRIES, retry_plan
@@ -121,10 +122,12 @@ def progress_reader(scene: EpisodeScene, joint: str, along: bool) -> Callable[[]
 
 
 def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRule = DEFAULT_RULE,
-                record_every: int = 0, record_size: int = 256, seams: Seams = REAL) -> EpisodeResult:
+                record_every: int = 0, record_size: int = 256, seams: Seams = REAL,
+                demo: DemoRequest | None = None) -> EpisodeResult:
     """Run one episode. `estimator` None is the oracle (with `ep.noise`, a noisy one). `record_every` > 0 keeps a
-    report-camera frame every so many control steps. A missed grasp is tried again with the plan moved by each of
-    `seams.grasp_retries` in turn. Never raises for a failure inside the episode."""
+    report-camera frame every so many control steps (counted over the episode). `demo`: record the episode as a
+    demonstration (its recorder is left in `demo.recorder`). A missed grasp is tried again with the plan moved by
+    each of `seams.grasp_retries` in turn. Never raises for a failure inside the episode."""
     progress: list[float] = []
     scene: EpisodeScene | None = None
     est: PartEstimate | None = None
@@ -179,9 +182,16 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
             est = got
         est = replace(est, scene=scene_points(obs))  # every method plans around what the camera saw
         robot = scene.add_robot()
-        recorder = Recorder(scene, record_size) if record_every > 0 else None
-        if recorder is not None:
-            frames = recorder.frames  # the recorder appends to it: every return below keeps the frames so far
+        rates: list[tuple[Grabber, int]] = []
+        if record_every > 0:
+            camera = Recorder(scene, record_size)
+            frames = camera.frames  # the recorder appends to it: every return below keeps the frames so far
+            rates.append((camera, record_every))
+        if demo is not None:
+            demo.recorder = DemoRecorder(scene, robot, demo.n_points, ep.seed, ep.fov_deg)
+            rates.append((demo.recorder, DEMO_EVERY))
+        recorder = Recorders(*rates) if rates else None
+        record_every = 1 if rates else 0  # the recorders count the episode's steps themselves
 
         def still(trace: list[float]) -> bool:
             return rule.is_still(np.asarray(trace), jr)

@@ -67,6 +67,7 @@ class EpisodeScene:
 
         get_scene()  # keep the process scene alive: freeing this one then costs no shader compile
         self.scene = new_scene(1.0 / SIM_HZ)
+        self._kept: dict[tuple[int, float], Any] = {}  # (size, fov) -> a camera `reobserve` keeps
         self.info, self.T_object, self.scale = info, np.asarray(T_object, np.float64), float(scale)
         loader = self.scene.create_urdf_loader()
         loader.fix_root_link = True
@@ -118,20 +119,27 @@ class EpisodeScene:
 
     def reobserve(self, size: int, fovy_deg: float) -> Observation:
         """Another picture from the viewpoint of `observe` (which must have run), the arm in it: its pixels are
-        background in `link_seg` (they belong to no object link), and what it hides is not seen."""
+        background in `link_seg` (they belong to no object link), and what it hides is not seen. Its camera stays
+        in the scene for the next picture of the same size (a policy observing every few steps)."""
         if self.camera_pose is None:
             raise RuntimeError("reobserve needs the viewpoint of an earlier observe")
-        return self._picture(self.camera_pose, size, fovy_deg)
+        return self._picture(self.camera_pose, size, fovy_deg, keep=True)
 
-    def _picture(self, T_cam: np.ndarray, size: int, fovy_deg: float) -> Observation:
-        cam = self.scene.add_camera("observation", int(size), int(size), float(np.radians(fovy_deg)), 0.01, 100.0)
+    def _picture(self, T_cam: np.ndarray, size: int, fovy_deg: float, keep: bool = False) -> Observation:
+        key = (int(size), float(fovy_deg))
+        cam = self._kept.get(key)
+        if cam is None:
+            cam = self.scene.add_camera("observation", int(size), int(size), float(np.radians(fovy_deg)), 0.01, 100.0)
         try:
             link_index = {name: i for i, name in enumerate(self.info.links)}
             id_to_link = {lk.entity.per_scene_id: link_index[lk.name] for lk in self.object.links
                           if lk.name in link_index}
             cap: Capture = capture(cam, T_cam, id_to_link)
         finally:
-            self.scene.remove_entity(cam.entity)
+            if keep:
+                self._kept[key] = cam
+            elif key not in self._kept:
+                self.scene.remove_entity(cam.entity)
         return Observation(cap.rgb, cap.depth, cap.link_seg, intrinsics(size, size, fovy_deg), T_cam)
 
     # -- the arm ---------------------------------------------------------------------------------------------------
@@ -142,6 +150,7 @@ class EpisodeScene:
 
     def close(self) -> None:
         """Free the scene's objects (the scene itself goes with its last reference)."""
+        self._kept.clear()
         for entity in list(self.scene.entities):
             self.scene.remove_entity(entity)
 

@@ -16,6 +16,7 @@ import numpy as np
 from pipeline.report.eval_tables import table1_markdown
 from pipeline.report.figures import save_figure
 from pipeline.report.generated_figure import generated_figure
+from pipeline.report.learned_report import LearnedSummary, learned_markdown
 from pipeline.report.manipulation_report import (
     episode_videos,
     failure_table_markdown,
@@ -36,8 +37,12 @@ EPISODE_COLUMNS = ("task", "object_id", "split", "success", "failure", "detail",
 """what Table 2 and the failure table read of each manipulation store"""
 FRAME_COLUMNS = ("frame_rgb", "frame_episode")
 """read from the oracle's store only: its recorded episodes are the report's key frames and videos"""
+LEARNED_RUNS: dict[str, dict[str, Any]] = {"where2act": {"method": "where2act"}, "maniskill": {"method": "maniskill"}}
+"""Table 2's learned baselines: name -> ManipulationBenchmark parameters (each also runs on the train split: its own
+train objects)"""
 METHOD_LABELS = {"baseline": "baseline (GAPartNet)", "disco_no_distill": "disco, no distillation (w = 0)",
-                 "disco": "disco", "oracle": "oracle (annotated poses)"}
+                 "disco": "disco", "oracle": "oracle (annotated poses)", "where2act": "where2act (interaction)",
+                 "maniskill": "maniskill (behaviour cloning)"}
 
 
 def evaluation_row(label: str, cols: Mapping[str, np.ndarray]) -> dict[str, Any]:
@@ -74,6 +79,8 @@ class ReportInputs:
     figures: Mapping[str, Mapping[str, bytes]] = field(default_factory=dict)
     """method label -> file name -> PNG bytes of its training curves (`curves_*.png`) and segmentation figures
     (`segmentation_*.png`), from `method_figures`"""
+    learned: Mapping[str, LearnedSummary] = field(default_factory=dict)
+    """method label -> a learned baseline's data, training and own-train-objects episodes"""
 
 
 def sample_views(render_rgb: Any, generated_rgb: Any, prompts: Any, category: np.ndarray, object_id: np.ndarray,
@@ -162,6 +169,12 @@ def write_report(folder: Path, r: ReportInputs) -> Path:
             "Per episode the estimate's box centre against the true part's (the oracle's: its refinement by the "
             "observed points), and why the perception misses missed (`detail` in the manipulation store says it "
             "per episode).", "", perception_table_markdown(r.manip)]
+    if r.learned:
+        out += ["### Learned baselines: their data, training and own train objects", "",
+                "Where2act learns from interaction trials in the exact oracle's train-split scenes, the behaviour-"
+                "cloned policy from the exact oracle's successful train-split episodes; both then run on the same "
+                "candidates, scenes and start states as every other method, and also on their own train objects "
+                "(the last column: that they learned to act at all).", "", learned_markdown(r.learned)]
     if r.tolerance:
         save_figure(tolerance_figure(r.tolerance), folder / "tolerance.png")
         out += ["### Tolerance of the policies to pose error (oracle, train split)", "",

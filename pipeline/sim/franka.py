@@ -124,6 +124,10 @@ class Franka:
             loader.set_link_patch_radius(name, FINGER_PATCH_RADIUS)
             loader.set_link_min_patch_radius(name, FINGER_PATCH_RADIUS)
         self.scene = scene
+        self.gripper_target = GRIPPER_OPEN
+        """the fingers' last commanded width (metres, `set_gripper`)"""
+        self.joint_targets = np.asarray(REST_QPOS, np.float64)
+        """the joints' last PD targets (9,) (`set_targets`)"""
         self.robot = loader.load(str(panda_urdf()))
         if self.robot is None:
             raise RuntimeError("SAPIEN could not load the Panda URDF")
@@ -151,14 +155,16 @@ class Franka:
         return np.asarray(self.robot.get_qpos(), np.float64)
 
     def set_targets(self, qpos: np.ndarray) -> None:
-        """PD targets of all 9 joints."""
+        """PD targets of all 9 joints (kept in `joint_targets`)."""
+        self.joint_targets = np.array(qpos, np.float64)
         for j, q in zip(self.joints, qpos, strict=True):
             j.set_drive_target(float(q))
 
     def set_gripper(self, width: float) -> None:
-        """Target each finger at `width` (metres, GRIPPER_SQUEEZE .. GRIPPER_OPEN)."""
+        """Target each finger at `width` (metres, GRIPPER_SQUEEZE .. GRIPPER_OPEN; kept in `gripper_target`)."""
+        self.gripper_target = float(np.clip(width, GRIPPER_SQUEEZE, GRIPPER_OPEN))
         for j in self.joints[ARM_DOF:]:
-            j.set_drive_target(float(np.clip(width, GRIPPER_SQUEEZE, GRIPPER_OPEN)))
+            j.set_drive_target(self.gripper_target)
 
     def tcp_pose(self) -> Any:
         """The tool centre point's pose (between the fingertips) in the world."""
