@@ -7,11 +7,11 @@ import logging
 import sys
 from pathlib import Path
 
-from bench import assets, dataset, evaluation, generate, manipulation, perception, runner, scaleout, store_io
+from bench import assets, dataset, evaluation, generate, learned, manipulation, perception, runner, scaleout, store_io
 
 SUITES = {"store": store_io.run, "assets": assets.run, "dataset": dataset.run,
           "generate": generate.run, "runner": runner.run, "perception": perception.run, "evaluation": evaluation.run,
-          "manipulation": manipulation.run,
+          "manipulation": manipulation.run, "learned": learned.run,
           "scaleout": scaleout.run}
 
 

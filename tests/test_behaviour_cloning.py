@@ -126,3 +126,31 @@ def test_a_policy_has_stopped_when_neither_its_command_nor_the_part_moves() -> N
     assert not stopped(still, [0.1] * n + [0.2]), "the part still moves"
     moving = [np.array([0.5 + 0.005 * k, 0.0, 0.4]) for k in range(n + 1)]
     assert not stopped(moving, [0.1] * (n + 1)), "the command still moves"
+
+
+def _random_demos(n: int = 40) -> Demos:
+    rng = np.random.default_rng(0)
+    return Demos(rng.normal(size=(n, 32, 3)).astype(np.float32), rng.normal(size=(n, STATE_DIM)).astype(np.float32),
+                 rng.normal(size=(n, 7)).astype(np.float32), np.array([f"o{k % 4}" for k in range(n)]))
+
+
+def test_a_resumed_cloning_run_matches_an_uninterrupted_one(tmp_path: Path) -> None:
+    d, cfg = _random_demos(), BCConfig(width=16, epochs=3, batch_size=8, patience=3)
+    full, net = train_bc(d, cfg, progress=False)
+    ck = tmp_path / "bc.pt"
+    train_bc(d, BCConfig(width=16, epochs=2, batch_size=8, patience=3), ck, progress=False)
+    resumed, again = train_bc(d, cfg, ck, progress=False)
+    assert resumed.resumed_epochs == 2 and full.resumed_epochs == 0
+    assert resumed.curves["train_loss"] == pytest.approx(full.curves["train_loss"], rel=1e-6)
+    assert all(torch.equal(a, b) for a, b in zip(net.state_dict().values(), again.state_dict().values(), strict=True))
+
+
+def test_validation_holds_out_whole_objects_and_no_demonstrations_is_refused() -> None:
+    from pipeline.imitation.bc_training import SEED_STAGE
+    from pipeline.interaction.where2act_training import split_trials
+
+    d = _random_demos()
+    train, val = split_trials(d.group, 0.25, 0, SEED_STAGE)
+    assert len(val) and not set(d.group[train]) & set(d.group[val])
+    with pytest.raises(ValueError, match="no demonstrations"):
+        train_bc(Demos(d.points[:0], d.state[:0], d.action[:0], d.group[:0]), BCConfig(), progress=False)
