@@ -12,24 +12,18 @@ part still over the last observations; nothing more would happen but the clock);
 
 from __future__ import annotations
 
-import logging
-import traceback
-from pathlib import Path
-
 import numpy as np
 import torch
 
 from models.pointnet_policy import PointNetPolicy
 from pipeline.imitation.demonstration import DEMO_EVERY, apply_delta, observe_for_policy, state_tcp
 from pipeline.manipulation.episode import DEFAULT_RULE, Episode, EpisodeResult
-from pipeline.manipulation.episode_scene import EpisodeScene, Observation
 from pipeline.manipulation.policies import line
 from pipeline.manipulation.roll_out import IK_TOLERANCE
-from pipeline.manipulation.scene_setup import open_oracle_scene
-from pipeline.manipulation.success import FLUNG, JointRange, SuccessRule, judge
+from pipeline.manipulation.scene_setup import OracleScene, run_in_oracle_scene
+from pipeline.manipulation.success import FLUNG, SuccessRule, judge
 from pipeline.sim.franka import ARM_DOF, GRIPPER_OPEN, GRIPPER_SQUEEZE
 
-log = logging.getLogger(__name__)
 STOPPED = (10, 0.03, 0.005)
 """observations, metres, progress: the policy has stopped when over the last so many observations (2 s) its
 commanded TCP moved less than so far (1.5 cm/s; the plans move at 15, press at 2) and the target part's progress
@@ -51,30 +45,21 @@ def run_bc_episode(ep: Episode, net: PointNetPolicy, n_points: int, rule: Succes
                    ) -> EpisodeResult:
     """Run one episode with the policy `net` on `n_points` observed points an observation. `ep.placement` is
     required. Never raises for a failure inside the episode."""
-    if ep.placement is None:
-        raise ValueError("a behaviour-cloning episode runs in the oracle's scene: give its placement")
-    progress: list[float] = []
-    jr = JointRange(1.0, False)
-    failure = ""
-    scene: EpisodeScene | None = None
-    obs: Observation | None = None
     net.eval()
-    try:
-        opened = open_oracle_scene(ep)
-        scene, jr, read_progress = opened.scene, opened.joint, opened.read_progress
-        obs = scene.observe(np.random.default_rng(ep.seed), ep.image_size, ep.fov_deg)
+
+    def act(opened: OracleScene, progress: list[float]) -> str:
+        scene, read_progress = opened.scene, opened.read_progress
+        opened.observation = scene.observe(np.random.default_rng(ep.seed), ep.image_size, ep.fov_deg)
         robot = scene.add_robot()
         q = robot.joint_targets
-        index = 0
         commands: list[np.ndarray] = []  # (3,) the commanded TCP position at each observation
         marks: list[float] = []  # the progress at each observation
-        while len(progress) < rule.max_steps and not failure:
-            seen = observe_for_policy(scene, robot, n_points, ep.seed, index, ep.fov_deg)
-            index += 1
+        while len(progress) < rule.max_steps:
+            seen = observe_for_policy(scene, robot, n_points, ep.seed, len(commands), ep.fov_deg)
             commands.append(seen.command[:3, 3])
             marks.append(progress[-1] if progress else 0.0)
             if stopped(commands, marks):
-                break
+                return ""
             action = net(torch.from_numpy(seen.points[None]), torch.from_numpy(seen.state[None]))[0].numpy()
             grip = GRIPPER_OPEN if action[6] >= 0.5 else GRIPPER_SQUEEZE  # open or closed, as the plans command
             goal = apply_delta(state_tcp(seen.state), action[:6].astype(np.float64))
@@ -89,16 +74,9 @@ def run_bc_episode(ep: Episode, net: PointNetPolicy, n_points: int, rule: Succes
                 robot.control_step()
                 progress.append(float(read_progress()))
                 if not FLUNG[0] <= progress[-1] <= FLUNG[1]:
-                    failure = "simulation error"
-                    break
-            if not failure and judge(np.asarray(progress), jr, rule).success:
-                break
-    except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
-        log.warning("behaviour-cloning episode %s %s %s: %s\n%s", Path(ep.folder).name, ep.link, ep.task, exc,
-                    traceback.format_exc())
-        failure = "simulation error"
-    finally:
-        if scene is not None:
-            scene.close()
-    trace = np.asarray(progress, np.float64)
-    return EpisodeResult(judge(trace, jr, rule, failure), trace, None, [], obs, jr, ep.placement, float("nan"))
+                    return "simulation error"
+            if judge(np.asarray(progress), opened.joint, rule).success:
+                return ""
+        return ""
+
+    return run_in_oracle_scene(ep, rule, "behaviour-cloning", act)

@@ -13,11 +13,8 @@ the target part's progress trace, as for every other method; the policy never se
 
 from __future__ import annotations
 
-import logging
-import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
@@ -25,15 +22,14 @@ from pipeline.interaction.primitives import Action
 from pipeline.interaction.trial import perform
 from pipeline.manipulation.control import execute
 from pipeline.manipulation.episode import DEFAULT_RULE, Episode, EpisodeResult
-from pipeline.manipulation.episode_scene import EpisodeScene, Observation
+from pipeline.manipulation.episode_scene import Observation
 from pipeline.manipulation.observed import scene_points
 from pipeline.manipulation.policies import CLOSE_STEPS, LINEAR_SPEED, Plan, Segment, hold, line, moved_back, steps_for
-from pipeline.manipulation.scene_setup import open_oracle_scene
-from pipeline.manipulation.success import JointRange, SuccessRule, judge
+from pipeline.manipulation.scene_setup import OracleScene, run_in_oracle_scene
+from pipeline.manipulation.success import SuccessRule, judge
 from pipeline.sim.franka import GRIPPER_OPEN
 from pipeline.sim.sapien_scene import pose_matrix
 
-log = logging.getLogger(__name__)
 ROUNDS = 5
 """interactions an episode may take (Where2act's test-time loop: act, re-observe, act again)"""
 ROUND_DISTANCE = {"pull": 0.25, "push": 0.05}
@@ -67,29 +63,22 @@ def run_interactive_episode(ep: Episode, policy: InteractivePolicy, rule: Succes
                             rounds: int = ROUNDS) -> EpisodeResult:
     """Run one episode with `policy` (the module's loop). `ep.placement` is required. Never raises for a failure
     inside the episode."""
-    if ep.placement is None:
-        raise ValueError("an interactive episode runs in the oracle's scene: give its placement")
-    progress: list[float] = []
-    jr = JointRange(1.0, False)
-    failure = ""
-    scene: EpisodeScene | None = None
-    obs: Observation | None = None
-    try:
-        opened = open_oracle_scene(ep)
+
+    def act(opened: OracleScene, progress: list[float]) -> str:
         scene, jr, read_progress = opened.scene, opened.joint, opened.read_progress
 
         def still(trace: list[float]) -> bool:
             return rule.is_still(np.asarray(trace), jr)
 
-        obs = scene.observe(np.random.default_rng(ep.seed), ep.image_size, ep.fov_deg)
+        obs = opened.observation = scene.observe(np.random.default_rng(ep.seed), ep.image_size, ep.fov_deg)
         robot = scene.add_robot()
+        failure = ""
         for k in range(rounds):
             if k:
                 obs = scene.reobserve(ep.image_size, ep.fov_deg)
             actions = ranked(policy(obs))
             if not actions:
-                failure = "perception miss"
-                break
+                return "perception miss"
             for action in actions[:TRIES]:
                 if action.distance is None:
                     action = replace(action, distance=ROUND_DISTANCE[action.primitive])
@@ -98,21 +87,13 @@ def run_interactive_episode(ep: Episode, policy: InteractivePolicy, rule: Succes
                 if failure != "unreachable":
                     break
             if failure in ("unreachable", "simulation error", "too many steps"):
-                break  # nothing moved the scene, or nothing more may run
+                return failure  # nothing moved the scene, or nothing more may run
             released = execute(scene, robot, release_plan(pose_matrix(robot.tcp_pose())), read_progress,
                                progress, ep.link, None, 0, still, rule.max_steps - len(progress))
             if released in ("simulation error", "too many steps"):
-                failure = released
-                break
+                return released
             if judge(np.asarray(progress), jr, rule).success:
-                failure = ""
-                break
-    except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
-        log.warning("interactive episode %s %s %s: %s\n%s", Path(ep.folder).name, ep.link, ep.task, exc,
-                    traceback.format_exc())
-        failure = "simulation error"
-    finally:
-        if scene is not None:
-            scene.close()
-    trace = np.asarray(progress, np.float64)
-    return EpisodeResult(judge(trace, jr, rule, failure), trace, None, [], obs, jr, ep.placement, float("nan"))
+                return ""
+        return failure
+
+    return run_in_oracle_scene(ep, rule, "interactive", act)

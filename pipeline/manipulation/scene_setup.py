@@ -1,9 +1,12 @@
 """The oracle's scene of an episode, opened for a policy that acts on its own observations (the Where2act and
 behaviour-cloning episodes): the object in the oracle's placement and scale, its start state and springs, the
-target joint's range and progress reader."""
+target joint's range and progress reader; and the frame such an episode runs in (`run_in_oracle_scene`: open,
+act, judge, close, a crash inside being the episode's 'simulation error')."""
 
 from __future__ import annotations
 
+import logging
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.assets.gapartnet_io import read_object
-from pipeline.manipulation.episode import Episode, progress_reader
-from pipeline.manipulation.episode_scene import EpisodeScene, joint_of_link
+from pipeline.manipulation.episode import Episode, EpisodeResult, progress_reader
+from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.start_state import (
     button_springs,
     episode_scale,
@@ -21,7 +24,9 @@ from pipeline.manipulation.start_state import (
     object_points,
     start_qpos,
 )
-from pipeline.manipulation.success import JointRange
+from pipeline.manipulation.success import JointRange, SuccessRule, judge
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -31,6 +36,8 @@ class OracleScene:
     scene: EpisodeScene
     joint: JointRange
     read_progress: Callable[[], float]
+    observation: Observation | None = None
+    """the episode's first observation, once the policy's loop has taken it"""
 
 
 def open_oracle_scene(ep: Episode) -> OracleScene:
@@ -53,3 +60,30 @@ def open_oracle_scene(ep: Episode) -> OracleScene:
     except Exception:
         scene.close()
         raise
+
+
+def run_in_oracle_scene(ep: Episode, rule: SuccessRule, what: str,
+                        act: Callable[[OracleScene, list[float]], str]) -> EpisodeResult:
+    """An episode of a policy in the oracle's scene: `act(scene, progress)` runs the policy's loop, appending the
+    target's progress per control step, and returns its failure reason ('' none); the trace is judged by `rule`.
+    `ep.placement` is required (ValueError, before anything runs). Never raises for a failure inside the episode:
+    an exception there (`what` names the policy in the log) is a 'simulation error'."""
+    if ep.placement is None:
+        raise ValueError(f"the {what} episode runs in the oracle's scene: give its placement")
+    progress: list[float] = []
+    opened: OracleScene | None = None
+    try:
+        opened = open_oracle_scene(ep)
+        failure = act(opened, progress)
+    except Exception as exc:  # noqa: BLE001 - any crash inside an episode is that episode's failure
+        log.warning("%s episode %s %s %s: %s\n%s", what, Path(ep.folder).name, ep.link, ep.task, exc,
+                    traceback.format_exc())
+        failure = "simulation error"
+    finally:
+        if opened is not None:
+            opened.scene.close()
+    jr = opened.joint if opened is not None else JointRange(1.0, False)
+    trace = np.asarray(progress, np.float64)
+    return EpisodeResult(judge(trace, jr, rule, failure), trace, None, [],
+                         opened.observation if opened is not None else None, jr, ep.placement, float("nan"))
+
