@@ -143,11 +143,13 @@ def test_corrupt_upstream_stops_downstream(toy: Path, store_root: Path) -> None:
         stores.open("toy_a")
 
 
-def _luigi(*args: str, env_extra: dict | None = None, simremote: bool = False) -> subprocess.CompletedProcess:
-    """The `luigi` command with `args`; `simremote`: its entry point in a process that knows `simremote://`."""
+def _luigi(*args: str, env_extra: dict | None = None, simremote: bool = False, timeout: float = 600
+           ) -> subprocess.CompletedProcess:
+    """The `luigi` command with `args`; `simremote`: its entry point in a process that knows `simremote://`;
+    `timeout` seconds before it is killed."""
     env = dict(os.environ, PYTHONPATH=f"{REPO / 'tests'}:{REPO}", **(env_extra or {}))
     cmd = [sys.executable, "-c", sim_remote_fs.LUIGI_RUN] if simremote else [str(Path(sys.executable).parent / "luigi")]
-    return subprocess.run([*cmd, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    return subprocess.run([*cmd, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
 
 
 def test_luigi_help() -> None:
@@ -173,7 +175,7 @@ def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     monkeypatch.setenv("DISCO_LOCAL_DIR", str(tmp_path / "local"))
     methods = "baseline,where2act,maniskill"
     r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods", methods,
-               simremote=True)
+               simremote=True, timeout=1000)  # 487 s measured alone; the learned baselines' episodes are most of it
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"stage": "report"' in r.stderr
     report = stores.open("report")
@@ -310,7 +312,12 @@ def test_run_benchmark_leaves_out_the_methods_not_asked_for() -> None:
     assert {"perception_baseline", "evaluate_baseline", "manipulation_baseline", "manipulation_oracle"} <= only
     assert "teacher" not in only and not any(n.endswith(("_disco", "_disco_no_distill")) for n in only)
     assert "teacher" in ups("disco") and "teacher" not in ups("disco_no_distill")
-    assert set(RunBenchmark(profile="smoke").upstream()) == ups("disco,disco_no_distill,baseline")  # the default
+    assert set(RunBenchmark(profile="smoke").upstream()) == ups("disco,disco_no_distill,baseline,where2act,maniskill")
+    w2a = ups("where2act")  # a learned baseline: its data, its network, its test-split and train-split episodes
+    assert {"trials", "policy_where2act", "manipulation_where2act", "train_where2act", "oracle_train"} <= w2a
+    assert "policy_maniskill" not in w2a and "perception_baseline" not in w2a and "teacher" not in w2a
+    assert {"policy_maniskill", "manipulation_maniskill", "train_maniskill"} <= ups("maniskill") and \
+        "trials" not in ups("maniskill")
     assert RunBenchmark(profile="smoke", methods="disco,baseline").fingerprint == \
         RunBenchmark(profile="smoke", methods="baseline,disco").fingerprint
     assert RunBenchmark(profile="smoke", methods="baseline").fingerprint != RunBenchmark(profile="smoke").fingerprint
