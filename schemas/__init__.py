@@ -1,11 +1,11 @@
 """Pydantic models: profiles, store metadata, and the contract of every stage's store (the one stage registry)."""
 
 from schemas.contracts import ArraySpec, StageContract, all_contracts, contract, register, stage_meta_model, task_name
+from schemas.learned_stages import BehaviourCloningMeta, TrialsMeta, Where2actMeta
 from schemas.profile import PROFILES, Profile, get_profile
 from schemas.stages import (
                             AnnotateMeta,
                             AssetsMeta,
-                            BehaviourCloningMeta,
                             EvaluateMeta,
                             GeneratedMeta,
                             ManipulationMeta,
@@ -15,8 +15,6 @@ from schemas.stages import (
                             ReportMeta,
                             TeacherMeta,
                             TrainingMeta,
-                            TrialsMeta,
-                            Where2actMeta,
 )
 from schemas.store_meta import SCHEMA_VERSION, SkippedObject, StageMeta, StoreMeta
 

@@ -1,4 +1,4 @@
-"""CollectTrials: the interaction trials a Where2act-style baseline learns from (contract `schemas.stages.TRIALS`,
+"""CollectTrials: the interaction trials a Where2act-style baseline learns from (contract `schemas.learned_stages.TRIALS`,
 per-item function `pipeline.interaction.trial_item.collect_trials`, docs/conventions.md §12).
 
     luigi --module tasks CollectTrials
@@ -15,7 +15,7 @@ import numpy as np
 
 from pipeline.interaction.trial_item import TASK_PRIMITIVE, collect_trials
 from pipeline.manipulation.candidates import completed
-from schemas import TrialsMeta, stages
+from schemas import TrialsMeta, learned_stages
 from stores import Store, StoreWriter
 from tasks.base import StageTask
 from tasks.manipulation import ORACLE, ManipulationBenchmark
@@ -27,7 +27,7 @@ SPLIT = "train"
 class CollectTrials(PerItemStage):
     """Interaction trials in the oracle's train-split scenes."""
 
-    contract = stages.TRIALS
+    contract = learned_stages.TRIALS
     function = collect_trials
     EMPTY_INNER = {"points": (0, 3), "normals": (0, 3), "movable": (0,), "approach": (3,), "close": (3,)}
     IN_PROCESS = True  # like the episode stages: one scene at a time, on half the machine

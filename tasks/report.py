@@ -9,12 +9,9 @@ from collections.abc import Mapping
 from typing import Any
 
 import luigi
-import numpy as np
 
-from pipeline.choices import parse_choices
 from pipeline.report import report_markdown as rm
-from pipeline.report.learned_report import LearnedSummary, bc_summary, where2act_summary
-from pipeline.report.tolerance_report import cell_params, grid_cells, success_by_cell
+from pipeline.report.tolerance_report import cell_params
 from schemas import ReportMeta
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
@@ -25,27 +22,13 @@ from tasks.interaction import CollectTrials
 from tasks.manipulation import ORACLE, ManipulationBenchmark
 from tasks.points import SamplePoints
 from tasks.render import Render
+from tasks.report_inputs import read_report_inputs
 from tasks.train_bc import TrainBehaviourCloning
 from tasks.train_perception import TrainPerception
 from tasks.train_teacher import TrainTeacher2D
 from tasks.train_where2act import TrainWhere2act
 
 log = logging.getLogger(__name__)
-
-
-def learned_summaries(inputs: Mapping[str, Store], seconds: Mapping[str, Any], learned: list[str]
-                      ) -> dict[str, LearnedSummary]:
-    """The report's summary of each learned baseline in `learned`, from its upstream stores' metas and times."""
-    out: dict[str, LearnedSummary] = {}
-    for n in learned:
-        fit, label = inputs[f"policy_{n}"].stage_meta or {}, rm.METHOD_LABELS[n]
-        own = {k: np.asarray(inputs[f"train_{n}"].read(k)) for k in ("task", "split", "success")}
-        if n == "where2act":
-            out[label] = where2act_summary(inputs["trials"].stage_meta or {}, seconds.get("trials"), fit,
-                                           seconds.get("policy_where2act"), own)
-        else:
-            out[label] = bc_summary(seconds.get("oracle_train"), fit, seconds.get("policy_maniskill"), own)
-    return out
 
 
 class RunBenchmark(StageTask):
@@ -60,45 +43,33 @@ class RunBenchmark(StageTask):
     tolerance = luigi.BoolParameter(default=True, parsing=luigi.BoolParameter.EXPLICIT_PARSING,
                                     description="run the profile's tolerance grid (noisy oracles on train)")
 
-    def chosen(self) -> list[str]:
-        """`--methods` parsed (`parse_choices`: ValueError naming the choices for an unknown one)."""
-        return parse_choices(str(self.methods), [*rm.METHOD_RUNS, *rm.LEARNED_RUNS], "--methods")
-
-    def method_runs(self) -> dict[str, dict[str, Any]]:
-        """The perception rows asked for by `--methods`, in `rm.METHOD_RUNS` order."""
-        chosen = self.chosen()
-        return {n: p for n, p in rm.METHOD_RUNS.items() if n in chosen}
-
-    def learned_runs(self) -> dict[str, dict[str, Any]]:
-        """The learned baselines asked for by `--methods`, in `rm.LEARNED_RUNS` order."""
-        chosen = self.chosen()
-        return {n: p for n, p in rm.LEARNED_RUNS.items() if n in chosen}
+    def runs(self) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+        """The perception rows and the learned baselines asked for by `--methods` (`rm.chosen_runs`)."""
+        return rm.chosen_runs(str(self.methods))
 
     def own_params(self) -> dict[str, Any]:  # "disco,baseline" is the report "baseline,disco" is
-        return {**super().own_params(), "methods": [*self.method_runs(), *self.learned_runs()]}
+        return {**super().own_params(), "methods": [n for r in self.runs() for n in r]}
 
     def upstream(self) -> dict[str, StageTask]:
-        runs = self.method_runs()
+        runs, learned = self.runs()
         up: dict[str, StageTask] = {
             "assets": self.assets(), "render": self.clone(Render), "points": self.clone(SamplePoints),
             "annotate": self.clone(Annotate), "generated": self.clone(GenerateImages),
             **{f"perception_{n}": self.clone(TrainPerception, **params) for n, params in runs.items()},
             **{f"evaluate_{n}": self.clone(Evaluate, **params) for n, params in runs.items()},
             "manipulation_oracle": self.clone(ManipulationBenchmark, **ORACLE),
-            **{f"manipulation_{name}": self.clone(ManipulationBenchmark, **params) for name, params in runs.items()},
+            **{f"manipulation_{n}": self.clone(ManipulationBenchmark, **params) for n, params in
+               {**runs, **learned}.items()},
             **{f"tolerance_{i}": self.clone(ManipulationBenchmark, **{**ORACLE, **cell_params(g)})
                for i, g in enumerate(self.prof.tolerance_grid if self.tolerance else [])},
-            **{f"manipulation_{n}": self.clone(ManipulationBenchmark, **params) for n, params in
-               self.learned_runs().items()},
             **{f"train_{n}": self.clone(ManipulationBenchmark, **params, splits="train") for n, params in
-               self.learned_runs().items()}}
-        learned = self.learned_runs()
+               learned.items()},
+            **{f"policy_{n}": self.clone(TrainWhere2act if n == "where2act" else TrainBehaviourCloning)
+               for n in learned}}
         if learned:
             up["oracle_train"] = self.clone(ManipulationBenchmark, **{**ORACLE, "splits": "train"})
         if "where2act" in learned:
-            up["trials"], up["policy_where2act"] = self.clone(CollectTrials), self.clone(TrainWhere2act)
-        if "maniskill" in learned:
-            up["policy_maniskill"] = self.clone(TrainBehaviourCloning)
+            up["trials"] = self.clone(CollectTrials)
         if any(up[f"perception_{n}"].distills for n in runs):  # type: ignore[attr-defined]
             up["teacher"] = self.clone(TrainTeacher2D)
         return up
@@ -109,26 +80,10 @@ class RunBenchmark(StageTask):
         for name in ("stage", "fingerprint", "objects", "skipped"):
             writer.write(name, [r[name] for r in rows], dims=("stage",))
         writer.attrs["summary"], writer.attrs["training"] = json.dumps(rows), json.dumps(training)
-        runs = self.method_runs()
-        evaluated = {n: {k: np.asarray(inputs[f"evaluate_{n}"].read(k)) for k in rm.TABLE1_COLUMNS} for n in runs}
-        learned = self.learned_runs()
-        manip = {n: {k: np.asarray(inputs[f"manipulation_{n}"].read(k)) for k in rm.EPISODE_COLUMNS +
-                     (rm.FRAME_COLUMNS if n == "oracle" else ())} for n in ("oracle", *learned, *runs)}
-        table1, table2, by_label = rm.report_tables(evaluated, manip)
-        (writer.path / "table1.md").write_text(table1)
-        writer.attrs["table1"], writer.attrs["table2"] = table1, table2
-        log.info("report: Table 1\n%s\nTable 2\n%s\nstages %s; training %s", table1, table2, rows, training)
-        gen, ren = inputs["generated"], inputs["render"]
-        samples = rm.sample_views(ren["rgb"], gen["rgb"], gen["prompt"], ren.read("category"), ren.read("object_id"),
-                                  ren.read("view_object"))
-        poses = {rm.METHOD_LABELS[n]: p.read_text() for n in runs if (p := inputs[f"evaluate_{n}"].path / "pose.md").is_file()}
-        seconds = {n: inputs[n].group.attrs.get("build_seconds") for n in inputs}
-        tolerance = success_by_cell({c: {k: inputs[f"tolerance_{i}"].read(k) for k in ("task", "success")}
-                                     for i, c in enumerate(grid_cells(self.prof.tolerance_grid if self.tolerance else []))})
-        figures = rm.method_figures({n: (inputs[f"perception_{n}"].path, inputs[f"evaluate_{n}"].path) for n in runs})
-        report = rm.ReportInputs(self.profile_name, rows, seconds, training, table1, table2, by_label,
-                                 rm.METHOD_LABELS["oracle"], poses, samples, tolerance, figures,
-                                 learned_summaries(inputs, seconds, list(learned)))
+        report = read_report_inputs(inputs, self.profile_name, *self.runs(), rows, training,
+                                    self.prof.tolerance_grid if self.tolerance else [])
+        (writer.path / "table1.md").write_text(report.table1)
+        writer.attrs["table1"], writer.attrs["table2"] = report.table1, report.table2
         for name, content in rm.report_files(report).items():  # on whatever filesystem the root is
             (writer.path / name).write_bytes(content)
         return ReportMeta(stages={n: inputs[n].fingerprint for n in inputs})

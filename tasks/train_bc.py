@@ -1,5 +1,5 @@
 """TrainBehaviourCloning: the ManiSkill-style point-cloud policy cloned from the exact oracle's train-split
-demonstrations (contract `schemas.stages.BEHAVIOUR_CLONING`, training in `pipeline.imitation.bc_training`,
+demonstrations (contract `schemas.learned_stages.BEHAVIOUR_CLONING`, training in `pipeline.imitation.bc_training`,
 docs/conventions.md §13).
 
     luigi --module tasks TrainBehaviourCloning
@@ -13,7 +13,7 @@ import numpy as np
 
 from pipeline.imitation.bc_training import SEED_STAGE, BCConfig, Demos, train_bc
 from pipeline.interaction.where2act_training import split_trials
-from schemas import BehaviourCloningMeta, stages
+from schemas import BehaviourCloningMeta, learned_stages
 from stores import Store, StoreWriter
 from tasks.base import StageTask
 from tasks.manipulation import ORACLE, ManipulationBenchmark
@@ -30,13 +30,13 @@ def read_demos(store: Store) -> Demos:
     objects = np.array(list(map(str, store.read("object_id"))), dtype=str)
     keep = success[episode] if len(episode) else np.zeros(0, bool)
     return Demos(np.asarray(store.read("demo_points"))[keep], np.asarray(store.read("demo_state"))[keep],
-                 np.asarray(store.read("demo_action"))[keep], objects[episode[keep]])
+                 np.asarray(store.read("demo_action"))[keep], objects[episode[keep]], episode[keep])
 
 
 class TrainBehaviourCloning(TrainingStage):
     """The PointNet policy from the oracle's recorded train-split episodes."""
 
-    contract = stages.BEHAVIOUR_CLONING
+    contract = learned_stages.BEHAVIOUR_CLONING
     PROFILE_FIELDS = ("val_fraction", "bc_epochs", "bc_batch_size", "bc_learning_rate", "patience")
 
     def upstream(self) -> dict[str, StageTask]:
@@ -53,10 +53,8 @@ class TrainBehaviourCloning(TrainingStage):
         result, net = train_bc(demos, cfg, self.checkpoint)
         self.write_run(writer, result, {"net": net}, f"TrainBehaviourCloning ({self.profile_name})")
         train, val = split_trials(demos.group, cfg.val_fraction, cfg.seed, SEED_STAGE)
-        episodes = np.asarray(inputs["oracle"].read("demo_episode"))
         self._n_objects = len(set(demos.group))
         return BehaviourCloningMeta(**fit_fields(result, sorted(set(demos.group[val]))),
-                                    n_demonstrations=len(set(episodes[np.asarray(inputs["oracle"].read("success"),
-                                                                                 bool)[episodes]].tolist())),
+                                    n_demonstrations=len(set(demos.episode.tolist())),
                                     n_train_samples=len(train), n_val_samples=len(val), width=cfg.width,
                                     oracle=inputs["oracle"].fingerprint)

@@ -1,5 +1,5 @@
 """TrainWhere2act: the Where2act-style network learned from the interaction trials (contract
-`schemas.stages.WHERE2ACT`, training in `pipeline.interaction.where2act_training`, docs/conventions.md §12).
+`schemas.learned_stages.WHERE2ACT`, training in `pipeline.interaction.where2act_training`, docs/conventions.md §12).
 
     luigi --module tasks TrainWhere2act
 """
@@ -11,7 +11,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from pipeline.interaction.where2act_training import Trials, Where2actConfig, split_trials, train_where2act
-from schemas import Where2actMeta, stages
+from schemas import Where2actMeta, learned_stages
 from stores import Store, StoreWriter
 from tasks.base import StageTask
 from tasks.interaction import CollectTrials
@@ -30,7 +30,7 @@ def read_trials(store: Store) -> Trials:
 class TrainWhere2act(TrainingStage):
     """The critic, actor and actionability heads on the project's sparse UNet, from the trials."""
 
-    contract = stages.WHERE2ACT
+    contract = learned_stages.WHERE2ACT
     PROFILE_FIELDS = ("val_fraction", "where2act_epochs", "where2act_batch_size", "where2act_learning_rate",
                       "patience", "voxel_size", "unet_levels")
 

@@ -117,7 +117,7 @@ def test_a_cloned_episode_needs_the_oracles_scene(
 
 
 def test_a_policy_has_stopped_when_neither_its_command_nor_the_part_moves() -> None:
-    from pipeline.imitation.bc_episode import STOPPED, stopped
+    from pipeline.imitation.bc_episode import IDLE, STOPPED, stopped
 
     n = STOPPED[0]
     still = [np.array([0.5, 0.0, 0.4])] * (n + 1)
@@ -126,6 +126,10 @@ def test_a_policy_has_stopped_when_neither_its_command_nor_the_part_moves() -> N
     assert not stopped(still, [0.1] * n + [0.2]), "the part still moves"
     moving = [np.array([0.5 + 0.005 * k, 0.0, 0.4]) for k in range(n + 1)]
     assert not stopped(moving, [0.1] * (n + 1)), "the command still moves"
+    wandering = [np.array([0.5 + 0.005 * k, 0.0, 0.4]) for k in range(IDLE + 1)]
+    assert stopped(wandering, [0.1] * (IDLE + 1)), "the hand wanders, the part has not moved for IDLE observations"
+    assert not stopped(wandering[:IDLE], [0.1] * IDLE)
+    assert not stopped(wandering, [0.1] * IDLE + [0.3]), "the part moves"
 
 
 def _random_demos(n: int = 40) -> Demos:

@@ -7,8 +7,9 @@ open or closed), played back over the next `DEMO_EVERY` steps as the demonstrati
 commanded TCP pose moved along a straight line to the action's pose, IK per step from the previous targets; a pose
 IK cannot reach holds the targets where they are). It stops when the task's success rule holds on the progress so
 far, when the step budget is spent, or when the policy has stopped (`STOPPED`: its commanded TCP and the target
-part still over the last observations; nothing more would happen but the clock); the judge reads the target part's progress trace, as for every other method
-(the policy never sees which part is the target)."""
+part still over the last observations, or the part still for `IDLE` of them; nothing more would happen but the
+clock); the judge reads the target part's progress trace, as for every other method (the policy never sees which
+part is the target)."""
 
 from __future__ import annotations
 
@@ -17,23 +18,29 @@ import torch
 
 from models.pointnet_policy import PointNetPolicy
 from pipeline.imitation.demonstration import DEMO_EVERY, apply_delta, observe_for_policy, state_tcp
+from pipeline.manipulation.control import drive_step
 from pipeline.manipulation.episode import DEFAULT_RULE, Episode, EpisodeResult
 from pipeline.manipulation.policies import line
 from pipeline.manipulation.roll_out import IK_TOLERANCE
 from pipeline.manipulation.scene_setup import OracleScene, run_in_oracle_scene
-from pipeline.manipulation.success import FLUNG, SuccessRule, judge
-from pipeline.sim.franka import ARM_DOF, GRIPPER_OPEN, GRIPPER_SQUEEZE
+from pipeline.manipulation.success import SuccessRule, judge
+from pipeline.sim.franka import GRIPPER_OPEN, GRIPPER_SQUEEZE
 
 STOPPED = (10, 0.03, 0.005)
 """observations, metres, progress: the policy has stopped when over the last so many observations (2 s) its
 commanded TCP moved less than so far (1.5 cm/s; the plans move at 15, press at 2) and the target part's progress
 changed less than so much"""
+IDLE = 40
+"""observations (8 s) without the target part's progress changing by `STOPPED`'s amount after which a policy has
+stopped too, wherever its hand goes (the oracle's plans touch the part within about 300 control steps)"""
 
 
 def stopped(commands: list[np.ndarray], marks: list[float]) -> bool:
-    """Whether the policy has stopped (`STOPPED`), from the commanded TCP positions (3,) and the progress at each
-    observation so far."""
+    """Whether the policy has stopped (`STOPPED`, `IDLE`), from the commanded TCP positions (3,) and the progress at
+    each observation so far."""
     n, metres, change = STOPPED
+    if len(marks) > IDLE and np.ptp(marks[-IDLE - 1:]) < change:
+        return True
     if len(commands) <= n:
         return False
     recent = np.asarray(commands[-n - 1:])
@@ -69,11 +76,7 @@ def run_bc_episode(ep: Episode, net: PointNetPolicy, n_points: int, rule: Succes
                 res = robot.ik(target, initial=q)
                 if (res.ok or res.error <= IK_TOLERANCE) and robot.within_limits(res.qpos):
                     q = res.qpos
-                robot.set_targets(np.concatenate([q[:ARM_DOF], [grip, grip]]))
-                robot.set_gripper(grip)
-                robot.control_step()
-                progress.append(float(read_progress()))
-                if not FLUNG[0] <= progress[-1] <= FLUNG[1]:
+                if not drive_step(robot, q, grip, read_progress, progress):
                     return "simulation error"
             if judge(np.asarray(progress), opened.joint, rule).success:
                 return ""

@@ -10,7 +10,7 @@ corrective labels, as DART does)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,12 +33,14 @@ SHIFT = 0.02
 @dataclass(frozen=True)
 class Demos:
     """Observation-action pairs: points (M,N,3) world metres, state (M,STATE_DIM), action (M,ACTION_DIM) float32,
-    and each pair's object (M,) (what validation holds out)."""
+    each pair's object (M,) (what validation holds out) and its demonstration (M,) (an episode id; empty: not
+    known)."""
 
     points: np.ndarray
     state: np.ndarray
     action: np.ndarray
     group: np.ndarray
+    episode: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
 @dataclass(frozen=True)

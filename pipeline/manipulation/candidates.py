@@ -100,15 +100,19 @@ def episodes(cands: Sequence[Candidate], done: Mapping[tuple[str, str, str], obj
 
 def episode_args(cand: Candidate, seed: int, record: bool, method: str, settings: Mapping[str, Any],
                  estimate_noise: str, extra: Mapping[str, Any],
-                 done: Mapping[tuple[str, str, str], list[float]] | None) -> dict[str, Any]:
+                 done: Mapping[tuple[str, str, str], list[float]] | None, demo_points: int = 0) -> dict[str, Any]:
     """The keyword arguments of `episode_item.run_candidate` for one episode: the candidate, its seed, whether it
     is recorded (never with box noise), the profile's `settings` (image_size, fov_deg, n_points, max_steps), the
-    method's `extra` (`perception_args`) and, with `done` (the exact oracle's `completed`), its placement."""
+    method's `extra` (`method_run.method_args`) and, with `done` (the exact oracle's `completed`), its placement;
+    `demo_points` > 0 (the exact oracle): a train-split episode is also recorded as a demonstration of so many
+    points an observation."""
     task, _, oid, folder, link = cand
     args = {"folder": folder, "link": link, "task": task, "method": method, "seed": seed, **settings,
             "record": record and parse_noise(estimate_noise).exact, "estimate_noise": estimate_noise, **extra}
     if done is not None:
         args["placement"] = done[(task, oid, link)]
+    if demo_points > 0 and cand[1] == "train":
+        args["demo_points"] = demo_points
     return args
 
 

@@ -79,6 +79,17 @@ class Recorder:
         self.frames.append(cap.rgb.copy())
 
 
+def drive_step(arm: Franka, q: np.ndarray, gripper: float, read_progress: Callable[[], float],
+               progress: list[float]) -> bool:
+    """One control step towards the joint positions `q` (9,) (arm joints used), the fingers at `gripper`, the
+    target's progress appended; False when that progress is NaN or flung (`FLUNG`: the physics failing)."""
+    arm.set_targets(np.concatenate([q[:ARM_DOF], [gripper, gripper]]))
+    arm.set_gripper(gripper)
+    arm.control_step()
+    progress.append(float(read_progress()))
+    return bool(FLUNG[0] <= progress[-1] <= FLUNG[1])  # NaN fails the test too
+
+
 def follow_joints(arm: Franka, path: np.ndarray, gripper: float, read_progress: Callable[[], float],
                   progress: list[float], recorder: Grabber | None, record_every: int, max_steps: int) -> str:
     """Drive the arm along the joint positions `path` (n,9), one per control step (a transit,
@@ -88,11 +99,7 @@ def follow_joints(arm: Franka, path: np.ndarray, gripper: float, read_progress: 
     for step, q in enumerate(path, start=1):
         if step > max_steps:
             return "too many steps"
-        arm.set_targets(np.concatenate([q[:ARM_DOF], [gripper, gripper]]))
-        arm.set_gripper(gripper)
-        arm.control_step()
-        progress.append(float(read_progress()))
-        if not FLUNG[0] <= progress[-1] <= FLUNG[1]:
+        if not drive_step(arm, q, gripper, read_progress, progress):
             return "simulation error"
         if recorder is not None and step % record_every == 0:
             recorder.grab()
@@ -156,12 +163,8 @@ def execute(scene: EpisodeScene, arm: Franka, p: Plan, read_progress: Callable[[
                         break  # hold the part where it got to, as at a stall; the judge decides
                     return "ik failure"
                 q = res.qpos
-            arm.set_targets(np.concatenate([q[:ARM_DOF], [seg.gripper, seg.gripper]]))
-            arm.set_gripper(seg.gripper)
-            arm.control_step()
             step += 1
-            progress.append(float(read_progress()))
-            if not FLUNG[0] <= progress[-1] <= FLUNG[1]:  # NaN fails the test too
+            if not drive_step(arm, q, seg.gripper, read_progress, progress):
                 return "simulation error"
             if recorder is not None and step % record_every == 0:
                 recorder.grab()

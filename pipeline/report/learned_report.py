@@ -62,3 +62,19 @@ def learned_markdown(rows: Mapping[str, LearnedSummary]) -> str:
     lines = ["| method | data | training | successes on its own train objects |", "|---|---|---|---|"]
     lines += [f"| {label} | {s.data} | {s.training} | {s.on_train} |" for label, s in rows.items()]
     return "\n".join(lines) + "\n"
+
+
+def learned_summaries(labels: Mapping[str, str], trials: Mapping[str, Any], fits: Mapping[str, Mapping[str, Any]],
+                      seconds: Mapping[str, Any], own: Mapping[str, Mapping[str, np.ndarray]]
+                      ) -> dict[str, LearnedSummary]:
+    """label -> summary of each learned baseline named in `labels` (name -> label): from the trials store's meta
+    (`trials`, where2act's), each one's policy store meta (`fits`), the build seconds of the upstream stores by
+    report name (`trials`, `policy_<name>`, `oracle_train`) and its own train-split episodes (`own`)."""
+    out: dict[str, LearnedSummary] = {}
+    for n, label in labels.items():
+        if n == "where2act":
+            out[label] = where2act_summary(trials, seconds.get("trials"), fits[n], seconds.get(f"policy_{n}"), own[n])
+        else:
+            out[label] = bc_summary(seconds.get("oracle_train"), fits[n], seconds.get(f"policy_{n}"), own[n])
+    return out
+

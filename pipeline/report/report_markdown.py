@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.choices import parse_choices
 from pipeline.report.eval_tables import table1_markdown
 from pipeline.report.figures import save_figure
 from pipeline.report.generated_figure import generated_figure
@@ -40,6 +41,14 @@ FRAME_COLUMNS = ("frame_rgb", "frame_episode")
 LEARNED_RUNS: dict[str, dict[str, Any]] = {"where2act": {"method": "where2act"}, "maniskill": {"method": "maniskill"}}
 """Table 2's learned baselines: name -> ManipulationBenchmark parameters (each also runs on the train split: its own
 train objects)"""
+def chosen_runs(text: str) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+    """`RunBenchmark --methods` parsed (`parse_choices`: ValueError naming the choices for an unknown one): the
+    perception rows asked for, in `METHOD_RUNS` order, and the learned baselines, in `LEARNED_RUNS` order."""
+    chosen = parse_choices(text, [*METHOD_RUNS, *LEARNED_RUNS], "--methods")
+    return ({n: p for n, p in METHOD_RUNS.items() if n in chosen},
+            {n: p for n, p in LEARNED_RUNS.items() if n in chosen})
+
+
 METHOD_LABELS = {"baseline": "baseline (GAPartNet)", "disco_no_distill": "disco, no distillation (w = 0)",
                  "disco": "disco", "oracle": "oracle (annotated poses)", "where2act": "where2act (interaction)",
                  "maniskill": "maniskill (behaviour cloning)"}
