@@ -1,7 +1,8 @@
 """The learned baselines' cost on this machine (docs/conventions.md §12, §13), what sizes their data: interaction
 trials per minute, and oracle episodes per minute recording a demonstration, against the exact oracle's episodes per
 minute in its recorded scene (what every other method runs); the Where2act and behaviour-cloning episodes per minute
-(randomly initialised networks: the whole loop, to the step budget when they do not succeed); behaviour cloning's
+(randomly initialised networks: the whole loop, to the step budget when they do not succeed); the demonstration
+episode with the arm drawn with its collision meshes against its glTF meshes; behaviour cloning's
 seconds per epoch per 1,000 observation-action pairs against the same epoch without the shifted observations. All on
 the generated Table of the tests (its drawer), in the same run."""
 
@@ -27,6 +28,7 @@ from pipeline.interaction.interactive_episode import run_interactive_episode
 from pipeline.interaction.trial import TrialSetup, run_trial
 from pipeline.interaction.where2act_policy import where2act_policy
 from pipeline.manipulation.episode import Episode, run_episode
+from pipeline.sim import franka
 
 
 def _per_minute(fn: Any, repeats: int) -> float:
@@ -58,6 +60,11 @@ def run() -> list[dict[str, Any]]:
         oracle = _per_minute(lambda: run_episode(placed), 2)
         req = DemoRequest(512)
         recorded = _per_minute(lambda: run_episode(placed, demo=req), 2)
+        saved, franka.LIGHT_VISUALS = franka.LIGHT_VISUALS, ()
+        try:  # the arm drawn with its glTF meshes, as before
+            recorded_gltf = _per_minute(lambda: run_episode(placed, demo=req), 1)
+        finally:
+            franka.LIGHT_VISUALS = saved
         trials = _per_minute(lambda: run_trial(TrialSetup(str(folder), first.placement, first.scale, 7, "pull", 800)),
                              4)
         torch.manual_seed(0)
@@ -74,6 +81,8 @@ def run() -> list[dict[str, Any]]:
     ref = f"exact oracle, its scene reused, {oracle:.1f} /min"
     return [report("learned: interaction trials/min, 800 px", trials, "/min", ref, trials / oracle),
             report("learned: oracle episodes/min recording a demonstration", recorded, "/min", ref, recorded / oracle),
+            report("learned: demonstration episodes/min, the arm drawn with its collision meshes", recorded, "/min",
+                   f"drawn with its glTF meshes {recorded_gltf:.1f} /min", recorded / recorded_gltf),
             report("learned: where2act episodes/min (random weights)", interactive, "/min", ref, interactive / oracle),
             report("learned: behaviour-cloning episodes/min (random weights)", cloned, "/min", ref, cloned / oracle),
             report("learned: behaviour cloning s/epoch per 1,000 pairs", shifted, "s",

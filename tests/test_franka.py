@@ -110,3 +110,42 @@ def test_the_exact_jacobian_matches_central_differences(arm: Franka) -> None:
         assert J.shape == (6, ARM_DOF)
         np.testing.assert_allclose(J, ref, atol=2e-4)
         np.testing.assert_allclose(np.linalg.norm(J[3:], axis=0), 1.0, atol=1e-6)  # revolute joints
+
+
+def _arm_picture(light: bool) -> tuple[np.ndarray, list[list[int]], np.ndarray]:
+    """A 160-px depth picture (H,W) of the Panda alone (drawn `light` or with its glTF meshes), each link's collision
+    groups, and its joints after a second driven towards a bent pose with the fingers closing."""
+    from pipeline.geometry.camera import look_at
+    from pipeline.render.views import capture
+
+    scene = new_scene(1.0 / SIM_HZ)
+    arm = Franka(scene, light_visuals=light)
+    groups = [list(s.get_collision_groups()) for link in arm.robot.get_links() for s in link.collision_shapes]
+    cam = scene.add_camera("look", 160, 160, np.radians(60.0), 0.01, 10.0)
+    T = look_at(np.array([1.2, -0.9, 0.7]), np.array([0.1, 0.0, 0.4]))
+    depth = capture(cam, T, {}).depth.copy()
+    arm.set_targets(np.asarray(REST_QPOS) + np.array([0.4, 0.5, -0.3, -0.6, 0.2, 0.5, -0.4, 0.0, 0.0]))
+    arm.set_gripper(0.0)
+    for _ in range(CONTROL_HZ):
+        arm.control_step()
+    return depth, groups, arm.qpos
+
+
+def test_the_arm_is_drawn_with_its_collision_meshes_and_moves_as_the_urdf_says() -> None:
+    """`light_visuals` swaps what the cameras see, nothing else: the links' render meshes are their collision STL
+    files (the fingers keep theirs), the outline in a picture is the glTF meshes' within a few pixels, and the
+    physics (collision shapes, the SRDF's collision-free pairs, the drives) gives the same joints to the bit."""
+    scene = new_scene(1.0 / SIM_HZ, lights=False)
+    drawn = {link.name: [s.filename for s in link.entity.find_component_by_type(
+        sapien.render.RenderBodyComponent).render_shapes]
+        for link in Franka(scene).robot.get_links()
+        if link.entity.find_component_by_type(sapien.render.RenderBodyComponent) is not None}
+    assert all(f.endswith(f"collision/{n.removeprefix('panda_')}.stl")
+               for n, files in drawn.items() if n != "panda_leftfinger" and n != "panda_rightfinger" for f in files)
+    assert drawn["panda_leftfinger"][0].endswith("visual/finger.glb") and len(drawn) == 11
+    light, light_groups, light_q = _arm_picture(True)
+    full, full_groups, full_q = _arm_picture(False)
+    assert light_groups == full_groups and any(g[2] for g in full_groups), "the SRDF's pairs are loaded"
+    assert np.array_equal(light_q, full_q)
+    a, b = light > 0, full > 0
+    assert b.sum() > 1000 and (a & b).sum() / (a | b).sum() > 0.85, ((a & b).sum(), (a | b).sum())

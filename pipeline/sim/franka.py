@@ -6,6 +6,13 @@ copied files), found with `importlib.util.find_spec`, so `mani_skill` itself is 
 gymnasium, and its declared dependencies (an unpinned torch through pytorch_kinematics, mplib, nvidia-ml-py) would
 replace the CPU torch, which is why `make setup` installs it with `--no-deps`.
 
+What the cameras see of the arm (`LIGHT_VISUALS`): the links and hand are drawn with their collision meshes (the
+URDF's own STL files: the same frames, what the physics touches), the fingers with their visual meshes. lavapipe's
+cost of a picture is its triangles, and the glTF visual meshes (10 MB) made a 160-px picture with the arm in it
+0.4 to 0.5 s against 0.14 s (`make bench`'s learned section): every re-observation of a policy, every demonstration
+step and every recorded frame pays it. The physics is the URDF's either way (the collision shapes, masses, and the
+SRDF's collision-free pairs are untouched).
+
 Control: `CONTROL_HZ` control steps a second, `SIM_HZ` physics steps a second (`SIM_HZ // CONTROL_HZ` physics
 steps per control step); each control step sets the seven arm joints' and the two fingers' PD targets; before every
 physics step the passive forces (gravity, Coriolis) are fed forward. Lengths in metres, world frame (z up).
@@ -28,6 +35,11 @@ ARM_DOF = 7
 STIFFNESS, DAMPING, FORCE_LIMIT = 1000.0, 100.0, 100.0
 """arm joint drives (N·m/rad, N·m·s/rad, N·m)"""
 GRIPPER_STIFFNESS, GRIPPER_DAMPING, GRIPPER_FORCE = 1000.0, 100.0, 30.0
+LIGHT_VISUALS: tuple[str, ...] = ("panda_link0", "panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
+                 "panda_link6", "panda_link7", "panda_hand")
+"""links drawn with their collision mesh (module docstring); the fingers keep their own (50 kB)"""
+ARM_GREY = (0.82, 0.82, 0.84, 1.0)
+"""RGBA of the collision meshes as drawn (STL files carry no material)"""
 GRIPPER_OPEN, GRIPPER_CLOSED = 0.04, 0.0
 """finger joint positions (metres each side)"""
 GRIPPER_SQUEEZE = -0.01
@@ -111,10 +123,31 @@ class IKResult:
     """norm of the remaining 6-d pose error"""
 
 
-class Franka:
-    """A Panda articulation in `scene` with its base at `base_pose` (a sapien.Pose)."""
+def draw_collision_meshes(builder: Any) -> int:
+    """Give the `LIGHT_VISUALS` links of a parsed articulation `builder` their collision meshes as visuals
+    (module docstring), in place, before it is built. Returns how many visual meshes it swapped."""
+    import sapien
 
-    def __init__(self, scene: Any, base_pose: Any = None) -> None:
+    grey = sapien.render.RenderMaterial(base_color=list(ARM_GREY))
+    swapped = 0
+    for link in builder.link_builders:
+        if link.name not in LIGHT_VISUALS:
+            continue
+        meshes = [c.filename for c in link.collision_records if c.filename]
+        if len(meshes) != 1 or not link.visual_records:
+            raise RuntimeError(f"the Panda's {link.name} has {len(meshes)} collision meshes; one was expected")
+        for r in link.visual_records:
+            if r.type == "file":
+                r.filename, r.material = meshes[0], grey
+                swapped += 1
+    return swapped
+
+
+class Franka:
+    """A Panda articulation in `scene` with its base at `base_pose` (a sapien.Pose); `light_visuals`: drawn with
+    the collision meshes (module docstring)."""
+
+    def __init__(self, scene: Any, base_pose: Any = None, light_visuals: bool = True) -> None:
         import sapien
 
         loader = scene.create_urdf_loader()
@@ -128,9 +161,12 @@ class Franka:
         """the fingers' last commanded width (metres, `set_gripper`)"""
         self.joint_targets = np.asarray(REST_QPOS, np.float64)
         """the joints' last PD targets (9,) (`set_targets`)"""
-        self.robot = loader.load(str(panda_urdf()))
-        if self.robot is None:
+        builders, _, _ = loader.parse(str(panda_urdf()))  # and the SRDF beside it (its collision-free pairs)
+        if len(builders) != 1:
             raise RuntimeError("SAPIEN could not load the Panda URDF")
+        if light_visuals:
+            draw_collision_meshes(builders[0])
+        self.robot = builders[0].build()
         self.robot.set_root_pose(base_pose if base_pose is not None else sapien.Pose())
         self.joints = self.robot.get_active_joints()
         for i, j in enumerate(self.joints):
