@@ -62,11 +62,14 @@ show-generated: setup ## the rendered views and their generated images with prom
 benchmark: setup ## the main job: the whole DAG up to the report (luigi --module tasks RunBenchmark --workers 2)
 	$(LUIGI) RunBenchmark --workers 2 $(PROFILE_ARG)
 
-test: setup ## the test suite (smoke profile, slow tests excluded)
-	$(PY) -m pytest -q
+TEST_WORKERS ?= 2
+TEST_ARGS := -n $(TEST_WORKERS) --dist worksteal
+
+test: setup ## the test suite (smoke profile, slow tests excluded), in TEST_WORKERS=2 processes
+	$(PY) -m pytest -q $(TEST_ARGS)
 
 test-all: setup ## every test, slow ones included
-	$(PY) -m pytest -q -m ""
+	$(PY) -m pytest -q -m "" $(TEST_ARGS)
 
 bench: setup ## speed and memory benchmarks, printed as ratios against references measured in the same run
 	$(PY) -m bench

@@ -17,6 +17,16 @@ if str(REPO) not in sys.path:
 pytest_plugins = ("shared_fixtures",)  # shared fixtures: `mem_root`, `clean`
 
 
+FIRST = ("tests/test_stage_dag.py::test_run_benchmark_cli",)
+"""the longest tests (the whole smoke DAG), run first: under `make test` (two processes, `--dist worksteal`) one
+process runs it while the other works through the rest, and whichever is done first takes the other's remaining
+tests"""
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    items.sort(key=lambda item: item.nodeid not in FIRST)  # stable: the rest keep their order
+
+
 @pytest.fixture()
 def store_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     root = tmp_path / "stores"

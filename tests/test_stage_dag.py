@@ -175,7 +175,7 @@ def test_run_benchmark_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     monkeypatch.setenv("DISCO_LOCAL_DIR", str(tmp_path / "local"))
     methods = "baseline,where2act,maniskill"
     r = _luigi("--module", "tasks", "RunBenchmark", "--profile", "smoke", "--workers", "2", "--methods", methods,
-               simremote=True, timeout=1000)  # 487 s measured alone; the learned baselines' episodes are most of it
+               simremote=True, timeout=1000)  # 240 s measured alone (500 s before the arm was drawn light)
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"stage": "report"' in r.stderr
     report = stores.open("report")
