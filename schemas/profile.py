@@ -92,6 +92,10 @@ class Profile(BaseModel):
     bc_epochs: int = Field(default=150, ge=1, description="epoch limit of TrainBehaviourCloning")
     bc_batch_size: int = Field(default=64, ge=1, description="observation-action pairs per optimisation step")
     bc_learning_rate: float = Field(default=1e-3, gt=0, description="Adam, for TrainBehaviourCloning")
+    bc_patience: int = Field(default=40, ge=1, description="early stopping of TrainBehaviourCloning: epochs without a "
+                             "better validation loss (chosen on validation: on quick its loss on held-out objects fell "
+                             "to the epoch limit, 100, with a 36-epoch gap between two improvements; the perception "
+                             "stages' patience of 6 stopped it at epoch 41)")
 
 
 PROFILES: dict[str, Profile] = {

@@ -37,7 +37,7 @@ class TrainBehaviourCloning(TrainingStage):
     """The PointNet policy from the oracle's recorded train-split episodes."""
 
     contract = learned_stages.BEHAVIOUR_CLONING
-    PROFILE_FIELDS = ("val_fraction", "bc_epochs", "bc_batch_size", "bc_learning_rate", "patience")
+    PROFILE_FIELDS = ("val_fraction", "bc_epochs", "bc_batch_size", "bc_learning_rate", "bc_patience")
 
     def upstream(self) -> dict[str, StageTask]:
         return {"oracle": self.clone(ManipulationBenchmark, **{**ORACLE, "splits": SPLIT})}
@@ -45,7 +45,7 @@ class TrainBehaviourCloning(TrainingStage):
     def config(self) -> BCConfig:
         p = self.prof
         return BCConfig(epochs=p.bc_epochs, batch_size=p.bc_batch_size, learning_rate=p.bc_learning_rate,
-                        patience=p.patience, val_fraction=p.val_fraction, seed=self.seed)
+                        patience=p.bc_patience, val_fraction=p.val_fraction, seed=self.seed)
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> BehaviourCloningMeta:
         cfg = self.config()
