@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import sapien
 
+from pipeline.sim import franka
 from pipeline.sim.franka import ARM_DOF, CONTROL_HZ, GRIPPER_OPEN, REST_QPOS, SIM_HZ, Franka, panda_urdf
 from pipeline.sim.sapien_scene import new_scene
 
@@ -112,14 +113,14 @@ def test_the_exact_jacobian_matches_central_differences(arm: Franka) -> None:
         np.testing.assert_allclose(np.linalg.norm(J[3:], axis=0), 1.0, atol=1e-6)  # revolute joints
 
 
-def _arm_picture(light: bool) -> tuple[np.ndarray, list[list[int]], np.ndarray]:
-    """A 160-px depth picture (H,W) of the Panda alone (drawn `light` or with its glTF meshes), each link's collision
+def _arm_picture() -> tuple[np.ndarray, list[list[int]], np.ndarray]:
+    """A 160-px depth picture (H,W) of the Panda alone (drawn as `franka.LIGHT_VISUALS` says), each link's collision
     groups, and its joints after a second driven towards a bent pose with the fingers closing."""
     from pipeline.geometry.camera import look_at
     from pipeline.render.views import capture
 
     scene = new_scene(1.0 / SIM_HZ)
-    arm = Franka(scene, light_visuals=light)
+    arm = Franka(scene)
     groups = [list(s.get_collision_groups()) for link in arm.robot.get_links() for s in link.collision_shapes]
     cam = scene.add_camera("look", 160, 160, np.radians(60.0), 0.01, 10.0)
     T = look_at(np.array([1.2, -0.9, 0.7]), np.array([0.1, 0.0, 0.4]))
@@ -131,8 +132,9 @@ def _arm_picture(light: bool) -> tuple[np.ndarray, list[list[int]], np.ndarray]:
     return depth, groups, arm.qpos
 
 
-def test_the_arm_is_drawn_with_its_collision_meshes_and_moves_as_the_urdf_says() -> None:
-    """`light_visuals` swaps what the cameras see, nothing else: the links' render meshes are their collision STL
+def test_the_arm_is_drawn_with_its_collision_meshes_and_moves_as_the_urdf_says(monkeypatch: pytest.MonkeyPatch
+                                                                                ) -> None:
+    """`LIGHT_VISUALS` swaps what the cameras see, nothing else: the links' render meshes are their collision STL
     files (the fingers keep theirs), the outline in a picture is the glTF meshes' within a few pixels, and the
     physics (collision shapes, the SRDF's collision-free pairs, the drives) gives the same joints to the bit."""
     scene = new_scene(1.0 / SIM_HZ, lights=False)
@@ -143,8 +145,9 @@ def test_the_arm_is_drawn_with_its_collision_meshes_and_moves_as_the_urdf_says()
     assert all(f.endswith(f"collision/{n.removeprefix('panda_')}.stl")
                for n, files in drawn.items() if n != "panda_leftfinger" and n != "panda_rightfinger" for f in files)
     assert drawn["panda_leftfinger"][0].endswith("visual/finger.glb") and len(drawn) == 11
-    light, light_groups, light_q = _arm_picture(True)
-    full, full_groups, full_q = _arm_picture(False)
+    light, light_groups, light_q = _arm_picture()
+    monkeypatch.setattr(franka, "LIGHT_VISUALS", ())  # every link with its glTF meshes
+    full, full_groups, full_q = _arm_picture()
     assert light_groups == full_groups and any(g[2] for g in full_groups), "the SRDF's pairs are loaded"
     assert np.array_equal(light_q, full_q)
     a, b = light > 0, full > 0

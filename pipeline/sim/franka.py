@@ -123,31 +123,30 @@ class IKResult:
     """norm of the remaining 6-d pose error"""
 
 
-def draw_collision_meshes(builder: Any) -> int:
+def draw_collision_meshes(builder: Any) -> None:
     """Give the `LIGHT_VISUALS` links of a parsed articulation `builder` their collision meshes as visuals
-    (module docstring), in place, before it is built. Returns how many visual meshes it swapped."""
+    (module docstring), in place, before it is built (an empty `LIGHT_VISUALS`: the glTF meshes, unchanged)."""
     import sapien
 
     grey = sapien.render.RenderMaterial(base_color=list(ARM_GREY))
-    swapped = 0
     for link in builder.link_builders:
         if link.name not in LIGHT_VISUALS:
             continue
         meshes = [c.filename for c in link.collision_records if c.filename]
-        if len(meshes) != 1 or not link.visual_records:
+        if len(meshes) != 1:
             raise RuntimeError(f"the Panda's {link.name} has {len(meshes)} collision meshes; one was expected")
+        if not any(r.type == "file" for r in link.visual_records):
+            raise RuntimeError(f"the Panda's {link.name} has no visual mesh to draw its collision mesh in")
         for r in link.visual_records:
             if r.type == "file":
                 r.filename, r.material = meshes[0], grey
-                swapped += 1
-    return swapped
 
 
 class Franka:
-    """A Panda articulation in `scene` with its base at `base_pose` (a sapien.Pose); `light_visuals`: drawn with
-    the collision meshes (module docstring)."""
+    """A Panda articulation in `scene` with its base at `base_pose` (a sapien.Pose), its `LIGHT_VISUALS` links
+    drawn with their collision meshes (module docstring)."""
 
-    def __init__(self, scene: Any, base_pose: Any = None, light_visuals: bool = True) -> None:
+    def __init__(self, scene: Any, base_pose: Any = None) -> None:
         import sapien
 
         loader = scene.create_urdf_loader()
@@ -164,8 +163,7 @@ class Franka:
         builders, _, _ = loader.parse(str(panda_urdf()))  # and the SRDF beside it (its collision-free pairs)
         if len(builders) != 1:
             raise RuntimeError("SAPIEN could not load the Panda URDF")
-        if light_visuals:
-            draw_collision_meshes(builders[0])
+        draw_collision_meshes(builders[0])
         self.robot = builders[0].build()
         self.robot.set_root_pose(base_pose if base_pose is not None else sapien.Pose())
         self.joints = self.robot.get_active_joints()
