@@ -1,7 +1,8 @@
 """Interactive episodes in the real SAPIEN physics (`pipeline.interaction.interactive_episode`, Where2act's test-time
 loop): a policy that pulls a generated drawer's handle where the camera sees it opens the drawer over several
 rounds of act, release, re-observe (its first round ranking an action out of reach first: the episode goes on to
-the next); a policy with nothing to act on is a perception miss; an episode needs the oracle's scene."""
+the next); a push that presses a button succeeds while the hand holds it; a policy with nothing to act on is a
+perception miss; an episode needs the oracle's scene."""
 
 from __future__ import annotations
 
@@ -75,3 +76,27 @@ def test_nothing_to_act_on_is_a_perception_miss(drawer: tuple[Path, np.ndarray, 
 def test_an_interactive_episode_needs_the_oracles_scene(drawer: tuple[Path, np.ndarray, float]) -> None:
     with pytest.raises(ValueError, match="oracle's scene"):
         run_interactive_episode(Episode(str(drawer[0]), "link_1", "open_drawer", seed=3), lambda obs: None)
+
+
+def test_a_push_that_presses_a_button_succeeds_while_the_hand_holds_it(tmp_path: Path) -> None:
+    """A pressed button springs back once the hand lets go: the episode is judged at the end of the push's hold,
+    before the release (judged only after it, no round could succeed)."""
+    folder = write_generated("Remote", "Remote-i", 0, tmp_path / "Remote-i")
+    info = read_object(folder)
+    button = next(p.link for p in info.parts if p.cls == "slider_button")
+    first = run_episode(Episode(str(folder), button, "press_button", seed=0))
+    assert first.outcome.success and first.placement is not None
+    b = oracle_estimate(object_boxes(info, start_qpos(info)), button, "press_button", first.placement,
+                        first.scale).box
+    z = b.R[:, 2]
+    press = Action(b.t + z * b.size[2] / 2, -z, b.R[:, int(np.argmax(b.size[:2]))], "push")
+    rounds: list[int] = []
+
+    def policy(obs: Observation) -> Action:
+        rounds.append(1)
+        return press
+
+    res = run_interactive_episode(Episode(str(folder), button, "press_button", seed=0, placement=first.placement),
+                                  policy)
+    assert res.outcome.success, res.outcome
+    assert len(rounds) == 1 and res.progress[-1] >= 0.9  # one press, ended pressed

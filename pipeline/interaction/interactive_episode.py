@@ -5,10 +5,12 @@ first observation the same as every method's. Then, for up to `ROUNDS` rounds: t
 what the camera sees (`Observation` -> `primitives.Action`s best first, one action, or None: nothing worth
 acting on), the arm performs the first of them (at most `TRIES`) it can reach (`trial.perform`: the same plan
 shapes, transit, IK and checks as the trials; an unreachable one moves nothing), opens its fingers and backs
-off; the next round re-observes from the same viewpoint (the arm's own pixels are background). It stops when
-the task's success rule holds on the progress so far, when the step budget is spent, or when a round could not
-run (a policy with nothing to act on is a perception miss; an unreachable action ends it too). The judge reads
-the target part's progress trace, as for every other method; the policy never sees which part is the target.
+off, unless the success rule already holds at the end of the primitive's hold (a pressed button springs back
+once the hand lets go); the next round re-observes from the same viewpoint (the arm's own pixels are
+background). It stops when the task's success rule holds on the progress so far, when the step budget is spent,
+or when a round could not run (a policy with nothing to act on is a perception miss; an unreachable action ends
+it too). The judge reads the target part's progress trace, as for every other method; the policy never sees
+which part is the target.
 """
 
 from __future__ import annotations
@@ -36,9 +38,10 @@ ROUND_DISTANCE = {"pull": 0.25, "push": 0.05}
 """metres a round's primitive moves the hand, when the policy leaves it open: a round's pull goes on to a quarter
 metre (the trials' 8 cm open a 45 cm drawer by a sixth a round, and four rounds of some 250 control steps each
 reach 70 % of it within the 1,000-step budget); the stall at the end of a part's travel stops it earlier"""
-TRIES = 8
+TRIES = 32
 """ranked actions a round tries, best first, until one is reachable (the arm's base is fixed: a best-scored
-contact can lie beyond its reach)"""
+contact can lie beyond its reach). An unreachable one costs a kinematic roll-out, no physics; with 8, 6 of the
+13 train-split episodes of `quick` found none within reach in their first round"""
 BACK_OFF = 0.08
 """metres the open hand backs off along its approach after a round"""
 
@@ -88,6 +91,8 @@ def run_interactive_episode(ep: Episode, policy: InteractivePolicy, rule: Succes
                     break
             if failure in ("unreachable", "simulation error", "too many steps"):
                 return failure  # nothing moved the scene, or nothing more may run
+            if judge(np.asarray(progress), jr, rule).success:
+                return ""  # done while the hand holds it: a button springs back once released
             released = execute(scene, robot, release_plan(pose_matrix(robot.tcp_pose())), read_progress,
                                progress, ep.link, None, 0, still, rule.max_steps - len(progress))
             if released in ("simulation error", "too many steps"):

@@ -4,7 +4,8 @@ a movable part's observed surface executed by the Franka controller, and its lab
 The scene is an episode's (`EpisodeScene`: the object placed where the oracle's episode placed it, every joint at
 its closed end, the observation taken before the arm is added). The contact is drawn among the observed pixels of
 links that an active joint moves (Where2act's movable-link mask, from the simulator's segmentation: trials are
-training data); the action by `primitives.sample_action`, or given. The arm goes from its rest pose to the
+training data); the action by `primitives.sample_action` (the first of `ACTION_DRAWS` draws whose contact the
+arm can reach by IK, `draw_reachable`), or given. The arm goes from its rest pose to the
 action's ready pose along a collision-checked transit and follows the action's plan (`control.execute`); the
 touched point is carried with its link to measure where it went.
 """
@@ -23,11 +24,12 @@ from pipeline.assets.gapartnet_io import read_object
 from pipeline.generate.builtin import surface_normals
 from pipeline.geometry.camera import backproject
 from pipeline.interaction.primitives import Action, action_plan, sample_action
-from pipeline.interaction.trial_label import WHERE2ACT, LabelRule, TrialOutcome, label_trial
+from pipeline.interaction.trial_label import PRIMITIVES, WHERE2ACT, LabelRule, TrialOutcome, label_trial
 from pipeline.manipulation.control import execute, follow_joints
 from pipeline.manipulation.episode_scene import EpisodeScene, Observation, joint_of_link
 from pipeline.manipulation.observed import scene_points
-from pipeline.manipulation.roll_out import best_plan
+from pipeline.manipulation.policies import Plan
+from pipeline.manipulation.roll_out import ROLL_OUT_STRIDE, RollOut, best_plan
 from pipeline.manipulation.start_state import button_springs, object_boxes, start_qpos
 from pipeline.manipulation.success import JointRange, SuccessRule
 from pipeline.manipulation.transit import transit_path
@@ -37,6 +39,10 @@ from pipeline.sim.sapien_scene import pose_matrix
 log = logging.getLogger(__name__)
 TRIAL_STEPS = 600
 """control steps a trial may take (transit, approach and a primitive take under 300)"""
+ACTION_DRAWS = 16
+"""sampled actions a trial draws until the arm can reach one's contact (`reaches_contact`): Where2act's floating
+gripper reaches every action; the Panda's base is fixed, and on `quick`'s train scenes half the single draws were
+out of its reach (188 of 380 trials), training data that taught only where the arm cannot go"""
 
 
 @dataclass(frozen=True)
@@ -100,13 +106,15 @@ def run_trial(setup: TrialSetup, action: Action | None = None, rule: LabelRule =
         if not movable.any():
             return None
         idx = np.flatnonzero(movable)
+        robot = scene.add_robot()
         if action is None:
-            k, action = sample_action(points[idx], normals[idx], rng, setup.primitive)
+            k, action, _ = draw_reachable(points[idx], normals[idx], rng, setup.primitive,
+                                          lambda a: reaches_contact(robot, a))
             contact = int(idx[k])
         else:
             contact = int(idx[np.argmin(np.linalg.norm(points[idx] - action.point, axis=1))])
         link = info.links[int(which[contact])]
-        outcome, label = _act(scene, link, action, rule, scene_points(obs))
+        outcome, label = _act(scene, robot, link, action, rule, scene_points(obs))
         keep = np.arange(len(points))
         if n_points is not None:
             others = np.delete(keep, contact)
@@ -118,14 +126,51 @@ def run_trial(setup: TrialSetup, action: Action | None = None, rule: LabelRule =
         scene.close()
 
 
+def draw_reachable(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator, primitive: str,
+                   reaches: Callable[[Action], bool], draws: int = ACTION_DRAWS) -> tuple[int, Action, int]:
+    """Draw actions on points (N,3) with normals (N,3) (`primitives.sample_action`, from `rng`) until `reaches`
+    holds for one, at most `draws` of them: (its point's index, the action, the draws taken); the last draw when
+    none reaches (the trial then records it unreachable)."""
+    if draws < 1:
+        raise ValueError(f"draws must be at least 1, got {draws}")
+    n = 0
+    while True:
+        k, action = sample_action(points, normals, rng, primitive)
+        n += 1
+        if n == draws or reaches(action):
+            return k, action, n
+
+
+def contact_reached(p: Plan, r: RollOut) -> bool:
+    """Whether the roll-out `r` of an action's plan `p` (`primitives.action_plan`) followed it as far as the contact
+    (every pose of the segments before the primitive's own motion, the part grasped or touched); the motion after
+    it may stop short, as the stall at the end of a part's travel stops it."""
+    if r.ready is None:
+        return False
+    for i, seg in enumerate(p.segments):
+        if seg.name in PRIMITIVES:
+            return True
+        if i >= len(r.path) or len(r.path[i]) < len(seg.checked[::ROLL_OUT_STRIDE]):
+            return False
+    return r.complete
+
+
+def reaches_contact(robot: Franka, action: Action) -> bool:
+    """Whether the arm can follow `action`'s plan by IK as far as the contact (`contact_reached`): kinematics only,
+    nothing moves."""
+    p, r = best_plan(robot, [action_plan(action)])
+    return contact_reached(p, r)
+
+
 def perform(scene: EpisodeScene, robot: Franka, action: Action, link: str, read_progress: Callable[[], float],
             progress: list[float], still: Callable[[list[float]], bool], max_steps: int, seen: np.ndarray) -> str:
     """Execute `action` on `link` with the arm, from wherever it is: the action's plan (`primitives.action_plan`),
     its roll-out, the collision-checked transit to its ready pose clear of the observed points `seen` (M,3), then
     the plan (`control.execute`), the target's progress appended per control step, at most `max_steps` of them.
-    Returns the failure reason ('' when it ran to its end)."""
+    Returns the failure reason ('' when it ran to its end); 'unreachable' (nothing moved) when the arm cannot
+    reach the contact (`contact_reached`) or its ready pose without meeting the observed points."""
     p, r = best_plan(robot, [action_plan(action)])
-    if r.ready is None:
+    if not contact_reached(p, r) or r.ready is None:
         return "unreachable"
     ready = r.ready.copy()
     ready[ARM_DOF:] = p.segments[0].gripper
@@ -138,9 +183,9 @@ def perform(scene: EpisodeScene, robot: Franka, action: Action, link: str, read_
                               max_steps - (len(progress) - start), r.path)
 
 
-def _act(scene: EpisodeScene, link: str, action: Action, rule: LabelRule, seen: np.ndarray
+def _act(scene: EpisodeScene, robot: Franka, link: str, action: Action, rule: LabelRule, seen: np.ndarray
          ) -> tuple[TrialOutcome, bool]:
-    """Execute `action` on `link` in the scene (arm added here), measure and label it."""
+    """Execute `action` on `link` in the scene with the arm `robot`, measure and label it."""
     joint = joint_of_link(scene, link)
     lo, hi = scene.joint_limits(joint.name)
     span = hi - lo
@@ -158,7 +203,7 @@ def _act(scene: EpisodeScene, link: str, action: Action, rule: LabelRule, seen: 
         return judge_rule.is_still(np.asarray(trace), jr)
 
     try:
-        failure = perform(scene, scene.add_robot(), action, link, read_progress, progress, still, TRIAL_STEPS, seen)
+        failure = perform(scene, robot, action, link, read_progress, progress, still, TRIAL_STEPS, seen)
     except Exception as exc:  # noqa: BLE001 - a crash inside the simulation is the trial's failure
         log.warning("trial on %s: %s\n%s", link, exc, traceback.format_exc())
         failure = "simulation error"

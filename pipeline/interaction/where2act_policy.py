@@ -22,7 +22,7 @@ from pipeline.seeding import derive_seed
 
 
 def where2act_policy(net: Where2actNet, voxel: float, task: str, n_points: int, seed: int,
-                     top_points: int = 32) -> InteractivePolicy:
+                     top_points: int = 64) -> InteractivePolicy:
     """The policy of the module for `task`, its rounds' point draws seeded by `seed`."""
     primitive = TASK_PRIMITIVE[task]
     rounds = [0]
