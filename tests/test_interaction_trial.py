@@ -19,7 +19,7 @@ from pipeline.interaction.primitives import (
     sample_action,
     unit_orthogonal,
 )
-from pipeline.interaction.trial import TrialSetup, contact_reached, draw_reachable, reaches_contact, run_trial
+from pipeline.interaction.trial import TrialSetup, contact_reached, draw_reachable, reach, run_trial
 from pipeline.manipulation.episode import Episode, run_episode
 from pipeline.manipulation.policies import FINGERTIPS, GRIP_DEPTH, PRE_GRASP, READY_BACK
 from pipeline.manipulation.roll_out import ROLL_OUT_STRIDE, RollOut, kinematic_arm
@@ -76,7 +76,7 @@ def test_a_push_on_the_closed_drawer_front_is_negative(drawer: tuple[Path, np.nd
 def test_a_sampled_trial_touches_a_movable_link_and_repeats_from_its_seed(
         drawer: tuple[Path, np.ndarray, float]) -> None:
     folder, T, scale = drawer
-    setup = TrialSetup(str(folder), T, scale, seed=13, primitive="pull")  # its first 10 draws out of reach
+    setup = TrialSetup(str(folder), T, scale, seed=13, primitive="pull")  # its first draws are out of reach
     a, b = run_trial(setup), run_trial(setup)
     assert a is not None and b is not None
     info = read_object(folder)
@@ -84,7 +84,9 @@ def test_a_sampled_trial_touches_a_movable_link_and_repeats_from_its_seed(
     assert a.contact == b.contact and a.link == b.link
     np.testing.assert_array_equal(a.action.approach, b.action.approach)
     assert a.action.approach @ a.normals[a.contact] <= 0  # into the surface
-    assert reaches_contact(kinematic_arm(), a.action)  # the draw the arm can reach (`draw_reachable`)
+    assert a.draws > 1 and a.draws == b.draws  # the first draws were out of reach: drawn again...
+    assert reach(kinematic_arm(), a.action, None) is not None  # ...until the arm could reach one
+    assert a.outcome.failure != "unreachable"
     assert a.outcome.q_end == pytest.approx(b.outcome.q_end, abs=1e-6) and a.label == b.label
     kept = run_trial(setup, n_points=64)  # the stored form: that many points, the contact first
     assert kept is not None and len(kept.points) == 64 and kept.contact == 0 and kept.movable[0]
@@ -126,27 +128,39 @@ def test_sampled_actions_face_into_the_surface() -> None:
 def test_actions_are_drawn_until_one_is_reachable() -> None:
     pts = np.stack([np.linspace(0.0, 1.0, 40), np.zeros(40), np.zeros(40)], 1)
     normals = np.tile([0.0, 0.0, 1.0], (40, 1))
-    far = lambda a: a.point[0] > 0.9  # noqa: E731 - a reach that only the last few points lie within
-    k, a, n = draw_reachable(pts, normals, np.random.default_rng(4), "pull", far, draws=200)
+
+    def far(a: Action) -> str | None:
+        """A reach that only the last few points lie within (what it gives back is passed on)."""
+        return "way" if a.point[0] > 0.9 else None
+
+    k, a, got, n = draw_reachable(pts, normals, np.random.default_rng(4), "pull", far, draws=200)
     ref = np.random.default_rng(4)
     singles = [sample_action(pts, normals, ref, "pull") for _ in range(n)]
-    assert n > 1 and far(a) and not any(far(b) for _, b in singles[:-1])  # the first draw that reaches
+    assert n > 1 and got == "way" and not any(far(b) for _, b in singles[:-1])  # the first draw that reaches
     assert k == singles[-1][0] and pts[k, 0] > 0.9
     np.testing.assert_array_equal(a.approach, singles[-1][1].approach)  # the same sequence as single draws
-    k, a, n = draw_reachable(pts, normals, np.random.default_rng(4), "pull", lambda _: False, draws=5)
-    assert n == 5  # none reaches: the last draw, after the cap
+    k, a, got, n = draw_reachable(pts, normals, np.random.default_rng(4), "pull", lambda _: None, draws=5)
+    assert n == 5 and got is None  # none reaches: the last draw, after the cap
     with pytest.raises(ValueError):
         draw_reachable(pts, normals, np.random.default_rng(4), "pull", far, draws=0)
 
 
-def test_an_action_is_reachable_when_the_roll_out_gets_to_the_contact() -> None:
+@pytest.mark.parametrize("primitive", ["pull", "push"])
+def test_an_action_is_reachable_when_the_roll_out_gets_past_the_contact(primitive: str) -> None:
     plan = action_plan(Action(np.array([0.6, 0.0, 0.4]), np.array([-1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]),
-                              "pull", distance=0.25))
+                              primitive, distance=0.25))
+    names = [s.name for s in plan.segments]
+    m = names.index(primitive)  # the primitive's own motion
     full = [np.zeros((len(s.checked[::ROLL_OUT_STRIDE]), 9)) for s in plan.segments]
     q = np.zeros(9)
+
+    def cut(i: int, n: int) -> list[np.ndarray]:
+        """the path of a roll-out that stopped after n poses of segment i (roll_out's form: every segment, the
+        later ones empty)"""
+        return [*full[:i], full[i][:n], *(np.zeros((0, 9)) for _ in full[i + 1:])]
+
     assert contact_reached(plan, RollOut(q, True, 0.3, full))
-    short_pull = full[:4] + [full[4][:2]]  # grasped, then the long pull stops short: still reachable
-    assert contact_reached(plan, RollOut(q, False, -5.0, short_pull))
-    short_approach = full[:1] + [full[1][:-1]]  # the approach ends before the contact
-    assert not contact_reached(plan, RollOut(q, False, -30.0, short_approach))
+    assert contact_reached(plan, RollOut(q, False, -5.0, cut(m, 2)))  # past the contact, the long motion short
+    assert not contact_reached(plan, RollOut(q, False, -30.0, cut(m, 0)))  # stopped at the contact pose itself
+    assert not contact_reached(plan, RollOut(q, False, -30.0, cut(1, len(full[1]) - 1)))  # the approach short
     assert not contact_reached(plan, RollOut(None, False, -np.inf))  # the ready pose out of reach

@@ -5,7 +5,7 @@ The scene is an episode's (`EpisodeScene`: the object placed where the oracle's 
 its closed end, the observation taken before the arm is added). The contact is drawn among the observed pixels of
 links that an active joint moves (Where2act's movable-link mask, from the simulator's segmentation: trials are
 training data); the action by `primitives.sample_action` (the first of `ACTION_DRAWS` draws whose contact the
-arm can reach by IK, `draw_reachable`), or given. The arm goes from its rest pose to the
+arm can reach by IK along a collision-free transit, `draw_reachable`, `reach`), or given. The arm goes from its rest pose to the
 action's ready pose along a collision-checked transit and follows the action's plan (`control.execute`); the
 touched point is carried with its link to measure where it went.
 """
@@ -17,6 +17,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -40,7 +41,7 @@ log = logging.getLogger(__name__)
 TRIAL_STEPS = 600
 """control steps a trial may take (transit, approach and a primitive take under 300)"""
 ACTION_DRAWS = 16
-"""sampled actions a trial draws until the arm can reach one's contact (`reaches_contact`): Where2act's floating
+"""sampled actions a trial draws until the arm can reach one's contact (`reach`): Where2act's floating
 gripper reaches every action; the Panda's base is fixed, and on `quick`'s train scenes half the single draws were
 out of its reach (188 of 380 trials), training data that taught only where the arm cannot go"""
 
@@ -73,6 +74,8 @@ class TrialRecord:
     action: Action
     outcome: TrialOutcome
     label: bool
+    draws: int = 1
+    """actions drawn until the arm reached one (`draw_reachable`; 1 for a given action)"""
 
 
 def observed_pixels(obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -91,7 +94,8 @@ def run_trial(setup: TrialSetup, action: Action | None = None, rule: LabelRule =
     """Run one trial; None when the view shows no movable link. `action`: the action to take instead of a sampled
     one (its point need not be an observed one; the contact is then the nearest observed movable point).
     `n_points`: keep that many of the observed points (drawn by the trial's seed, the contact always kept; None:
-    all). Never raises for what happens in the simulation: an exception there is the trial's 'simulation error'."""
+    all). Never raises for what happens while the arm acts: an exception there is the trial's 'simulation
+    error' (building the scene, the arm and the draws' kinematics may raise)."""
     info = read_object(Path(setup.folder))
     q0 = start_qpos(info)
     boxes = object_boxes(info, q0)
@@ -106,86 +110,106 @@ def run_trial(setup: TrialSetup, action: Action | None = None, rule: LabelRule =
         if not movable.any():
             return None
         idx = np.flatnonzero(movable)
-        robot = scene.add_robot()
+        robot, seen = scene.add_robot(), scene_points(obs)
+        reached: Reach | None = None
+        draws = 1
         if action is None:
-            k, action, _ = draw_reachable(points[idx], normals[idx], rng, setup.primitive,
-                                          lambda a: reaches_contact(robot, a))
+            k, action, reached, draws = draw_reachable(points[idx], normals[idx], rng, setup.primitive,
+                                                       lambda a: reach(robot, a, seen))
             contact = int(idx[k])
         else:
             contact = int(idx[np.argmin(np.linalg.norm(points[idx] - action.point, axis=1))])
         link = info.links[int(which[contact])]
-        outcome, label = _act(scene, robot, link, action, rule, scene_points(obs))
+        outcome, label = _act(scene, robot, link, action, rule, seen, reached)
         keep = np.arange(len(points))
         if n_points is not None:
             others = np.delete(keep, contact)
             keep = np.concatenate([[contact], rng.choice(others, min(n_points - 1, len(others)),
                                                          replace=len(others) < n_points - 1)])
             contact = 0
-        return TrialRecord(points[keep], normals[keep], contact, link, movable[keep], action, outcome, label)
+        return TrialRecord(points[keep], normals[keep], contact, link, movable[keep], action, outcome, label, draws)
     finally:
         scene.close()
 
 
+R = TypeVar("R")
+
+
 def draw_reachable(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator, primitive: str,
-                   reaches: Callable[[Action], bool], draws: int = ACTION_DRAWS) -> tuple[int, Action, int]:
+                   reaches: Callable[[Action], R | None], draws: int = ACTION_DRAWS) -> tuple[int, Action, R | None, int]:
     """Draw actions on points (N,3) with normals (N,3) (`primitives.sample_action`, from `rng`) until `reaches`
-    holds for one, at most `draws` of them: (its point's index, the action, the draws taken); the last draw when
-    none reaches (the trial then records it unreachable)."""
+    gives something other than None for one, at most `draws` of them: (its point's index, the action, what
+    `reaches` gave, the draws taken); the last draw and None when none reaches."""
     if draws < 1:
         raise ValueError(f"draws must be at least 1, got {draws}")
-    n = 0
-    while True:
+    for n in range(1, draws + 1):  # noqa: B007 - the count is returned
         k, action = sample_action(points, normals, rng, primitive)
-        n += 1
-        if n == draws or reaches(action):
-            return k, action, n
+        got = reaches(action)
+        if got is not None:
+            break
+    return k, action, got, n
 
 
 def contact_reached(p: Plan, r: RollOut) -> bool:
-    """Whether the roll-out `r` of an action's plan `p` (`primitives.action_plan`) followed it as far as the contact
-    (every pose of the segments before the primitive's own motion, the part grasped or touched); the motion after
-    it may stop short, as the stall at the end of a part's travel stops it."""
+    """Whether the roll-out `r` of an action's plan `p` (`primitives.action_plan`) followed it as far as the contact:
+    every checked pose of the segments before the primitive's own motion and that motion's first pose (one step
+    past the contact: a push's approach is checked only every `ROLL_OUT_STRIDE` poses, short of the touch pose);
+    the motion after it may stop short, as the stall at the end of a part's travel stops it."""
     if r.ready is None:
         return False
     for i, seg in enumerate(p.segments):
+        got = len(r.path[i]) if i < len(r.path) else 0
         if seg.name in PRIMITIVES:
-            return True
-        if i >= len(r.path) or len(r.path[i]) < len(seg.checked[::ROLL_OUT_STRIDE]):
+            return got >= 1
+        if got < len(seg.checked[::ROLL_OUT_STRIDE]):
             return False
     return r.complete
 
 
-def reaches_contact(robot: Franka, action: Action) -> bool:
-    """Whether the arm can follow `action`'s plan by IK as far as the contact (`contact_reached`): kinematics only,
-    nothing moves."""
-    p, r = best_plan(robot, [action_plan(action)])
-    return contact_reached(p, r)
+@dataclass(frozen=True)
+class Reach:
+    """How the arm does an action from where it is: the action's plan, its kinematic roll-out (`best_plan`) and the
+    collision-checked joint path (n,9) to the plan's ready pose (`transit_path`)."""
+
+    plan: Plan
+    roll_out: RollOut
+    transit: np.ndarray
 
 
-def perform(scene: EpisodeScene, robot: Franka, action: Action, link: str, read_progress: Callable[[], float],
-            progress: list[float], still: Callable[[list[float]], bool], max_steps: int, seen: np.ndarray) -> str:
-    """Execute `action` on `link` with the arm, from wherever it is: the action's plan (`primitives.action_plan`),
-    its roll-out, the collision-checked transit to its ready pose clear of the observed points `seen` (M,3), then
-    the plan (`control.execute`), the target's progress appended per control step, at most `max_steps` of them.
-    Returns the failure reason ('' when it ran to its end); 'unreachable' (nothing moved) when the arm cannot
-    reach the contact (`contact_reached`) or its ready pose without meeting the observed points."""
+def reach(robot: Franka, action: Action, seen: np.ndarray | None) -> Reach | None:
+    """How the arm reaches `action` (`Reach`), or None when it cannot: its roll-out stops before the contact
+    (`contact_reached`) or every transit to the ready pose meets the observed points `seen` (M,3) world metres
+    (None: nothing observed). Kinematics and collision checks only: nothing moves."""
     p, r = best_plan(robot, [action_plan(action)])
     if not contact_reached(p, r) or r.ready is None:
-        return "unreachable"
+        return None
     ready = r.ready.copy()
     ready[ARM_DOF:] = p.segments[0].gripper
     way = transit_path(robot, robot.qpos, ready, seen)
-    if way is None:
+    return None if way is None else Reach(p, r, way)
+
+
+def perform(scene: EpisodeScene, robot: Franka, action: Action, link: str, read_progress: Callable[[], float],
+            progress: list[float], still: Callable[[list[float]], bool], max_steps: int, seen: np.ndarray,
+            reached: Reach | None = None) -> str:
+    """Execute `action` on `link` with the arm, from wherever it is: the action's plan (`primitives.action_plan`),
+    its roll-out, the collision-checked transit to its ready pose clear of the observed points `seen` (M,3) (or
+    `reached`, that `reach` already found from here), then the plan (`control.execute`), the target's progress
+    appended per control step, at most `max_steps` of them. Returns the failure reason ('' when it ran to its
+    end); 'unreachable' (nothing moved) when `reach` finds no way."""
+    got = reached if reached is not None else reach(robot, action, seen)
+    if got is None:
         return "unreachable"
-    start = len(progress)
-    failure = follow_joints(robot, way, p.segments[0].gripper, read_progress, progress, None, 0, max_steps)
+    p, gripper, start = got.plan, got.plan.segments[0].gripper, len(progress)
+    failure = follow_joints(robot, got.transit, gripper, read_progress, progress, None, 0, max_steps)
     return failure or execute(scene, robot, p, read_progress, progress, link, None, 0, still,
-                              max_steps - (len(progress) - start), r.path)
+                              max_steps - (len(progress) - start), got.roll_out.path)
 
 
-def _act(scene: EpisodeScene, robot: Franka, link: str, action: Action, rule: LabelRule, seen: np.ndarray
-         ) -> tuple[TrialOutcome, bool]:
-    """Execute `action` on `link` in the scene with the arm `robot`, measure and label it."""
+def _act(scene: EpisodeScene, robot: Franka, link: str, action: Action, rule: LabelRule, seen: np.ndarray,
+         reached: Reach | None) -> tuple[TrialOutcome, bool]:
+    """Execute `action` on `link` in the scene with the arm `robot` (`reached`: how, when the draw found it),
+    measure and label it."""
     joint = joint_of_link(scene, link)
     lo, hi = scene.joint_limits(joint.name)
     span = hi - lo
@@ -203,7 +227,7 @@ def _act(scene: EpisodeScene, robot: Franka, link: str, action: Action, rule: La
         return judge_rule.is_still(np.asarray(trace), jr)
 
     try:
-        failure = perform(scene, robot, action, link, read_progress, progress, still, TRIAL_STEPS, seen)
+        failure = perform(scene, robot, action, link, read_progress, progress, still, TRIAL_STEPS, seen, reached)
     except Exception as exc:  # noqa: BLE001 - a crash inside the simulation is the trial's failure
         log.warning("trial on %s: %s\n%s", link, exc, traceback.format_exc())
         failure = "simulation error"
