@@ -24,7 +24,8 @@ def read_trials(store: Store) -> Trials:
     pts, nrm = np.asarray(store.read("points")), np.asarray(store.read("normals"))
     return Trials(list(pts.astype(np.float64)), list(nrm.astype(np.float64)), np.asarray(store.read("approach")),
                   np.asarray(store.read("close")), np.asarray(store.read("label"), bool),
-                  np.array(list(map(str, store.read("object_id"))), dtype=str))
+                  np.array(list(map(str, store.read("object_id"))), dtype=str),
+                  list(np.asarray(store.read("movable"), bool)))
 
 
 class TrainWhere2act(TrainingStage):

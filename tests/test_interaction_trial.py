@@ -16,6 +16,7 @@ from pipeline.interaction.primitives import (
     PULL_DISTANCE,
     Action,
     action_plan,
+    cone_directions,
     sample_action,
     unit_orthogonal,
 )
@@ -123,6 +124,26 @@ def test_sampled_actions_face_into_the_surface() -> None:
         assert abs(a.close @ a.approach) < 1e-9 and np.isclose(np.linalg.norm(a.close), 1.0)
     with pytest.raises(ValueError):
         sample_action(np.zeros((0, 3)), np.zeros((0, 3)), rng, "pull")
+
+
+def test_cone_directions_are_drawn_as_sample_action_draws_one() -> None:
+    """The vectorised draws against `sample_action`, the slow reference: in the cone, orthonormal, and the same
+    distribution (the mean and spread of the angle to the inward normal, the closing direction's spread)."""
+    rng = np.random.default_rng(1)
+    normals = rng.normal(size=(30, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    a, c = cone_directions(normals, 200, rng)
+    assert a.shape == c.shape == (30, 200, 3)
+    np.testing.assert_allclose(np.linalg.norm(a, axis=-1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(c, axis=-1), 1.0, atol=1e-12)
+    assert np.abs((a * c).sum(-1)).max() < 1e-9
+    cos = -(a * normals[:, None]).sum(-1)
+    assert cos.min() >= np.cos(APPROACH_CONE) - 1e-9
+    ref = np.array([sample_action(normals[i:i + 1] * 0, normals[i:i + 1], rng, "pull")[1].approach @ -normals[i]
+                    for i in range(30) for _ in range(200)])
+    assert abs(cos.mean() - ref.mean()) < 0.01 and abs(cos.std() - ref.std()) < 0.01
+    side = a + cos[..., None] * normals[:, None]  # the approach's component across the normal: no preferred side
+    assert np.abs((side / np.linalg.norm(side, axis=-1, keepdims=True)).mean(1)).max() < 0.25
 
 
 def test_actions_are_drawn_until_one_is_reachable() -> None:

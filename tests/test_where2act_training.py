@@ -17,6 +17,7 @@ from pipeline.interaction.where2act_training import (
     Where2actConfig,
     best_action,
     point_features,
+    ranked_actions,
     split_trials,
     train_where2act,
     unit_ball,
@@ -33,11 +34,14 @@ def _cloud(rng: np.random.Generator, n: int = 120) -> tuple[np.ndarray, np.ndarr
 
 def _trials(n: int = 24, seed: int = 0) -> Trials:
     """Trials whose label is the rule 'the approach points straight into the plate' (cosine with −z above 0.8),
-    half of them positive, on 6 objects."""
+    half of them positive, on 6 objects; the plate's half at x < 0 is a link no joint moves (the contacts lie on the
+    other half)."""
     rng = np.random.default_rng(seed)
-    pts, nrm, app, clo, lab = [], [], [], [], []
+    pts, nrm, app, clo, lab, mov = [], [], [], [], [], []
     for k in range(n):
         p, nn_ = _cloud(rng)
+        p[0, 0] = abs(p[0, 0])
+        mov.append(p[:, 0] > 0)
         if k % 2 == 0:
             a = DOWN + rng.normal(0.0, 0.1, 3)
         else:
@@ -51,7 +55,8 @@ def _trials(n: int = 24, seed: int = 0) -> Trials:
         app.append(a)
         clo.append(c)
         lab.append(float(a @ DOWN) > 0.8)
-    return Trials(pts, nrm, np.array(app), np.array(clo), np.array(lab), np.array([f"obj{k % 6}" for k in range(n)]))
+    return Trials(pts, nrm, np.array(app), np.array(clo), np.array(lab), np.array([f"obj{k % 6}" for k in range(n)]),
+                  mov)
 
 
 CFG = Where2actConfig(epochs=25, batch_size=8, learning_rate=3e-3, voxel=0.1, levels=3, action_points=8,
@@ -96,6 +101,34 @@ def test_the_critic_and_actor_learn_the_rule_the_labels_follow() -> None:
     allowed = np.zeros(len(p), bool)
     allowed[[3, 17]] = True
     assert best_action(net, p, n, CFG.voxel, top_points=8, allowed=allowed).point in (3, 17)
+
+
+def test_points_on_a_static_link_are_not_actionable() -> None:
+    """The plate's static half (x < 0) never moves, whatever the action: the actionability's zero there makes the
+    network rank the movable half first (without it the two halves look alike: the rule depends on the approach
+    only)."""
+    torch.set_num_threads(1)
+    _, net = train_where2act(_trials(), CFG, progress=False)
+    p, n = _cloud(np.random.default_rng(9), 400)
+    with torch.no_grad():
+        f = point_features(net.eval(), torch.from_numpy(unit_ball(p)[0]).float(), torch.from_numpy(n).float(),
+                           torch.zeros(len(p), dtype=torch.int64), CFG.voxel)
+        act = torch.sigmoid(net.actionability_logit(f)).numpy()
+    static = p[:, 0] < 0
+    assert act[~static].mean() > act[static].mean() + 0.2, (act[~static].mean(), act[static].mean())
+    top = np.argsort(-act)[:32]
+    assert static[top].mean() < 0.25  # chance: 0.5
+    assert not static[best_action(net, p, n, CFG.voxel, top_points=32).point]
+    # a spread ranking: the same best action, then only actions at least `spread` from every better one
+    dense = ranked_actions(net, p, n, CFG.voxel, top_points=200, n=12)
+    spread = ranked_actions(net, p, n, CFG.voxel, top_points=200, n=12, spread=0.1)
+    assert spread[0].point == dense[0].point
+    gaps = [np.linalg.norm(p[a.point] - p[b.point]) for i, a in enumerate(dense) for b in dense[:i]]
+    assert min(gaps) < 0.1  # the dense ranking crowds its best region
+    for i, a in enumerate(spread):
+        assert all(np.linalg.norm(p[a.point] - p[b.point]) >= 0.1 for b in spread[:i])
+    kept = {c.point for c in spread}
+    assert kept <= {c.point for c in ranked_actions(net, p, n, CFG.voxel, top_points=200, n=200)}
 
 
 def test_a_resumed_run_matches_an_uninterrupted_one(tmp_path: Path) -> None:

@@ -124,3 +124,26 @@ def sample_action(points: np.ndarray, normals: np.ndarray, rng: np.random.Genera
     side = unit_orthogonal(n, rng)
     d = -z * n + np.sqrt(1.0 - z * z) * side
     return i, Action(np.asarray(points[i], np.float64), d, unit_orthogonal(d, rng), primitive)
+
+
+def _orthogonal_units(v: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(..., 3) unit vectors orthogonal to the unit vectors v (..., 3), uniform on the circle about each."""
+    w = rng.normal(size=v.shape)
+    w -= (w * v).sum(-1, keepdims=True) * v
+    n = np.linalg.norm(w, axis=-1, keepdims=True)
+    bad = n[..., 0] < 1e-6
+    if bad.any():  # a draw along v itself (measure zero): any orthogonal direction
+        alt = np.cross(v[bad], np.eye(3)[np.argmin(np.abs(v[bad]), axis=-1)])
+        w[bad], n[bad] = alt, np.linalg.norm(alt, axis=-1, keepdims=True)
+    return w / n
+
+
+def cone_directions(normals: np.ndarray, k: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """`k` approach and closing directions at each of M points with outward normals (M,3), as `sample_action`
+    draws one (the approach uniform on the cap within `APPROACH_CONE` of the inward normal, the closing direction
+    uniform about it), vectorised: approach (M,k,3), close (M,k,3), unit."""
+    n = np.asarray(normals, np.float64)
+    n = np.repeat((n / np.linalg.norm(n, axis=1, keepdims=True))[:, None], k, axis=1)
+    z = rng.uniform(np.cos(APPROACH_CONE), 1.0, size=n.shape[:2])[..., None]
+    d = -z * n + np.sqrt(1.0 - z * z) * _orthogonal_units(n, rng)
+    return d, _orthogonal_units(d, rng)

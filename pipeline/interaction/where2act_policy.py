@@ -20,9 +20,19 @@ from pipeline.interaction.where2act_training import ranked_actions
 from pipeline.manipulation.episode_scene import Observation
 from pipeline.seeding import derive_seed
 
+TOP_POINTS = 512
+"""the most actionable points a round ranks actions on"""
+SPREAD = 0.08
+"""metres between the points of a round's ranked actions (`ranked_actions`): the `TRIES` a round may take spread
+over the actionable regions (with 0, the 32 best of the 64 most actionable points lay in one region, out of the
+arm's reach in 6 of `quick`'s 13 train-split episodes)"""
+SAMPLES = 16
+"""directions drawn as the trials draw theirs, scored by the critic beside the actor's proposals at each point"""
+
 
 def where2act_policy(net: Where2actNet, voxel: float, task: str, n_points: int, seed: int,
-                     top_points: int = 64) -> InteractivePolicy:
+                     top_points: int = TOP_POINTS, spread: float = SPREAD, samples: int = SAMPLES
+                     ) -> InteractivePolicy:
     """The policy of the module for `task`, its rounds' point draws seeded by `seed`."""
     primitive = TASK_PRIMITIVE[task]
     rounds = [0]
@@ -35,6 +45,7 @@ def where2act_policy(net: Where2actNet, voxel: float, task: str, n_points: int, 
         rounds[0] += 1
         keep = rng.choice(len(points), min(n_points, len(points)), replace=False)
         return [Action(points[keep][c.point], c.approach, c.close, primitive)
-                for c in ranked_actions(net, points[keep], normals[keep], voxel, top_points, n=TRIES)]
+                for c in ranked_actions(net, points[keep], normals[keep], voxel, top_points, n=TRIES, spread=spread,
+                                        samples=samples, rng=rng)]
 
     return policy

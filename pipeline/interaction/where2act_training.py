@@ -6,7 +6,9 @@ Losses of a batch of trials (each an observed cloud with its contact first, the 
 - actor: on the positive trials, the best of the K proposals at the contact: 1 − cos(approach) + 1 − |cos(close)|
   (a parallel gripper closes the same either way round);
 - actionability: at `action_points` points of each cloud, binary cross-entropy against the critic's mean success
-  over the actor's proposals there (both held fixed).
+  over the actor's proposals there (both held fixed), and zero at a point on a link no joint moves (the trials'
+  movable-link mask: no action there moves a part; the trials touch movable links only, so the critic alone
+  never learns it, and a trained network ranked an object's fixed body first).
 
 Inference (`best_action`): the `top_points` most actionable points, the actor's proposals at each, the one the
 critic scores highest.
@@ -24,6 +26,7 @@ from torch.nn import functional as F
 from tqdm.auto import tqdm
 
 from models.where2act_net import Where2actNet
+from pipeline.interaction.primitives import cone_directions
 from pipeline.perception.fit import FitResult, fit
 from pipeline.perception.voxels import devoxelize, grid_size, voxelize
 from pipeline.seeding import derive_seed, rng_for
@@ -44,7 +47,7 @@ def unit_ball(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
 class TrialBatch:
     """Trials concatenated: xyz (N,3) unit-ball and normals (N,3) of every cloud, batch (N,) int64 the cloud of
     each point, contact (B,) int64 each trial's contact row in the concatenation, approach and close (B,3), label
-    (B,) float."""
+    (B,) float, movable (N,) bool: the point lies on a link a joint moves."""
 
     xyz: torch.Tensor
     normals: torch.Tensor
@@ -53,24 +56,28 @@ class TrialBatch:
     approach: torch.Tensor
     close: torch.Tensor
     label: torch.Tensor
+    movable: torch.Tensor
 
 
 def trial_batch(points: Sequence[np.ndarray], normals: Sequence[np.ndarray], approach: np.ndarray, close: np.ndarray,
-                label: np.ndarray, contact: Sequence[int] | None = None) -> TrialBatch:
+                label: np.ndarray, contact: Sequence[int] | None = None,
+                movable: Sequence[np.ndarray] | None = None) -> TrialBatch:
     """A `TrialBatch` of trials with clouds points[b] (N_b,3) world metres, normals[b] (N_b,3), the contact at
-    row contact[b] (default 0); directions are unchanged by the unit-ball frame (a translation and a scale)."""
-    xyz, nrm, bat, con, start = [], [], [], [], 0
+    row contact[b] (default 0), movable[b] (N_b,) bool (None: every point movable); directions are unchanged by the
+    unit-ball frame (a translation and a scale)."""
+    xyz, nrm, bat, con, mov, start = [], [], [], [], [], 0
     for b, (p, n) in enumerate(zip(points, normals, strict=True)):
         xyz.append(unit_ball(p)[0])
         nrm.append(np.asarray(n, np.float64))
         bat.append(np.full(len(p), b))
         con.append(start + (0 if contact is None else int(contact[b])))
+        mov.append(np.ones(len(p), bool) if movable is None else np.asarray(movable[b], bool))
         start += len(p)
     f = torch.float32
     return TrialBatch(torch.from_numpy(np.concatenate(xyz)).to(f), torch.from_numpy(np.concatenate(nrm)).to(f),
                       torch.from_numpy(np.concatenate(bat)).long(), torch.tensor(con, dtype=torch.int64),
                       torch.as_tensor(np.asarray(approach), dtype=f), torch.as_tensor(np.asarray(close), dtype=f),
-                      torch.as_tensor(np.asarray(label), dtype=f))
+                      torch.as_tensor(np.asarray(label), dtype=f), torch.from_numpy(np.concatenate(mov)))
 
 
 def point_features(net: Where2actNet, xyz: torch.Tensor, normals: torch.Tensor, batch: torch.Tensor, voxel: float
@@ -99,7 +106,8 @@ def batch_losses(net: Where2actNet, x: TrialBatch, voxel: float, action_points: 
     fp = f[pick]
     with torch.no_grad():
         mean_success = net.proposal_scores(fp.detach())[0].mean(1)
-    out["actionability"] = F.binary_cross_entropy_with_logits(net.actionability_logit(fp), mean_success)
+    target_act = mean_success * x.movable[pick].to(mean_success.dtype)
+    out["actionability"] = F.binary_cross_entropy_with_logits(net.actionability_logit(fp), target_act)
     return out
 
 
@@ -116,10 +124,15 @@ class Choice:
 
 @torch.no_grad()
 def ranked_actions(net: Where2actNet, points: np.ndarray, normals: np.ndarray, voxel: float, top_points: int = 32,
-                   allowed: np.ndarray | None = None, n: int = 8) -> list[Choice]:
+                   allowed: np.ndarray | None = None, n: int = 8, spread: float = 0.0, samples: int = 0,
+                   rng: np.random.Generator | None = None) -> list[Choice]:
     """The `n` best actions on a cloud points (N,3) world metres with normals (N,3), best first (the module's
-    inference): the `top_points` most actionable points, each point's best-scored proposal, ranked by the critic;
-    `allowed` (N,) bool: the points it may act on (None: all)."""
+    inference): the `top_points` most actionable points, each point's best-scored candidate, ranked by the critic;
+    `allowed` (N,) bool: the points it may act on (None: all); `spread` metres: an action is left out when its
+    point lies closer than that to a better-ranked one's (0: none left out), so that the ranking covers the
+    actionable regions instead of the neighbours of the best point. The candidates at a point: the actor's
+    proposals and `samples` directions drawn as the trials draw theirs (`primitives.cone_directions`, from `rng`;
+    Where2act scores many sampled proposals at test time)."""
     net.eval()
     xyz, _, _ = unit_ball(points)
     t = torch.float32
@@ -134,10 +147,24 @@ def ranked_actions(net: Where2actNet, points: np.ndarray, normals: np.ndarray, v
         act, m = act.masked_fill(~ok, -torch.inf), int(ok.sum())
     top = torch.topk(act, min(top_points, m)).indices
     p, a, c = net.proposal_scores(f[top])
+    if samples:
+        if rng is None:
+            raise ValueError("samples need an rng")
+        sa, sc = (torch.from_numpy(v).to(t) for v in cone_directions(np.asarray(normals)[top.numpy()], samples, rng))
+        fk = f[top][:, None].expand(-1, samples, -1).reshape(-1, f.shape[1])
+        ps = torch.sigmoid(net.critic_logit(fk, sa.reshape(-1, 3), sc.reshape(-1, 3))).view(len(top), samples)
+        p, a, c = torch.cat([p, ps], 1), torch.cat([a, sa], 1), torch.cat([c, sc], 1)
     best, k = p.max(dim=1)
-    order = torch.argsort(best, descending=True)[:n]
+    rows = top.numpy()
+    chosen: list[int] = []
+    for i in torch.argsort(best, descending=True).tolist():
+        if len(chosen) == n:
+            break
+        if spread > 0 and chosen and np.linalg.norm(points[rows[chosen]] - points[rows[i]], axis=1).min() < spread:
+            continue
+        chosen.append(i)
     return [Choice(int(top[i]), a[i, k[i]].numpy().astype(np.float64), c[i, k[i]].numpy().astype(np.float64),
-                   float(best[i])) for i in order.tolist()]
+                   float(best[i])) for i in chosen]
 
 
 def best_action(net: Where2actNet, points: np.ndarray, normals: np.ndarray, voxel: float, top_points: int = 32,
@@ -172,7 +199,7 @@ SEED_STAGE = "where2act"
 class Trials:
     """The trials a run learns from: clouds points[b] (N,3) and normals[b] (N,3), world metres, the contact first;
     approach, close (B,3); label (B,) bool; group (B,) the object of each trial (the validation split holds out
-    whole objects)."""
+    whole objects); movable, the clouds' movable-link masks."""
 
     points: Sequence[np.ndarray]
     normals: Sequence[np.ndarray]
@@ -180,11 +207,14 @@ class Trials:
     close: np.ndarray
     label: np.ndarray
     group: np.ndarray
+    movable: Sequence[np.ndarray] | None = None
+    """movable[b] (N,) bool: the point lies on a link a joint moves (None: every point)"""
 
     def batch(self, rows: Sequence[int]) -> TrialBatch:
         r = list(rows)
         return trial_batch([self.points[i] for i in r], [self.normals[i] for i in r], self.approach[r],
-                           self.close[r], np.asarray(self.label[r], np.float32))
+                           self.close[r], np.asarray(self.label[r], np.float32),
+                           movable=None if self.movable is None else [self.movable[i] for i in r])
 
 
 def split_trials(group: np.ndarray, val_fraction: float, seed: int, stage: str = SEED_STAGE
