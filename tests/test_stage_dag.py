@@ -403,3 +403,26 @@ def test_a_free_unit_goes_to_the_next_training_run_not_to_a_waiting_episode_stag
         late.add_task(worker="w", task_id=task.task_id, status=status, runnable=True, deps=[],
                       resources=task.resources, priority=task.priority)
     assert late.get_work(worker="w")["task_id"] == oracle.task_id  # beside the last training run
+
+
+def test_the_distilled_run_gets_the_unit_the_teacher_frees_before_the_other_training_runs() -> None:
+    """The teacher has just ended, one unit trains the ablation, and every other training run waits (added first,
+    as luigi adds them): the freed unit goes to the distilled run, the head of the DAG's longest chain."""
+    from luigi.scheduler import DONE, PENDING, RUNNING, Scheduler
+
+    from tasks.train_bc import TrainBehaviourCloning
+    from tasks.train_perception import TrainPerception
+    from tasks.train_teacher import TrainTeacher2D
+    from tasks.train_where2act import TrainWhere2act
+
+    distilled, teacher = TrainPerception(method="disco"), TrainTeacher2D()
+    waiting = [TrainPerception(method="baseline"), TrainWhere2act(), TrainBehaviourCloning()]
+    assert all(distilled.priority > t.priority for t in waiting)
+    scheduler = Scheduler(resources={"machine": 2})
+    scheduler.add_worker("w", {"workers": 2})
+    added = [*((t, PENDING, []) for t in waiting), (distilled, PENDING, [teacher]), (teacher, DONE, []),
+             (TrainPerception(method="disco", distill_weight=0.0), RUNNING, [])]
+    for task, status, deps in added:
+        scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
+                           deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
+    assert scheduler.get_work(worker="w")["task_id"] == distilled.task_id
