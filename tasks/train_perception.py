@@ -48,9 +48,8 @@ class TrainPerception(TrainingStage):
     def priority(self) -> int:  # type: ignore[override]
         """Above the other training runs when it distils: the teacher and then this run are the DAG's longest chain
         (on `quick` 527 + 1,782 s of one unit), so a unit freed when the teacher ends goes here. At the others'
-        equal priority luigi gave it to the baseline, the trials' network and cloning first: in the fresh-clone
-        `make benchmark` of `2fa179c` the distilled run started some 26 minutes after the teacher ended and ran
-        alone at the end."""
+        equal priority luigi gave that unit to the w = 0 run: in the fresh-clone `make benchmark` of `2fa179c`
+        the distilled run started some 26 minutes after the teacher ended, and would have run alone at the end."""
         return self.PRIORITY + 5 if self.distills else self.PRIORITY
 
     def upstream(self) -> dict[str, StageTask]:

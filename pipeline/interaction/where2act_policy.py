@@ -24,8 +24,8 @@ TOP_POINTS = 512
 """the most actionable points a round ranks actions on"""
 SPREAD = 0.08
 """metres between the points of a round's ranked actions (`ranked_actions`): the `TRIES` a round may take spread
-over the actionable regions (with 0, the 32 best of the 64 most actionable points lay in one region, out of the
-arm's reach in 6 of `quick`'s 13 train-split episodes)"""
+over the actionable regions (with 0, the 32 best of the 64 most actionable points of `8493948`'s network lay in
+one region; in 3 of `quick`'s 13 train-split episodes none of them was within the arm's reach in the first round)"""
 SAMPLES = 16
 """directions drawn as the trials draw theirs, scored by the critic beside the actor's proposals at each point"""
 
