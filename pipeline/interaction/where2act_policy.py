@@ -44,8 +44,9 @@ def where2act_policy(net: Where2actNet, voxel: float, task: str, n_points: int, 
         rng = np.random.default_rng(derive_seed(seed, "where2act", f"round/{rounds[0]}"))
         rounds[0] += 1
         keep = rng.choice(len(points), min(n_points, len(points)), replace=False)
-        return [Action(points[keep][c.point], c.approach, c.close, primitive)
-                for c in ranked_actions(net, points[keep], normals[keep], voxel, top_points, n=TRIES, spread=spread,
+        kept = points[keep]
+        return [Action(kept[c.point], c.approach, c.close, primitive)
+                for c in ranked_actions(net, kept, normals[keep], voxel, top_points, n=TRIES, spread=spread,
                                         samples=samples, rng=rng)]
 
     return policy

@@ -146,16 +146,16 @@ def ranked_actions(net: Where2actNet, points: np.ndarray, normals: np.ndarray, v
             raise ValueError("no point is allowed")
         act, m = act.masked_fill(~ok, -torch.inf), int(ok.sum())
     top = torch.topk(act, min(top_points, m)).indices
-    p, a, c = net.proposal_scores(f[top])
+    rows, ft = top.numpy(), f[top]
+    p, a, c = net.proposal_scores(ft)
     if samples:
         if rng is None:
             raise ValueError("samples need an rng")
-        sa, sc = (torch.from_numpy(v).to(t) for v in cone_directions(np.asarray(normals)[top.numpy()], samples, rng))
-        fk = f[top][:, None].expand(-1, samples, -1).reshape(-1, f.shape[1])
+        sa, sc = (torch.from_numpy(v).to(t) for v in cone_directions(np.asarray(normals)[rows], samples, rng))
+        fk = ft[:, None].expand(-1, samples, -1).reshape(-1, f.shape[1])
         ps = torch.sigmoid(net.critic_logit(fk, sa.reshape(-1, 3), sc.reshape(-1, 3))).view(len(top), samples)
         p, a, c = torch.cat([p, ps], 1), torch.cat([a, sa], 1), torch.cat([c, sc], 1)
     best, k = p.max(dim=1)
-    rows = top.numpy()
     chosen: list[int] = []
     for i in torch.argsort(best, descending=True).tolist():
         if len(chosen) == n:
