@@ -4,7 +4,9 @@ initialised) network with the observation, sampling and perception, and of the o
 recorded reused instead of searched for (what every other method does); and the seconds per episode of the
 placement search with its slack (the plans of two estimates 2 cm and 10° off must also roll out) against the search
 without, and of the checked transit to the ready pose against the unchecked straight one; all on one generated
-Table (the drawer the tests open) in the same run."""
+Table (the drawer the tests open) in the same run. Also the transit's collision check per pose with the points
+indexed (`transit.Obstacles`) against every point tested (`transit.colliding_links`, its reference), 16,384 points
+(a 128-px observation) about the arm, and an arm built with its planar IK table reused against computed afresh."""
 
 from __future__ import annotations
 
@@ -17,15 +19,18 @@ from typing import Any
 import numpy as np
 import torch
 
-from bench.common import report
+from bench.common import best_of_pair, report
 from models.perception_net import PerceptionNet
 from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.generate import write_generated
 from pipeline.evaluation.inference import InferenceConfig
+from pipeline.manipulation import transit
 from pipeline.manipulation.episode import REAL, Episode, Seams, run_episode, start_qpos
 from pipeline.manipulation.episode_scene import EpisodeScene
 from pipeline.manipulation.perception_loop import network_estimator
+from pipeline.manipulation.roll_out import kinematic_arm
 from pipeline.perception.forward import ForwardConfig
+from pipeline.sim import franka
 
 STEPS = 2000
 
@@ -77,7 +82,40 @@ def _timed(ep: Episode, repeats: int, search: Any = None, transit: Any = None) -
     return spent["search"] / repeats, spent["transit"] / repeats
 
 
+def _collision_checks() -> tuple[float, float]:
+    """(seconds per pose indexed, per pose with every point) over 50 random arm poses, 16,384 points."""
+    arm = kinematic_arm()
+    bounds = transit.link_bounds(arm)
+    rng = np.random.default_rng(0)
+    lim = arm.arm_limits
+    poses = [np.concatenate([rng.uniform(lim[:, 0], lim[:, 1]), franka.REST_QPOS[franka.ARM_DOF:]])
+             for _ in range(50)]
+    points = rng.uniform((-0.2, -0.8, 0.0), (1.2, 0.8, 1.2), (16384, 3))
+    obstacles = transit.Obstacles(points, bounds)
+    fast, slow = best_of_pair(lambda: [obstacles.colliding(arm, q) for q in poses],
+                              lambda: [transit.colliding_links(arm, q, points, bounds) for q in poses], 3)
+    return fast / len(poses), slow / len(poses)
+
+
+def _arm_seconds(cached: bool) -> float:
+    """Seconds to build an arm and draw its planar IK seeds once, the table cached or computed afresh."""
+    target = np.diag([1.0, -1.0, -1.0, 1.0])
+    target[:3, 3] = (0.5, 0.1, 0.3)
+    saved = franka._PLANAR_TABLES
+    try:
+        if not cached:
+            franka._PLANAR_TABLES = {}
+        t0 = time.perf_counter()
+        kinematic_arm().planar_seeds(target)
+        return time.perf_counter() - t0
+    finally:
+        franka._PLANAR_TABLES = saved
+
+
 def run() -> list[dict[str, Any]]:
+    check_fast, check_slow = _collision_checks()
+    _arm_seconds(True)
+    afresh, reused = _arm_seconds(False), _arm_seconds(True)
     with tempfile.TemporaryDirectory() as tmp:
         folder = write_generated("Table", "Table-b", 1, Path(tmp) / "Table-b")
         alone = _steps_per_second(folder, with_arm=False)
@@ -105,4 +143,8 @@ def run() -> list[dict[str, Any]]:
             report("manipulation: placement search with slack, s/episode", search, "s",
                    f"the search without slack {plain_search:.2f} s", search / max(plain_search, 1e-9)),
             report("manipulation: checked transit planning, s/episode", transit, "s",
-                   f"the unchecked straight path {plain_transit:.3f} s", transit / max(plain_transit, 1e-9))]
+                   f"the unchecked straight path {plain_transit:.3f} s", transit / max(plain_transit, 1e-9)),
+            report("manipulation: transit collision check, ms/pose, indexed", 1000 * check_fast, "ms",
+                   f"every point tested {1000 * check_slow:.2f} ms", check_fast / check_slow),
+            report("manipulation: an arm built and its planar IK seeds drawn, s", reused, "s",
+                   f"its planar table computed afresh {afresh:.2f} s", reused / afresh)]

@@ -152,3 +152,30 @@ def test_the_arm_is_drawn_with_its_collision_meshes_and_moves_as_the_urdf_says(m
     assert np.array_equal(light_q, full_q)
     a, b = light > 0, full > 0
     assert b.sum() > 1000 and (a & b).sum() / (a | b).sum() > 0.85, ((a & b).sum(), (a | b).sum())
+
+
+def test_the_planar_table_is_computed_once_per_base_pose(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every episode and trial builds its own arm: the planar IK seeds' table is computed once per process for a base
+    pose (the same values as computing it afresh), and again for another base pose."""
+    monkeypatch.setattr(franka, "_PLANAR_TABLES", {})
+    computed: list[object] = []
+    reference = Franka.planar_table_reference
+
+    def counted(self: Franka) -> np.ndarray:
+        computed.append(self)
+        return reference(self)
+
+    monkeypatch.setattr(Franka, "planar_table_reference", counted)
+    first, second = Franka(new_scene(1.0 / SIM_HZ, lights=False)), Franka(new_scene(1.0 / SIM_HZ, lights=False))
+    target = first.tcp_at(np.array([0.3, -0.5, 0.0, -2.2, 0.0, 1.9, 0.785, GRIPPER_OPEN, GRIPPER_OPEN]))
+    seeds = first.planar_seeds(target)
+    assert len(computed) == 1
+    for a, b in zip(second.planar_seeds(target), seeds, strict=True):  # the other arm reuses the table
+        np.testing.assert_array_equal(a, b)
+    assert len(computed) == 1
+    np.testing.assert_array_equal(second._planar_table(), reference(second))
+    with pytest.raises(ValueError):
+        second._planar_table()[0, 0] = 0.0  # read-only: one arm cannot change another's
+    moved = Franka(new_scene(1.0 / SIM_HZ, lights=False), sapien.Pose([0.1, 0.0, 0.0]))
+    moved.planar_seeds(target)
+    assert len(computed) == 2

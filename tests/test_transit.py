@@ -70,3 +70,35 @@ def test_an_episode_drives_the_arm_from_its_rest_pose(tmp_path: Path) -> None:
     np.testing.assert_allclose(q0[:ARM_DOF], REST_QPOS[:ARM_DOF], atol=1e-4)  # from rest, not from the ready pose
     assert len(way) > 10 and r.outcome.steps > len(way)
     np.testing.assert_allclose(way[-1], q1)
+
+
+def test_the_indexed_collision_check_matches_the_slow_reference() -> None:
+    """`Obstacles.colliding` (points indexed once, each link tested against the points near it) gives
+    `colliding_links`'s links at every pose: points scattered about the arm's links at random poses, half of them
+    within a few millimetres of a link's grown bounds, so that a sphere that did not hold a link's box would miss
+    some."""
+    arm = kinematic_arm()
+    bounds = transit.link_bounds(arm)
+    rng = np.random.default_rng(5)
+    lim = arm.arm_limits
+    poses = [np.concatenate([rng.uniform(lim[:, 0], lim[:, 1]), REST_QPOS[ARM_DOF:]]) for _ in range(12)]
+    pts = []
+    for q in poses[:4]:
+        arm.model.compute_forward_kinematics(q)
+        for i, lo, hi in bounds:
+            T = pose_matrix(arm.robot.get_root_pose()) @ pose_matrix(arm.model.get_link_pose(i))
+            corner = np.where(rng.random((40, 3)) < 0.5, lo - transit.LINK_MARGIN, hi + transit.LINK_MARGIN)
+            local = np.vstack([rng.uniform(lo, hi, (40, 3)), corner + rng.normal(scale=0.003, size=(40, 3))])
+            pts.append(local @ T[:3, :3].T + T[:3, 3])
+    points = np.vstack([*pts, rng.uniform(-1.0, 1.0, (3000, 3))])
+    obstacles = transit.Obstacles(points, bounds)
+    hits = 0
+    for q in poses:
+        want = transit.colliding_links(arm, q, points, bounds)
+        assert obstacles.colliding(arm, q) == want
+        hits += len(want)
+    assert 0 < hits < 12 * len(bounds)  # some links hit, some clear
+    corners_only = np.vstack([p[40:] for p in pts])  # the grown boxes' corners alone, the farthest from the centres
+    near = transit.Obstacles(corners_only, bounds)
+    assert all(near.colliding(arm, q) == transit.colliding_links(arm, q, corners_only, bounds) for q in poses[:4])
+    assert transit.Obstacles(np.zeros((0, 3)), bounds).colliding(arm, poses[0]) == []

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pipeline.sim.franka import ARM_DOF, CONTROL_HZ, Franka
 from pipeline.sim.sapien_scene import pose_matrix
@@ -56,7 +57,8 @@ def link_bounds(arm: Franka) -> list[tuple[int, np.ndarray, np.ndarray]]:
 def colliding_links(arm: Franka, qpos: np.ndarray, points: np.ndarray,
                     bounds: list[tuple[int, np.ndarray, np.ndarray]]) -> list[int]:
     """The indices of the links (of `bounds`) that more than `COLLISION_POINTS` of `points` (M,3), world metres,
-    lie inside (grown by `LINK_MARGIN`) with the arm at `qpos` (9,) (forward kinematics; the arm does not move)."""
+    lie inside (grown by `LINK_MARGIN`) with the arm at `qpos` (9,) (forward kinematics; the arm does not move).
+    The slow reference of `Obstacles.colliding`: every point against every link, O(M) a pose."""
     arm.model.compute_forward_kinematics(np.asarray(qpos, np.float64))
     root = pose_matrix(arm.robot.get_root_pose())
     hit = []
@@ -69,6 +71,44 @@ def colliding_links(arm: Franka, qpos: np.ndarray, points: np.ndarray,
     return hit
 
 
+class Obstacles:
+    """The observed points (M,3), world metres, that a transit is checked against, indexed once (a KD-tree), so that
+    a pose's check reads only the points near each link: `colliding` gives what `colliding_links` (its slow
+    reference) gives. A transit checks tens of poses per candidate path against the same thousands of points; with
+    every point tested at every pose, the checks were a fifth of an interaction trial's time (`make bench`)."""
+
+    def __init__(self, points: np.ndarray, bounds: list[tuple[int, np.ndarray, np.ndarray]]) -> None:
+        self.points = np.asarray(points, np.float64).reshape(-1, 3)
+        self.bounds = bounds
+        self.tree = cKDTree(self.points) if len(self.points) else None
+        half = [(hi - lo) / 2 + LINK_MARGIN for _, lo, hi in bounds]
+        self.centres = [(lo + hi) / 2 for _, lo, hi in bounds]
+        """each link's grown box's centre in its own frame"""
+        self.radii = np.array([float(np.linalg.norm(h)) * (1 + 1e-9) + 1e-9 for h in half])
+        """the radius of the sphere about that centre that holds the grown box (with room for rounding)"""
+
+    def colliding(self, arm: Franka, qpos: np.ndarray) -> list[int]:
+        """The indices of the links that more than `COLLISION_POINTS` points lie inside (grown by `LINK_MARGIN`)
+        with the arm at `qpos` (9,): the points within each link's bounding sphere (`radii`), then
+        `colliding_links`'s test on those alone."""
+        if self.tree is None:
+            return []
+        arm.model.compute_forward_kinematics(np.asarray(qpos, np.float64))
+        root = pose_matrix(arm.robot.get_root_pose())
+        poses = [root @ pose_matrix(arm.model.get_link_pose(i)) for i, _, _ in self.bounds]
+        centres = np.array([T[:3, :3] @ c + T[:3, 3] for T, c in zip(poses, self.centres, strict=True)])
+        near = self.tree.query_ball_point(centres, self.radii)
+        hit = []
+        for (i, lo, hi), T, idx in zip(self.bounds, poses, near, strict=True):
+            if len(idx) <= COLLISION_POINTS:
+                continue
+            local = (self.points[np.sort(np.asarray(idx, np.int64))] - T[:3, 3]) @ T[:3, :3]
+            inside = np.all((local >= lo - LINK_MARGIN) & (local <= hi + LINK_MARGIN), axis=1)
+            if int(inside.sum()) > COLLISION_POINTS:
+                hit.append(i)
+        return hit
+
+
 def _segment(q0: np.ndarray, q1: np.ndarray, step: float) -> np.ndarray:
     """(n,9) joint positions from q0 (exclusive) to q1 (inclusive), no joint changing by more than `step` rad
     between two."""
@@ -76,9 +116,8 @@ def _segment(q0: np.ndarray, q1: np.ndarray, step: float) -> np.ndarray:
     return q0 + np.linspace(0.0, 1.0, n + 1)[1:, None] * (q1 - q0)
 
 
-def _clear(arm: Franka, waypoints: list[np.ndarray], points: np.ndarray,
-           bounds: list[tuple[int, np.ndarray, np.ndarray]]) -> bool:
-    return all(not colliding_links(arm, q, points, bounds)
+def _clear(arm: Franka, waypoints: list[np.ndarray], obstacles: Obstacles) -> bool:
+    return all(not obstacles.colliding(arm, q)
                for a, b in zip(waypoints[:-1], waypoints[1:], strict=True) for q in _segment(a, b, CHECK_STEP))
 
 
@@ -126,13 +165,13 @@ def transit_path(arm: Franka, q0: np.ndarray, q1: np.ndarray, points: np.ndarray
     step = JOINT_SPEED / CONTROL_HZ
     pts = np.zeros((0, 3)) if points is None else np.asarray(points, np.float64)
     pts = pts[np.linalg.norm(pts - pose_matrix(arm.robot.get_root_pose())[:3, 3], axis=1) < REACH]
-    bounds = link_bounds(arm)
     if not len(pts):
         return _segment(q0, q1, step)
-    if colliding_links(arm, q1, pts, bounds):
+    obstacles = Obstacles(pts, link_bounds(arm))
+    if obstacles.colliding(arm, q1):
         log.info("the ready pose itself meets observed points: the straight transit, unchecked")
         return _segment(q0, q1, step)
     for way in _vias(arm, q0, q1):
-        if _clear(arm, way, pts, bounds):
+        if _clear(arm, way, obstacles):
             return np.concatenate([_segment(a, b, step) for a, b in zip(way[:-1], way[1:], strict=True)])
     return None

@@ -65,6 +65,10 @@ FINGER_FRICTION, FINGER_PATCH_RADIUS = 2.0, 0.1
 """the finger pads' static and dynamic friction and contact patch radius (metres): mani-skill's Panda settings"""
 
 
+_PLANAR_TABLES: dict[tuple[bytes, bytes], np.ndarray] = {}
+"""`Franka._planar_table`'s tables by (base pose, joint limits) bytes: one per process and base pose"""
+
+
 def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     """(3,) rotation vector (radians, world frame) taking the (3,3) rotation `current` to `target`: the axis-angle
     of target·currentᵀ (angle in [0, π])."""
@@ -355,19 +359,30 @@ class Franka:
 
     def _planar_table(self) -> np.ndarray:
         """(M,6) rows (reach, height, approach pitch, q2, q4, q6) of the arm in its vertical plane (base frame,
-        metres, radians), on a grid over the three joints' ranges; computed once per arm (about 0.3 s)."""
+        metres, radians), on a grid over the three joints' ranges (`planar_table_reference`, about 0.3 s): computed
+        once per process for a base pose and the joint limits (`_PLANAR_TABLES`), since every episode and every
+        interaction trial builds its own arm (0.3 s of a trial's 1.7 s when each computed its own). Read-only."""
         if self._planar is None:
-            lim = self.arm_limits
-            to_base = np.linalg.inv(pose_matrix(self.robot.get_root_pose()))
-            rows = []
-            for q2 in np.linspace(lim[1, 0], lim[1, 1], 24):
-                for q4 in np.linspace(lim[3, 0], lim[3, 1], 24):
-                    for q6 in np.linspace(lim[5, 0], lim[5, 1], 30):
-                        q = np.array([0.0, q2, 0.0, q4, 0.0, q6, REST_QPOS[6], *REST_QPOS[ARM_DOF:]])
-                        C = to_base @ self.tcp_at(q)
-                        rows.append((C[0, 3], C[2, 3], np.arctan2(C[2, 2], C[0, 2]), q2, q4, q6))
-            self._planar = np.array(rows)
+            key = (pose_matrix(self.robot.get_root_pose()).tobytes(), self.arm_limits.tobytes())
+            if key not in _PLANAR_TABLES:
+                table = self.planar_table_reference()
+                table.setflags(write=False)
+                _PLANAR_TABLES[key] = table
+            self._planar = _PLANAR_TABLES[key]
         return self._planar
+
+    def planar_table_reference(self) -> np.ndarray:
+        """The planar table (`_planar_table`) computed afresh: 17,280 forward-kinematics calls."""
+        lim = self.arm_limits
+        to_base = np.linalg.inv(pose_matrix(self.robot.get_root_pose()))
+        rows = []
+        for q2 in np.linspace(lim[1, 0], lim[1, 1], 24):
+            for q4 in np.linspace(lim[3, 0], lim[3, 1], 24):
+                for q6 in np.linspace(lim[5, 0], lim[5, 1], 30):
+                    q = np.array([0.0, q2, 0.0, q4, 0.0, q6, REST_QPOS[6], *REST_QPOS[ARM_DOF:]])
+                    C = to_base @ self.tcp_at(q)
+                    rows.append((C[0, 3], C[2, 3], np.arctan2(C[2, 2], C[0, 2]), q2, q4, q6))
+        return np.array(rows)
 
     def control_step(self, substeps: int = SIM_HZ // CONTROL_HZ) -> None:
         """One control step: `substeps` physics steps, each with the passive forces fed forward."""
