@@ -185,3 +185,26 @@ def test_an_action_is_reachable_when_the_roll_out_gets_past_the_contact(primitiv
     assert not contact_reached(plan, RollOut(q, False, -30.0, cut(m, 0)))  # stopped at the contact pose itself
     assert not contact_reached(plan, RollOut(q, False, -30.0, cut(1, len(full[1]) - 1)))  # the approach short
     assert not contact_reached(plan, RollOut(None, False, -np.inf))  # the ready pose out of reach
+
+
+def test_the_trials_and_the_learned_policies_scenes_cast_no_shadows(drawer: tuple[Path, np.ndarray, float],
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """A trial and the learned baselines' episodes read depth and segmentation alone, which shadows do not change
+    (tests/test_manipulation_episode.py): their scenes go without them, at less than half a picture's cost."""
+    import pipeline.interaction.trial as trial_mod
+    import pipeline.manipulation.scene_setup as scene_setup
+    from pipeline.manipulation.episode_scene import EpisodeScene
+
+    folder, T, scale = drawer
+    seen: list[bool] = []
+
+    class Spy(EpisodeScene):
+        def __init__(self, *args, shadows: bool = True, **kw) -> None:  # noqa: ANN002, ANN003
+            seen.append(shadows)
+            super().__init__(*args, shadows=shadows, **kw)
+
+    monkeypatch.setattr(trial_mod, "EpisodeScene", Spy)
+    monkeypatch.setattr(scene_setup, "EpisodeScene", Spy)
+    run_trial(TrialSetup(str(folder), T, scale, seed=5, primitive="pull"))
+    scene_setup.open_oracle_scene(Episode(str(folder), "link_1", "open_drawer", seed=3, placement=T)).scene.close()
+    assert seen == [False, False]

@@ -559,3 +559,49 @@ def test_the_drawer_overtravel_is_left_out_of_what_the_placement_checks(table: P
     monkeypatch.setattr(policies, "DRAWER_OVERTRAVEL", 0.0)
     np.testing.assert_allclose(start_state_mod.anchor_point(boxes, "link_1", "open_drawer", 1.0)[0], anchor,
                                atol=0.01)
+
+
+def test_a_scene_whose_colours_no_one_reads_casts_no_shadows_and_sees_the_same(table: Path) -> None:
+    """Depth and segmentation do not depend on shadows (bit for bit), only the colours do; the network estimator
+    refuses an observation without them, and `run_episode` turns them on only for a network or the report's frames
+    (its oracle episodes go without)."""
+    from models.perception_net import PerceptionNet
+    from pipeline.evaluation.inference import InferenceConfig
+    from pipeline.manipulation.episode_scene import EpisodeScene
+    from pipeline.manipulation.perception_loop import world_boxes
+
+    info = read_object(table)
+    T = np.eye(4)
+    T[0, 3], T[2, 3] = 0.9, 0.4
+    pictures, flags = [], []
+    for shadows in (True, False):
+        scene = EpisodeScene(info, T, 1.0, start_qpos(info), shadows=shadows)
+        try:
+            pictures.append(scene.observe(np.random.default_rng(4), 96, 35.0))
+            flags.append([c.shadow for e in scene.scene.entities for c in e.components if hasattr(c, "shadow")])
+        finally:
+            scene.close()
+    lit, unlit = pictures
+    assert len(flags[0]) == 4 and all(flags[0]) and not any(flags[1])  # 3 point lights and the directional one
+    np.testing.assert_array_equal(lit.depth, unlit.depth)
+    np.testing.assert_array_equal(lit.link_seg, unlit.link_seg)
+    assert (lit.link_seg >= 0).any() and not np.array_equal(lit.rgb, unlit.rgb)  # the colours are what differs
+    assert lit.shadows and not unlit.shadows
+    with pytest.raises(ValueError, match="shadows"):
+        world_boxes(unlit, PerceptionNet(16, 5).eval(), InferenceConfig(), 2048, 0)
+
+    seen: list[bool] = []
+
+    class Spy(EpisodeScene):
+        def __init__(self, *args, shadows: bool = True, **kw) -> None:  # noqa: ANN002, ANN003
+            seen.append(shadows)
+            super().__init__(*args, shadows=shadows, **kw)
+
+        def add_robot(self):  # noqa: ANN202 - the episode stops here: the scene's lighting is what is checked
+            raise RuntimeError("stop")
+
+    placed = replace(Episode(str(table), "link_1", "open_drawer", seed=3), placement=T)
+    run_episode(placed, seams=Seams(scene=Spy))
+    run_episode(placed, seams=Seams(scene=Spy), record_every=10)
+    run_episode(placed, estimator=lambda obs, ep: PerceptionMiss("none seen"), seams=Seams(scene=Spy))
+    assert seen == [False, True, True]

@@ -100,7 +100,7 @@ def run_trial(setup: TrialSetup, action: Action | None = None, rule: LabelRule =
     q0 = start_qpos(info)
     boxes = object_boxes(info, q0)
     springs = button_springs(info, boxes)
-    scene = EpisodeScene(info, setup.placement, setup.scale, q0, springs)
+    scene = EpisodeScene(info, setup.placement, setup.scale, q0, springs, shadows=False)  # depth and links only
     try:
         rng = np.random.default_rng(setup.seed)
         obs = scene.observe(rng, setup.image_size, setup.fov_deg)

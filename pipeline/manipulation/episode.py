@@ -127,7 +127,9 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
     """Run one episode. `estimator` None is the oracle (with `ep.noise`, a noisy one). `record_every` > 0 keeps a
     report-camera frame every so many control steps (counted over the episode). `demo`: record the episode as a
     demonstration (its recorder is left in `demo.recorder`). A missed grasp is tried again with the plan moved by
-    each of `seams.grasp_retries` in turn. Never raises for a failure inside the episode."""
+    each of `seams.grasp_retries` in turn. The scene's lights cast shadows only for an `estimator` (a network reads
+    the observation's colours) or the report's frames (`episode_scene`). Never raises for a failure inside the
+    episode."""
     progress: list[float] = []
     scene: EpisodeScene | None = None
     est: PartEstimate | None = None
@@ -160,7 +162,7 @@ def run_episode(ep: Episode, estimator: Estimator | None = None, rule: SuccessRu
         placed = (T, scale)
         truth = boxes[ep.link][1].transformed(T, scale).t
         springs = button_springs(info, boxes)
-        scene = seams.scene(info, T, scale, q0, springs)
+        scene = seams.scene(info, T, scale, q0, springs, shadows=estimator is not None or record_every > 0)
         joint = joint_of_link(scene, ep.link)
         along = motion_sign(info, ep.link, cls, boxes[ep.link][1])
         read_progress = progress_reader(scene, joint.name, along)

@@ -7,6 +7,10 @@ as Render draws one, `pipeline.render.views.sample_camera`), and only then is th
 facing +x, so the observation never shows it. Physics runs at `SIM_HZ` with the arm's drives at `CONTROL_HZ`
 (`pipeline.sim.franka`). Object joints are passive: no drive, damping `JOINT_DAMPING`, friction `JOINT_FRICTION`.
 
+The lights cast shadows only in a scene whose colours someone reads (`shadows`: a network's observation, the
+report's frames): depth and segmentation, all that the oracle, the trials and the learned baselines read, are the
+same without them, bit for bit, and a picture costs less than half (`sapien_scene.add_lights`).
+
 Everything is in world metres. SAPIEN objects are created and removed through `pipeline.sim.sapien_scene`; the
 scene is the episode's own (`new_scene`), and the process scene is kept alive beside it so that freeing an episode's
 scene never brings back the first-picture shader cost.
@@ -41,13 +45,16 @@ BUTTON_SPRING = 200.0
 @dataclass
 class Observation:
     """The observation picture: rgb (H,W,3) uint8, depth (H,W) float32 metres (0 background), link_seg (H,W) int16
-    (-1 background; index into the object's link list), K (3,3), cam2world (4,4) OpenCV camera to world."""
+    (-1 background; index into the object's link list), K (3,3), cam2world (4,4) OpenCV camera to world; `shadows`:
+    the scene's lights cast shadows, as the render stage's do (False: the colours are not what a network was
+    trained on; depth and segmentation are the same)."""
 
     rgb: np.ndarray
     depth: np.ndarray
     link_seg: np.ndarray
     K: np.ndarray
     cam2world: np.ndarray
+    shadows: bool = True
 
 
 def start_position(lo: float, hi: float, axis_along_motion: bool) -> float:
@@ -59,14 +66,16 @@ def start_position(lo: float, hi: float, axis_along_motion: bool) -> float:
 class EpisodeScene:
     """One episode's physics scene. `info`: the parsed object folder; `T_object` (4,4): its root's world pose;
     `scale`: its scale; `start` joint name -> starting position (others at their lower limit); `springs`: the
-    joints (names) of buttons, which get a return spring (`BUTTON_SPRING`) towards their start."""
+    joints (names) of buttons, which get a return spring (`BUTTON_SPRING`) towards their start; `shadows`: whether
+    its lights cast them (the module docstring: only where the pictures' colours are read)."""
 
     def __init__(self, info: ObjectInfo, T_object: np.ndarray, scale: float, start: dict[str, float],
-                 springs: tuple[str, ...] = ()) -> None:
+                 springs: tuple[str, ...] = (), shadows: bool = True) -> None:
         import sapien
 
         get_scene()  # keep the process scene alive: freeing this one then costs no shader compile
-        self.scene = new_scene(1.0 / SIM_HZ)
+        self.shadows = bool(shadows)
+        self.scene = new_scene(1.0 / SIM_HZ, shadows=self.shadows)
         self._kept: dict[tuple[int, float], Any] = {}  # (size, fov) -> a camera `reobserve` keeps
         self.info, self.T_object, self.scale = info, np.asarray(T_object, np.float64), float(scale)
         loader = self.scene.create_urdf_loader()
@@ -140,7 +149,7 @@ class EpisodeScene:
                 self._kept[key] = cam
             elif key not in self._kept:
                 self.scene.remove_entity(cam.entity)
-        return Observation(cap.rgb, cap.depth, cap.link_seg, intrinsics(size, size, fovy_deg), T_cam)
+        return Observation(cap.rgb, cap.depth, cap.link_seg, intrinsics(size, size, fovy_deg), T_cam, self.shadows)
 
     # -- the arm ---------------------------------------------------------------------------------------------------
     def add_robot(self) -> Franka:

@@ -34,7 +34,11 @@ MAX_TARGET_DISTANCE = 0.45
 
 def world_boxes(obs: Observation, net: PerceptionNet, cfg: InferenceConfig, n_points: int, seed: int,
                 device: str = "cpu") -> list[tuple[int, float, Box]]:
-    """(class id, score, world Box) of every predicted instance with a successful pose fit."""
+    """(class id, score, world Box) of every predicted instance with a successful pose fit. ValueError for an
+    observation from a scene without shadows (`Observation.shadows`): the network reads its colours."""
+    if not obs.shadows:
+        raise ValueError("the network reads the observation's colours, lit as the render stage lights them: take it "
+                         "in a scene with shadows (EpisodeScene(shadows=True))")
     try:
         s = sample_view(obs.depth, obs.K, obs.rgb, obs.link_seg, n_points)
     except SkipObject:

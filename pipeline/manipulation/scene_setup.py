@@ -42,7 +42,8 @@ class OracleScene:
 
 def open_oracle_scene(ep: Episode) -> OracleScene:
     """The scene of `ep` in the oracle's placement (`ep.placement`, required: ValueError without one), scaled as
-    the oracle's episode scales the object."""
+    the oracle's episode scales the object; its lights cast no shadows (both policies read depth and segmentation
+    alone, which shadows do not change: `episode_scene`)."""
     if ep.placement is None:
         raise ValueError("this episode runs in the oracle's scene: give its placement")
     info = read_object(Path(ep.folder))
@@ -51,7 +52,7 @@ def open_oracle_scene(ep: Episode) -> OracleScene:
     cls, box = boxes[ep.link]
     T = np.asarray(ep.placement, np.float64).reshape(4, 4)
     scale = episode_scale(object_points(info, q0, boxes), boxes, ep.link, ep.task)
-    scene = EpisodeScene(info, T, scale, q0, button_springs(info, boxes))
+    scene = EpisodeScene(info, T, scale, q0, button_springs(info, boxes), shadows=False)  # the policies read no colour
     try:
         joint = joint_of_link(scene, ep.link)
         lo, hi = scene.joint_limits(joint.name)

@@ -40,7 +40,7 @@ def ball_components(points: np.ndarray, labels: np.ndarray, radius: float, min_p
         graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(members),) * 2)
         n, comp = connected_components(graph, directed=False)
         sizes = np.bincount(comp, minlength=n)
-        out += [members[comp == k] for k in range(n) if sizes[k] >= min_points]
+        out += [members[comp == k] for k in np.flatnonzero(sizes >= min_points)]
     return sorted(out, key=lambda m: int(m[0]))
 
 

@@ -50,18 +50,21 @@ _SCENE: Any = None
 _CAMERAS: dict[tuple[str, int, int, float], Any] = {}
 
 
-def add_lights(scene: Any) -> None:
-    """Put the standard lights into `scene`: ambient `AMBIENT`, `DIRECTIONAL_LIGHT` and `POINT_LIGHTS`, with
-    shadows."""
+def add_lights(scene: Any, shadows: bool = True) -> None:
+    """Put the standard lights into `scene`: ambient `AMBIENT`, `DIRECTIONAL_LIGHT` and `POINT_LIGHTS`, casting
+    shadows unless `shadows` is False (a picture then costs about 0.2 s instead of 0.5 s on lavapipe: the three
+    point lights' cube maps and the directional light's map are 19 more passes; depth and segmentation are the
+    same either way, bit for bit, only the colours differ)."""
     scene.set_ambient_light(list(AMBIENT))
     direction, colour = DIRECTIONAL_LIGHT
-    scene.add_directional_light(list(direction), list(colour), shadow=True)
+    scene.add_directional_light(list(direction), list(colour), shadow=shadows)
     for position, colour in POINT_LIGHTS:
-        scene.add_point_light(list(position), list(colour), shadow=True)
+        scene.add_point_light(list(position), list(colour), shadow=shadows)
 
 
-def new_scene(timestep: float = RENDER_TIMESTEP, lights: bool = True) -> Any:
-    """A new SAPIEN scene with physics timestep `timestep` (seconds) and, with `lights`, the standard lights.
+def new_scene(timestep: float = RENDER_TIMESTEP, lights: bool = True, shadows: bool = True) -> Any:
+    """A new SAPIEN scene with physics timestep `timestep` (seconds) and, with `lights`, the standard lights
+    (casting shadows unless `shadows` is False: `add_lights`).
 
     Not cached: the caller owns it (a physics scene of its own). `get_scene()` is the shared one."""
     if timestep <= 0:
@@ -71,7 +74,7 @@ def new_scene(timestep: float = RENDER_TIMESTEP, lights: bool = True) -> Any:
     scene = sapien.Scene()
     scene.set_timestep(timestep)
     if lights:
-        add_lights(scene)
+        add_lights(scene, shadows)
     return scene
 
 
