@@ -53,6 +53,8 @@ FREE_AXIS_WEIGHT = 0.03
 """weight of the rotation about a free axis in the IK's least squares"""
 IK_STALL, IK_PROGRESS = 10, 0.01
 """IK stops after `IK_STALL` iterations without its error shrinking by `IK_PROGRESS` (relative)"""
+_DAMPING_I = IK_DAMPING**2 * np.eye(6)
+"""the damping term of the IK's least squares"""
 IK_CONVERGED = 1e-4
 """norm of the 6-d pose error (metres + radians) at which IK stops"""
 PLANAR_SEEDS = 6
@@ -73,7 +75,11 @@ def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     """(3,) rotation vector (radians, world frame) taking the (3,3) rotation `current` to `target`: the axis-angle
     of target·currentᵀ (angle in [0, π])."""
     M = target @ current.T
-    cos = float(np.clip((np.trace(M) - 1.0) / 2.0, -1.0, 1.0))
+    cos = (float(M[0, 0] + M[1, 1] + M[2, 2]) - 1.0) / 2.0  # the trace as np.trace sums it; clipped as np.clip does
+    if cos > 1.0:
+        cos = 1.0
+    elif cos < -1.0:
+        cos = -1.0
     angle = float(np.arccos(cos))
     w = np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
     sin = np.sin(angle)
@@ -267,12 +273,13 @@ class Franka:
         lim = self.arm_limits
         q = (self.qpos if initial is None else np.asarray(initial, np.float64)).copy()
         q[:ARM_DOF] = np.clip(q[:ARM_DOF], lim[:, 0], lim[:, 1])
-        W = np.eye(6)
+        W: np.ndarray | None = None  # the weights of the pose error (None: all 1, and multiplying by them is skipped)
         if free_axis is not None:
             a = np.asarray(free_axis, np.float64) / np.linalg.norm(free_axis)
+            W = np.eye(6)
             W[3:, 3:] -= (1.0 - FREE_AXIS_WEIGHT) * np.outer(a, a)
         C = self.tcp_at(q)
-        err = W @ _pose_error(T, C)
+        err = _pose_error(T, C) if W is None else W @ _pose_error(T, C)
         best, since = float(np.linalg.norm(err)), 0
         best_q, best_C = q.copy(), C
         for _ in range(iterations):
@@ -289,11 +296,12 @@ class Franka:
                 if since >= IK_STALL:  # stuck (at the joint limits, or out of reach)
                     break
             J = self.jacobian(q, C)
-            J = W @ J
+            if W is not None:
+                J = W @ J
             active = np.ones(ARM_DOF, bool)
             for _ in range(ARM_DOF):  # joints at a limit that the step would push beyond it are left out
                 Ja = J * active
-                dq = Ja.T @ np.linalg.solve(Ja @ Ja.T + IK_DAMPING**2 * np.eye(6), err)
+                dq = Ja.T @ np.linalg.solve(Ja @ Ja.T + _DAMPING_I, err)
                 blocked = active & (((q[:ARM_DOF] <= lim[:, 0] + 1e-9) & (dq < 0))
                                     | ((q[:ARM_DOF] >= lim[:, 1] - 1e-9) & (dq > 0)))
                 if not blocked.any():
@@ -302,7 +310,7 @@ class Franka:
             dq *= min(1.0, IK_MAX_STEP / max(float(np.abs(dq).max()), 1e-12))
             q[:ARM_DOF] = np.clip(q[:ARM_DOF] + dq, lim[:, 0], lim[:, 1])
             C = self.tcp_at(q)
-            err = W @ _pose_error(T, C)
+            err = _pose_error(T, C) if W is None else W @ _pose_error(T, C)
         if float(np.linalg.norm(err)) >= best:  # the last step made it worse: the best positions met
             q, C = best_q, best_C
         full = _pose_error(T, C)
