@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import luigi
@@ -95,6 +96,42 @@ def test_disco_views_take_generated_colours(smoke_data: Path) -> None:
     assert not np.array_equal(a.rgb, b.rgb), "another appearance"
     assert np.allclose(a.rgb, inputs["points"]["rgb"][0] / 255.0), "source 0 is the render's colours"
     assert a.crop is not None and a.crop.shape == (3, 224, 224)
+
+
+def test_a_reader_keeps_the_views_it_read_and_training_learns_the_same(smoke_data: Path) -> None:
+    """Every epoch reads every view: a reader reads each (view, colour source) from the stores once and gives it
+    from memory after, the same values as a read afresh; with no memory for it (cache_mb 0) every read goes to
+    the stores; two epochs of training (6 views, the point heads) give the same curves and weights either way."""
+    from pipeline.perception.perception_training import train_perception
+
+    inputs = {n: stores.open(n, root=smoke_data) for n in ("points", "annotate", "render", "generated")}
+    kept, fresh = ViewReader(view_arrays(inputs)), ViewReader(view_arrays(inputs), cache_mb=0)
+    first = kept.view(1, 1)
+    assert kept.view(1, 1) is first and kept.reads == 1  # from memory the second time
+    again = fresh.read_view(1, 1)
+    for name in ("xyz", "rgb", "sem", "ins", "npcs", "ins_class", "grid3", "grid2"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(again, name))
+    assert kept.view(1, 1, with_crop=True).crop is not None and kept.reads == 2  # a crop is read, never kept
+    fresh.view(1, 1), fresh.view(1, 1)
+    assert fresh.reads == 3
+    base = TrainPerception(profile="smoke", store_root=str(smoke_data), method="baseline")
+    _, every = base.views(inputs)
+    selection = replace(every, train=every.train[:6])
+    runs, threads = [], torch.get_num_threads()
+    torch.set_num_threads(1)  # as the stage trains (`use_training_threads`)
+    try:
+        for reader in (ViewReader(view_arrays(inputs)), ViewReader(view_arrays(inputs), cache_mb=0)):
+            result, modules = train_perception(reader, selection, replace(base.config(), epochs=2, warmup_epochs=2),
+                                               None, progress=False)
+            runs.append((result.curves, modules["net"].state_dict(), reader.reads))
+    finally:
+        torch.set_num_threads(threads)
+    (curves_a, state_a, reads_a), (curves_b, state_b, reads_b) = runs
+    assert {k: v for k, v in curves_a.items() if k != "seconds"} == {k: v for k, v in curves_b.items()
+                                                                       if k != "seconds"}
+    assert all(torch.equal(state_a[k], state_b[k]) for k in state_a)
+    assert len(selection.val) and reads_a == len(selection.train) + len(selection.val)  # each view once
+    assert reads_b >= 2 * reads_a  # without the memory, every view every epoch
 
 
 def _checkpoint_epoch(work: Path) -> int:

@@ -75,7 +75,8 @@ class Obstacles:
     """The observed points (M,3), world metres, that a transit is checked against, indexed once (a KD-tree), so that
     a pose's check reads only the points near each link: `colliding` gives what `colliding_links` (its slow
     reference) gives. A transit checks tens of poses per candidate path against the same thousands of points; with
-    every point tested at every pose, the checks were a fifth of an interaction trial's time (`make bench`)."""
+    every point tested at every pose, the checks were a fifth of an interaction trial's time (2.0 s of 6 trials'
+    11.3 s in a profile; `make bench` compares the two per pose)."""
 
     def __init__(self, points: np.ndarray, bounds: list[tuple[int, np.ndarray, np.ndarray]]) -> None:
         self.points = np.asarray(points, np.float64).reshape(-1, 3)

@@ -212,14 +212,31 @@ class ViewArrays(LabelArrays):
     generated_row: np.ndarray | None = None
 
 
-class ViewReader:
-    """Reads training views from `ViewArrays` (one view at a time)."""
+VIEW_CACHE_MB = 2048
+"""memory for the views a reader keeps (`ViewReader`): `quick`'s 273 views take about 0.4 GB per colour source"""
 
-    def __init__(self, arrays: ViewArrays) -> None:
+
+def _view_bytes(view: View) -> int:
+    arrays = (view.xyz, view.rgb, view.sem, view.ins, view.npcs, view.ins_class, view.grid3, view.grid2)
+    return sum(int(np.asarray(a).nbytes) for a in arrays)
+
+
+class ViewReader:
+    """Reads training views from `ViewArrays` (one view at a time), keeping each view it reads without its crop in
+    memory (up to `cache_mb`; beyond it a view is read again each time): every epoch reads every training view,
+    and a read from the stores (six zarr chunks, and for a generated source its whole image) is 27-33 ms, a tenth of
+    a training step's time on `quick`. A kept view is the same object each time; nothing that reads views writes
+    into their arrays (augmentation makes new ones)."""
+
+    def __init__(self, arrays: ViewArrays, cache_mb: int = VIEW_CACHE_MB) -> None:
         self.arrays = a = arrays
         order = a.instance_order()
         self._inst_view = np.asarray(a.inst_view)[order]
         self._inst_class = np.asarray(a.inst_class)[order].astype(np.int64)
+        self._kept: dict[tuple[int, int], View] = {}
+        self._kept_bytes, self._limit = 0, int(cache_mb) << 20
+        self.reads = 0
+        """views read from the arrays (not from memory)"""
 
     @property
     def n_sources(self) -> int:
@@ -241,7 +258,23 @@ class ViewReader:
         return np.asarray(gen[row, source - 1])
 
     def view(self, v: int, source: int = 0, with_crop: bool = False) -> View:
-        """Points view v with colours from `source` (0 render, k generated variant k - 1)."""
+        """Points view v with colours from `source` (0 render, k generated variant k - 1); without its crop from
+        memory when it was read before (`read_view` reads it)."""
+        if with_crop:
+            return self.read_view(v, source, True)
+        key = (int(v), int(source))
+        got = self._kept.get(key)
+        if got is None:
+            got = self.read_view(v, source, False)
+            size = _view_bytes(got)
+            if self._kept_bytes + size <= self._limit:
+                self._kept[key] = got
+                self._kept_bytes += size
+        return got
+
+    def read_view(self, v: int, source: int = 0, with_crop: bool = False) -> View:
+        """Points view v with colours from `source`, read from the arrays."""
+        self.reads += 1
         a = self.arrays
         pixel = np.asarray(a.pixel[v]).astype(np.int64)
         if source == 0 and not with_crop:
