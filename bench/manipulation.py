@@ -6,7 +6,9 @@ placement search with its slack (the plans of two estimates 2 cm and 10° off mu
 without, and of the checked transit to the ready pose against the unchecked straight one; all on one generated
 Table (the drawer the tests open) in the same run. Also the transit's collision check per pose with the points
 indexed (`transit.Obstacles`) against every point tested (`transit.colliding_links`, its reference), 16,384 points
-(a 128-px observation) about the arm, and an arm built with its planar IK table reused against computed afresh."""
+(a 128-px observation) about the arm, an arm built with its planar IK table reused against computed afresh, and an
+800-px picture in a scene without shadows (trials, the learned baselines' and the oracle's episodes) against one with
+them (what a network observes)."""
 
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from bench.common import best_of_pair, report
+from bench.common import best_of, best_of_pair, report
 from models.perception_net import PerceptionNet
 from pipeline.assets.gapartnet_io import read_object
 from pipeline.assets.generate import write_generated
@@ -112,10 +114,22 @@ def _arm_seconds(cached: bool) -> float:
         franka._PLANAR_TABLES = saved
 
 
+def _picture_seconds(folder: Path, shadows: bool, repeats: int = 3) -> float:
+    """Best seconds of an 800-px picture (the viewpoint of `observe`) of the object alone, its scene's lights
+    casting shadows or not; the first picture of the scene is not counted."""
+    info = read_object(folder)
+    scene = EpisodeScene(info, np.eye(4), 1.0, start_qpos(info), shadows=shadows)
+    try:
+        scene.observe(np.random.default_rng(0), 800, 60.0)
+        return best_of(lambda: scene.reobserve(800, 60.0), repeats)
+    finally:
+        scene.close()
+
+
 def run() -> list[dict[str, Any]]:
     check_fast, check_slow = _collision_checks()
     _arm_seconds(True)
-    afresh, reused = _arm_seconds(False), _arm_seconds(True)
+    afresh, arm_reused = _arm_seconds(False), _arm_seconds(True)
     with tempfile.TemporaryDirectory() as tmp:
         folder = write_generated("Table", "Table-b", 1, Path(tmp) / "Table-b")
         alone = _steps_per_second(folder, with_arm=False)
@@ -130,6 +144,7 @@ def run() -> list[dict[str, Any]]:
         net = PerceptionNet(16, 5).eval()
         est = network_estimator(net, InferenceConfig(forward=ForwardConfig(voxel_size=0.03)), 20000)
         perceived = _episodes_per_minute(full, 2, estimator=est)
+        unshadowed, shadowed = _picture_seconds(folder, False), _picture_seconds(folder, True)
         search, transit = _timed(small, 2)
         plain_search, plain_transit = _timed(small, 2, search=lambda *a: REAL.search(*a[:6]),
                                              transit=lambda arm, q0, q1, pts: REAL.transit(arm, q0, q1, None))
@@ -146,5 +161,7 @@ def run() -> list[dict[str, Any]]:
                    f"the unchecked straight path {plain_transit:.3f} s", transit / max(plain_transit, 1e-9)),
             report("manipulation: transit collision check, ms/pose, indexed", 1000 * check_fast, "ms",
                    f"every point tested {1000 * check_slow:.2f} ms", check_fast / check_slow),
-            report("manipulation: an arm built and its planar IK seeds drawn, s", reused, "s",
-                   f"its planar table computed afresh {afresh:.2f} s", reused / afresh)]
+            report("manipulation: an arm built and its planar IK seeds drawn, s", arm_reused, "s",
+                   f"its planar table computed afresh {afresh:.2f} s", arm_reused / afresh),
+            report("manipulation: an 800-px picture without shadows, s", unshadowed, "s",
+                   f"the same with shadows {shadowed:.2f} s", unshadowed / shadowed)]

@@ -426,3 +426,30 @@ def test_the_distilled_run_gets_the_unit_the_teacher_frees_before_the_other_trai
         scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
                            deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
     assert scheduler.get_work(worker="w")["task_id"] == distilled.task_id
+
+
+def test_the_unit_a_perception_run_frees_goes_to_the_next_perception_run_before_the_learned_baselines() -> None:
+    """Longest first: the baseline run has just ended, the distilled run trains, and cloning, Where2act (their
+    inputs done) and the w = 0 run wait (added in that order, so that luigi's tie-break, the earlier task first,
+    would pick cloning at equal priority): the freed unit goes to the w = 0 run, some 21 minutes of training,
+    not to the 4-minute cloning (in the fresh-clone run of 52be54f it went to cloning, and w = 0 then trained
+    alone for its last 10 minutes)."""
+    from luigi.scheduler import DONE, PENDING, RUNNING, Scheduler
+
+    from tasks.interaction import CollectTrials
+    from tasks.train_bc import TrainBehaviourCloning
+    from tasks.train_perception import TrainPerception
+    from tasks.train_where2act import TrainWhere2act
+
+    ablation, cloning, where2act = TrainPerception(method="disco", distill_weight=0.0), TrainBehaviourCloning(), \
+        TrainWhere2act()
+    assert ablation.resources == cloning.resources == where2act.resources == {"machine": 1}
+    scheduler = Scheduler(resources={"machine": 2})
+    scheduler.add_worker("w", {"workers": 2})
+    added = [(cloning, PENDING, []), (where2act, PENDING, [CollectTrials()]), (ablation, PENDING, []),
+             (CollectTrials(), DONE, []), (TrainPerception(method="baseline"), DONE, []),
+             (TrainPerception(method="disco"), RUNNING, [])]
+    for task, status, deps in added:
+        scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
+                           deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
+    assert scheduler.get_work(worker="w")["task_id"] == ablation.task_id
