@@ -53,7 +53,7 @@ class TrainPerception(TrainingStage):
         perception runs (1,282 and 1,384 s) rank above the learned baselines' shorter training (cloning 228 s,
         Where2act 236 s, and their upstream episodes and trials): at equal priority luigi gave the unit the
         baseline freed to cloning, so in the fresh-clone run of `52be54f` the w = 0 run started 4 minutes later
-        and trained alone for its last 10 minutes, every other stage done."""
+        and trained alone for its last 6 minutes, every other stage done."""
         return self.PRIORITY + (5 if self.distills else 2)
 
     def upstream(self) -> dict[str, StageTask]:

@@ -433,7 +433,7 @@ def test_the_unit_a_perception_run_frees_goes_to_the_next_perception_run_before_
     inputs done) and the w = 0 run wait (added in that order, so that luigi's tie-break, the earlier task first,
     would pick cloning at equal priority): the freed unit goes to the w = 0 run, some 21 minutes of training,
     not to the 4-minute cloning (in the fresh-clone run of 52be54f it went to cloning, and w = 0 then trained
-    alone for its last 10 minutes)."""
+    alone for its last 6 minutes)."""
     from luigi.scheduler import DONE, PENDING, RUNNING, Scheduler
 
     from tasks.interaction import CollectTrials
