@@ -46,14 +46,9 @@ class TrainPerception(TrainingStage):
 
     @property
     def priority(self) -> int:  # type: ignore[override]
-        """Longest first among the training stages. The distilled run ranks highest: the teacher and then this run
-        are the DAG's longest chain (on `quick` 506 + 1,608 s of one unit), so a unit freed when the teacher ends
-        goes here (at the others' equal priority luigi gave that unit to the w = 0 run: in the fresh-clone
-        `make benchmark` of `2fa179c` the distilled run started some 26 minutes after the teacher ended). The other
-        perception runs (1,282 and 1,384 s) rank above the learned baselines' shorter training (cloning 228 s,
-        Where2act 236 s, and their upstream episodes and trials): at equal priority luigi gave the unit the
-        baseline freed to cloning, so in the fresh-clone run of `52be54f` the w = 0 run started 4 minutes later
-        and trained alone for its last 6 minutes, every other stage done."""
+        """Longest first: the distilled run (the teacher and it are the DAG's longest chain, `quick` 506 + 1,608 s),
+        then the other perception runs (1,282-1,384 s), then cloning and Where2act (228-236 s; at equal priority
+        luigi's tie-break gave a freed unit to cloning and w = 0 trained alone at the end, 52be54f: 63.5 min)."""
         return self.PRIORITY + (5 if self.distills else 2)
 
     def upstream(self) -> dict[str, StageTask]:
