@@ -46,6 +46,9 @@ class Profile(BaseModel):
     val_fraction: float = Field(default=0.1, ge=0, lt=1, description="train objects held out for early stopping")
     class_weight_power: float = Field(default=0.0, ge=0, le=1, description="semantic cross-entropy weighted by "
                                       "(1/class frequency)^power; 0 = plain, the seed's")
+    sem_dice_weight: float = Field(default=0.0, ge=0, description="weight of a soft Dice loss (per class, mean "
+                                   "over the classes present) added to the semantic cross-entropy; 0 = none, the "
+                                   "seed's (tried on `quick`: docs/conventions.md §10)")
     max_proposals: int = Field(default=64, ge=1, description="proposals per batch for ScoreNet and the NPCS head "
                                "(class-stratified when a batch has more)")
     cluster_radius: float = Field(default=0.03, gt=0, description="dual-set clustering radius, unit-ball units "

@@ -127,3 +127,26 @@ def test_joint_errors() -> None:
     assert axis_angle_error([1, 0, 0], [-2, 0, 0]) == pytest.approx(180.0)  # direction matters
     assert line_distance([0, 0, 0], [0, 0, 1], [3, 4, 5], [0, 0, 2]) == pytest.approx(5.0)  # parallel
     assert line_distance([0, 0, 0], [1, 0, 0], [0, 0, 2], [0, 1, 0]) == pytest.approx(2.0)  # skew
+
+
+def test_the_pose_table_counts_the_matched_doors_and_drawers_within_10_degrees_10_cm() -> None:
+    """Predictions: three matched doors (one within 10°10cm, one 12° off, one a failed fit: NaN), a matched drawer
+    within, an unmatched door within (not counted), a matched handle within (not a door or drawer) and a matched
+    door of the validation split (not a test split): 2 of 4, 1 drawer. Catches: counting unmatched predictions or
+    other classes, a NaN counted as a hit, the two classes or splits not pooled."""
+    from pipeline.assets.taxonomy import PART_NAMES
+    from pipeline.report.eval_tables import pose_table_markdown
+
+    door, drawer, handle = (PART_NAMES.index(n) for n in ("hinge_door", "slider_drawer", "line_fixed_handle"))
+    rows = {"pred_class": [door, door, door, drawer, door, handle, door],
+            "pred_split": ["intra_test", "outer_test", "intra_test", "outer_test", "intra_test", "intra_test", "val"],
+            "pred_match": [0, 1, 2, 3, -1, 4, 5],
+            "rot_err_deg": [3.0, 12.0, np.nan, 9.0, 1.0, 1.0, 1.0],
+            "trans_err_cm": [2.0, 1.0, np.nan, 9.5, 1.0, 1.0, 1.0]}
+    for k in ("scale_err", "iou_3d", "axis_err_deg", "origin_err_cm"):
+        rows[k] = [0.1] * 7
+    text = pose_table_markdown(rows, "test")
+    assert "Doors and drawers, both test splits: 2 of 4 matched within 10°10cm (50 %); 1 of the 4 are drawers." \
+        in text
+    none = {**rows, "pred_match": [-1] * 7}
+    assert "Doors and drawers, both test splits: none matched." in pose_table_markdown(none, "test")

@@ -1,5 +1,6 @@
 """Voxels and the distillation pixel grid against per-point loops; the NPCS loss at its target and under each
-class's symmetry group; the distillation loss prefers discriminative over constant (collapsed) features."""
+class's symmetry group; the distillation loss prefers discriminative over constant (collapsed) features; the
+semantic Dice loss against a per-class loop, and in the sem term at the profile's weight."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from pipeline.assets.taxonomy import symmetry_group
-from pipeline.perception.losses import distill_loss, npcs_loss, npcs_point_loss
+from pipeline.perception.losses import dice_loss, distill_loss, npcs_loss, npcs_point_loss
 from pipeline.perception.voxels import crop_pixels, devoxelize, grid_size, scatter_to_grid, voxelize
 
 
@@ -96,3 +97,64 @@ def test_distillation_prefers_discriminative_over_constant_features() -> None:
     assert collapsed_2d == pytest.approx(np.log(1024), rel=1e-5), "nor does collapsing the 2D adaptor"
     both_collapsed = float(distill_loss(constant, torch.ones(1500, 16), max_pixels=1024))
     assert both_collapsed == pytest.approx(np.log(1024), rel=1e-5), "collapsing both adaptors does not help"
+
+
+def _dice_reference(logits: np.ndarray, labels: np.ndarray) -> float:
+    """The slow reference: per class present in `labels`, 1 - 2 * sum p * [y = c] / (sum p + count), by loops."""
+    e = np.exp(logits - logits.max(1, keepdims=True))
+    p = e / e.sum(1, keepdims=True)
+    losses = []
+    for c in range(logits.shape[1]):
+        count = sum(1 for y in labels if y == c)
+        if count == 0:
+            continue
+        inter = sum(p[i, c] for i in range(len(labels)) if labels[i] == c)
+        losses.append(1 - 2 * inter / (p[:, c].sum() + count))
+    return float(np.mean(losses))
+
+
+def test_dice_loss_matches_a_per_class_loop_and_leaves_out_absent_classes() -> None:
+    """Random logits over 10 classes, labels holding 6 of them (one class with a single point): the loss equals the
+    loop; a perfect prediction scores ~0 and ignores the absent classes' columns. Catches: averaging over all 10
+    classes (an absent class adds 1 each), a batch-wide (not per-class) Dice, probabilities not summing per point."""
+    rng = np.random.default_rng(3)
+    logits = rng.normal(0, 2, (400, 10))
+    labels = rng.choice([0, 0, 0, 1, 4, 5, 7], 400)
+    labels[17] = 9
+    got = float(dice_loss(torch.from_numpy(logits), torch.from_numpy(labels)))
+    assert got == pytest.approx(_dice_reference(logits, labels), rel=1e-9)
+    perfect = np.full((400, 10), -30.0)
+    perfect[np.arange(400), labels] = 30.0
+    assert float(dice_loss(torch.from_numpy(perfect), torch.from_numpy(labels))) < 1e-9
+    with pytest.raises(ValueError, match="labels"):
+        dice_loss(torch.from_numpy(logits), torch.from_numpy(labels[:10]))
+
+
+def test_the_sem_term_adds_the_dice_loss_at_the_profile_weight(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`output_losses` at dice weight 0.5: the sem term is the weighted cross-entropy plus half the Dice loss; and
+    `TrainPerception.config` carries the profile's `sem_dice_weight` (0 on every profile: tried on `quick`'s
+    validation views and not kept, docs/conventions.md §10). Catches: the weight not reaching the loss, the Dice term
+    dropped, the profile field not passed on."""
+    from pipeline.perception.batch_losses import output_losses
+    from pipeline.perception.forward import Batch, Outputs
+    from schemas.profile import PROFILES, get_profile
+    from tasks.train_perception import TrainPerception
+
+    g = torch.Generator().manual_seed(1)
+    n = 300
+    logits = torch.randn(n, 10, generator=g, dtype=torch.float64)
+    sem = torch.randint(0, 10, (n,), generator=g)
+    xyz = torch.rand(n, 3, generator=g, dtype=torch.float64)
+    x = Batch(xyz, xyz, torch.zeros(n, dtype=torch.int64), sem, torch.full((n,), -1), xyz, torch.zeros(0))
+    out = Outputs(torch.zeros(n, 4, dtype=torch.float64), logits, torch.zeros(n, 3, dtype=torch.float64),
+                  torch.zeros(n), torch.zeros(n, dtype=torch.int64))
+    w = torch.linspace(0.5, 2.0, 10, dtype=torch.float64)
+    ce = torch.nn.functional.cross_entropy(logits, sem, weight=w)
+    assert float(output_losses(out, x, w)["sem"]) == pytest.approx(float(ce), rel=1e-12)
+    assert float(output_losses(out, x, w, 0.5)["sem"]) == pytest.approx(float(ce + 0.5 * dice_loss(logits, sem)),
+                                                                        rel=1e-12)
+    quick = get_profile("quick")
+    assert quick.sem_dice_weight == 0.0 and TrainPerception(profile="quick").config().sem_dice_weight == 0.0
+    assert "sem_dice_weight" in TrainPerception.PROFILE_FIELDS  # a profile that sets it trains (and caches) apart
+    monkeypatch.setitem(PROFILES, "probe", quick.model_copy(update={"name": "probe", "sem_dice_weight": 0.5}))
+    assert TrainPerception(profile="probe").config().sem_dice_weight == 0.5

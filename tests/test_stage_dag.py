@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import luigi
 import numpy as np
@@ -372,6 +373,20 @@ def test_source_edited_during_a_run(toy: Path, store_root: Path, monkeypatch: py
     assert b.meta.upstream == {"toy_a": stores.open("toy_a").fingerprint}
 
 
+def _next_task(added: list[tuple[Any, str, list[Any]]]) -> str:
+    """The task id luigi's own scheduler hands out next on a 2-unit machine (`[resources] machine`, two workers)
+    when the rows (task, status, upstream tasks) are added in their order, each with its real resources and
+    priority; added order matters: at equal priority luigi's tie-break picks the earlier task."""
+    from luigi.scheduler import Scheduler
+
+    scheduler = Scheduler(resources={"machine": 2})
+    scheduler.add_worker("w", {"workers": 2})
+    for task, status, deps in added:
+        scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
+                           deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
+    return str(scheduler.get_work(worker="w")["task_id"])
+
+
 def test_a_free_unit_goes_to_the_next_training_run_not_to_a_waiting_episode_stage() -> None:
     """Luigi's scheduler with the real stages' resources and priorities, on a 2-unit machine: the `disco w=0` run
     has just ended, the baseline run still trains, and three stages wait (added downstream first, as luigi adds
@@ -379,7 +394,7 @@ def test_a_free_unit_goes_to_the_next_training_run_not_to_a_waiting_episode_stag
     goes to the distilled run. Once the distilled run is the last one training, the other unit goes to an episode
     stage beside it: a whole-machine episode stage would wait for it (in the f0f452d quick benchmark one unit
     ran two 40-s evaluations in the last run's 33 minutes and was idle the rest)."""
-    from luigi.scheduler import DONE, PENDING, RUNNING, Scheduler
+    from luigi.scheduler import DONE, PENDING, RUNNING
 
     from tasks.evaluate import Evaluate
     from tasks.manipulation import ManipulationBenchmark
@@ -389,26 +404,16 @@ def test_a_free_unit_goes_to_the_next_training_run_not_to_a_waiting_episode_stag
     episodes = ManipulationBenchmark(method="disco", distill_weight=0.0)
     distilled, evaluation = TrainPerception(method="disco"), Evaluate(method="disco", distill_weight=0.0)
     assert baseline.resources == distilled.resources == episodes.resources == {"machine": 1}
-    scheduler = Scheduler(resources={"machine": 2})
-    scheduler.add_worker("w", {"workers": 2})
-    for task, status, deps in ((episodes, PENDING, [ablation]), (distilled, PENDING, []),
-                               (evaluation, PENDING, [ablation]), (ablation, DONE, []), (baseline, RUNNING, [])):
-        scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
-                           deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
-    assert scheduler.get_work(worker="w")["task_id"] == distilled.task_id
+    assert _next_task([(episodes, PENDING, [ablation]), (distilled, PENDING, []), (evaluation, PENDING, [ablation]),
+                       (ablation, DONE, []), (baseline, RUNNING, [])]) == distilled.task_id
     oracle = ManipulationBenchmark()
-    late = Scheduler(resources={"machine": 2})
-    late.add_worker("w", {"workers": 2})
-    for task, status in ((oracle, PENDING), (distilled, RUNNING)):
-        late.add_task(worker="w", task_id=task.task_id, status=status, runnable=True, deps=[],
-                      resources=task.resources, priority=task.priority)
-    assert late.get_work(worker="w")["task_id"] == oracle.task_id  # beside the last training run
+    assert _next_task([(oracle, PENDING, []), (distilled, RUNNING, [])]) == oracle.task_id  # beside the last run
 
 
 def test_the_distilled_run_gets_the_unit_the_teacher_frees_before_the_other_training_runs() -> None:
     """The teacher has just ended, one unit trains the ablation, and every other training run waits (added first,
     as luigi adds them): the freed unit goes to the distilled run, the head of the DAG's longest chain."""
-    from luigi.scheduler import DONE, PENDING, RUNNING, Scheduler
+    from luigi.scheduler import DONE, PENDING, RUNNING
 
     from tasks.train_bc import TrainBehaviourCloning
     from tasks.train_perception import TrainPerception
@@ -418,14 +423,9 @@ def test_the_distilled_run_gets_the_unit_the_teacher_frees_before_the_other_trai
     distilled, teacher = TrainPerception(method="disco"), TrainTeacher2D()
     waiting = [TrainPerception(method="baseline"), TrainWhere2act(), TrainBehaviourCloning()]
     assert all(distilled.priority > t.priority for t in waiting)
-    scheduler = Scheduler(resources={"machine": 2})
-    scheduler.add_worker("w", {"workers": 2})
     added = [*((t, PENDING, []) for t in waiting), (distilled, PENDING, [teacher]), (teacher, DONE, []),
              (TrainPerception(method="disco", distill_weight=0.0), RUNNING, [])]
-    for task, status, deps in added:
-        scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
-                           deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
-    assert scheduler.get_work(worker="w")["task_id"] == distilled.task_id
+    assert _next_task(added) == distilled.task_id
 
 
 def test_the_unit_a_perception_run_frees_goes_to_the_next_perception_run_before_the_learned_baselines() -> None:
@@ -434,7 +434,7 @@ def test_the_unit_a_perception_run_frees_goes_to_the_next_perception_run_before_
     would pick cloning at equal priority): the freed unit goes to the w = 0 run, some 21 minutes of training,
     not to the 4-minute cloning (in the fresh-clone run of 52be54f it went to cloning, and w = 0 then trained
     alone for its last 6 minutes)."""
-    from luigi.scheduler import DONE, PENDING, RUNNING, Scheduler
+    from luigi.scheduler import DONE, PENDING, RUNNING
 
     from tasks.interaction import CollectTrials
     from tasks.train_bc import TrainBehaviourCloning
@@ -444,12 +444,7 @@ def test_the_unit_a_perception_run_frees_goes_to_the_next_perception_run_before_
     ablation, cloning, where2act = TrainPerception(method="disco", distill_weight=0.0), TrainBehaviourCloning(), \
         TrainWhere2act()
     assert ablation.resources == cloning.resources == where2act.resources == {"machine": 1}
-    scheduler = Scheduler(resources={"machine": 2})
-    scheduler.add_worker("w", {"workers": 2})
     added = [(cloning, PENDING, []), (where2act, PENDING, [CollectTrials()]), (ablation, PENDING, []),
              (CollectTrials(), DONE, []), (TrainPerception(method="baseline"), DONE, []),
              (TrainPerception(method="disco"), RUNNING, [])]
-    for task, status, deps in added:
-        scheduler.add_task(worker="w", task_id=task.task_id, status=status, runnable=True,
-                           deps=[d.task_id for d in deps], resources=task.resources, priority=task.priority)
-    assert scheduler.get_work(worker="w")["task_id"] == ablation.task_id
+    assert _next_task(added) == ablation.task_id

@@ -14,17 +14,21 @@ from models.heads import NPCSHead
 from models.perception_net import PerceptionNet
 from pipeline.perception.clustering import mask_iou
 from pipeline.perception.forward import Batch, ForwardConfig, Outputs, forward
-from pipeline.perception.losses import npcs_loss, offset_loss, soft_iou_target
+from pipeline.perception.losses import dice_loss, npcs_loss, offset_loss, soft_iou_target
 
 __all__ = ["Batch", "batch_losses", "output_losses"]
 
 
-def output_losses(out: Outputs, x: Batch, class_weight: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+def output_losses(out: Outputs, x: Batch, class_weight: torch.Tensor | None = None, dice_weight: float = 0.0
+                  ) -> dict[str, torch.Tensor]:
     """Every loss term of a forward pass `out` of batch `x`: sem (cross-entropy on the raw logits, weighted by
-    `class_weight` (10,), None: plain), offset_l1, offset_dir, and when the pass ran the heads score (BCE against
-    the soft IoU target of each proposal's best IoU with a ground-truth instance) and npcs (symmetry-aware, on the
-    points of each proposal that belong to its matched instance, IoU > 0.5, in that instance's class channel)."""
+    `class_weight` (10,), None: plain; plus `dice_weight` · their soft Dice loss, `losses.dice_loss`), offset_l1,
+    offset_dir, and when the pass ran the heads score (BCE against the soft IoU target of each proposal's best IoU
+    with a ground-truth instance) and npcs (symmetry-aware, on the points of each proposal that belong to its
+    matched instance, IoU > 0.5, in that instance's class channel)."""
     terms = {"sem": F.cross_entropy(out.sem_logits, x.sem.long(), weight=class_weight)}
+    if dice_weight:
+        terms["sem"] = terms["sem"] + dice_weight * dice_loss(out.sem_logits, x.sem)
     centre = torch.zeros_like(x.xyz)
     for i in torch.unique(x.ins[x.ins >= 0]).tolist():
         m = x.ins == i
@@ -62,6 +66,6 @@ def output_losses(out: Outputs, x: Batch, class_weight: torch.Tensor | None = No
 
 
 def batch_losses(net: PerceptionNet, x: Batch, heads: bool, cfg: ForwardConfig | None = None,
-                 class_weight: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                 class_weight: torch.Tensor | None = None, dice_weight: float = 0.0) -> dict[str, torch.Tensor]:
     """`forward` then `output_losses`: every loss term of batch `x` (the heads' terms when `heads`)."""
-    return output_losses(forward(net, x, cfg or ForwardConfig(), heads), x, class_weight)
+    return output_losses(forward(net, x, cfg or ForwardConfig(), heads), x, class_weight, dice_weight)

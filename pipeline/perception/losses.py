@@ -3,6 +3,10 @@
 - `npcs_loss`: GAPartNet's symmetry-aware NPCS loss: per point 5·d² if d² <= 0.01 else sqrt(d²) - 0.05 (the two
   meet at d² = 0.01), mean over a ground-truth instance, minimum over the instance class's symmetry group, mean over
   instances.
+- `dice_loss`: a soft Dice loss of the semantic head, per class over a batch's points, mean over the classes its
+  labels hold: every class present weighs the same whatever its number of points, so a large part that the
+  cross-entropy's "others" swallows (doors, drawers) is pulled back as hard as a button (`quick`, beside the
+  weighted cross-entropy; docs/conventions.md §10).
 - `distill_loss`: L_2D-3D as a contrastive (InfoNCE) loss between the 3D features and the adapted 2D features of
   the pixels that hold points: each pixel's 3D feature must be closer (cosine) to its own pixel's 2D feature than to
   the other pixels'. A loss of plain distances could be driven to zero by both adaptors collapsing to a constant;
@@ -50,6 +54,21 @@ def npcs_loss(pred: torch.Tensor, target: torch.Tensor, instance: torch.Tensor, 
         d2 = ((pred[m][None] - rotated) ** 2).sum(-1)  # (G,K)
         losses.append(npcs_point_loss(d2).mean(1).min())
     return torch.stack(losses).mean() if losses else pred.sum() * 0.0
+
+
+def dice_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Soft Dice loss of logits (N,C) against labels (N,) int in [0, C): with p = softmax(logits), per class c
+    1 - 2·Σ p_c·[y = c] / (Σ p_c + Σ [y = c]), averaged over the classes that `labels` hold (a class with no point
+    adds nothing). 0 for a perfect prediction, at most 1."""
+    if logits.ndim != 2 or labels.shape != logits.shape[:1]:
+        raise ValueError(f"logits must be (N,C) and labels (N,), got {tuple(logits.shape)} and {tuple(labels.shape)}")
+    p = logits.softmax(1)
+    onehot = F.one_hot(labels.long(), logits.shape[1]).to(p.dtype)
+    present = onehot.sum(0) > 0
+    if not bool(present.any()):
+        return logits.sum() * 0.0
+    dice = 2 * (p * onehot).sum(0) / (p.sum(0) + onehot.sum(0)).clamp_min(1e-12)
+    return (1 - dice[present]).mean()
 
 
 def distill_loss(f3: torch.Tensor, f2: torch.Tensor, temperature: float = 0.07, max_pixels: int = 2048,

@@ -59,6 +59,8 @@ class PerceptionConfig:
     distill_pixels: int = 1024
     seed: int = 0
     class_weight_power: float = 0.0
+    sem_dice_weight: float = 0.0
+    """weight of the semantic head's soft Dice loss in the sem term (`losses.dice_loss`; 0: cross-entropy alone)"""
     teacher_cache_mb: int = 4096
     """memory for the frozen teacher's features (`distill.TeacherCache`); a bigger cache changes no value, only
     how often the teacher runs"""
@@ -126,7 +128,7 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
                ) -> dict[str, torch.Tensor]:
         x = collate(views, device)
         out = forward(net, x, cfg.forward, heads=epoch >= cfg.warmup_epochs)
-        terms = output_losses(out, x, class_weight)
+        terms = output_losses(out, x, class_weight, cfg.sem_dice_weight)
         f = out.f
         if with_distill:
             g = torch.Generator().manual_seed(derive_seed(cfg.seed, SEED_STAGE, f"distill/{epoch}/{step}"))
@@ -193,7 +195,7 @@ def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: P
     for vs in steps:
         x = collate([reader.view(v) for v in vs.tolist()], device)
         passed = forward(net, x, cfg.forward, heads=warm)  # once per view: the losses and labels from one pass
-        terms = output_losses(passed, x, class_weight)
+        terms = output_losses(passed, x, class_weight, cfg.sem_dice_weight)
         for t in TASK_TERMS:
             sums[t] += float(terms[t])
         conf += confusion(passed.sem.cpu().numpy(), x.sem.cpu().numpy())

@@ -78,7 +78,7 @@ def pose_table_markdown(rows: Mapping[str, Sequence[Any] | np.ndarray], title: s
     rotation (°), translation (cm), relative scale error, mean 3D IoU, median joint-axis (°) and joint-origin (cm)
     errors, and the accuracy at 5°5cm and 10°10cm."""
     cls = np.asarray(rows["pred_class"], np.int64)
-    split = np.asarray(rows["pred_split"], dtype=str)
+    split = np.array([str(s) for s in rows["pred_split"]], dtype=str)  # also a store's StringDType column
     matched = np.asarray(rows["pred_match"], np.int64) >= 0
     err = {k: np.asarray(rows[k], np.float64) for k in
            ("rot_err_deg", "trans_err_cm", "scale_err", "iou_3d", "axis_err_deg", "origin_err_cm")}
@@ -104,4 +104,23 @@ def pose_table_markdown(rows: Mapping[str, Sequence[Any] | np.ndarray], title: s
             lines.append("| " + " | ".join(cells) + " |")
     if len(lines) == 3:
         lines.append("| – | no prediction matched a ground-truth part | | | | | | | | | |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n\n" + openable_line(cls, split, matched, err["rot_err_deg"], err["trans_err_cm"])
+
+
+OPENABLE = ("hinge_door", "slider_drawer")
+"""the part classes Table 2's door and drawer tasks open"""
+
+
+def openable_line(cls: np.ndarray, split: np.ndarray, matched: np.ndarray, rot_deg: np.ndarray,
+                  trans_cm: np.ndarray) -> str:
+    """One sentence over the matched doors and drawers of both test splits: how many are within 10°10cm (a NaN
+    error, a failed fit, is a miss), and how many of them are drawers. Arrays (P,) over the predictions: class
+    1-9, split, matched, rotation error (°), translation error (cm)."""
+    ids = [PART_NAMES.index(n) for n in OPENABLE]
+    m = matched & np.isin(cls, ids) & np.isin(split, SPLITS)
+    n, drawers = int(m.sum()), int((m & (cls == PART_NAMES.index("slider_drawer"))).sum())
+    if n == 0:
+        return "Doors and drawers, both test splits: none matched.\n"
+    ok = int(((np.nan_to_num(rot_deg[m], nan=np.inf) <= 10) & (np.nan_to_num(trans_cm[m], nan=np.inf) <= 10)).sum())
+    return (f"Doors and drawers, both test splits: {ok} of {n} matched within 10°10cm ({100 * ok / n:.0f} %); "
+            f"{drawers} of the {n} are drawers.\n")
