@@ -4,9 +4,8 @@
   meet at d² = 0.01), mean over a ground-truth instance, minimum over the instance class's symmetry group, mean over
   instances.
 - `dice_loss`: a soft Dice loss of the semantic head, per class over a batch's points, mean over the classes its
-  labels hold: every class present weighs the same whatever its number of points, so a large part that the
-  cross-entropy's "others" swallows (doors, drawers) is pulled back as hard as a button (`quick`, beside the
-  weighted cross-entropy; docs/conventions.md §10).
+  labels hold, so every class present weighs the same whatever its number of points (`sem_dice_weight`; no
+  profile uses it: tried on `quick`'s validation views and not kept, docs/conventions.md §10).
 - `distill_loss`: L_2D-3D as a contrastive (InfoNCE) loss between the 3D features and the adapted 2D features of
   the pixels that hold points: each pixel's 3D feature must be closer (cosine) to its own pixel's 2D feature than to
   the other pixels'. A loss of plain distances could be driven to zero by both adaptors collapsing to a constant;

@@ -116,11 +116,11 @@ def openable_line(cls: np.ndarray, split: np.ndarray, matched: np.ndarray, rot_d
     """One sentence over the matched doors and drawers of both test splits: how many are within 10°10cm (a NaN
     error, a failed fit, is a miss), and how many of them are drawers. Arrays (P,) over the predictions: class
     1-9, split, matched, rotation error (°), translation error (cm)."""
-    ids = [PART_NAMES.index(n) for n in OPENABLE]
-    m = matched & np.isin(cls, ids) & np.isin(split, SPLITS)
-    n, drawers = int(m.sum()), int((m & (cls == PART_NAMES.index("slider_drawer"))).sum())
+    door, drawer = (PART_NAMES.index(n) for n in OPENABLE)
+    m = matched & np.isin(cls, (door, drawer)) & np.isin(split, SPLITS)
+    n, drawers = int(m.sum()), int((m & (cls == drawer)).sum())
     if n == 0:
         return "Doors and drawers, both test splits: none matched.\n"
-    ok = int(((np.nan_to_num(rot_deg[m], nan=np.inf) <= 10) & (np.nan_to_num(trans_cm[m], nan=np.inf) <= 10)).sum())
+    ok = round(pose_accuracy(rot_deg[m], trans_cm[m], 10, 10) * n)
     return (f"Doors and drawers, both test splits: {ok} of {n} matched within 10°10cm ({100 * ok / n:.0f} %); "
             f"{drawers} of the {n} are drawers.\n")
