@@ -1,7 +1,8 @@
 """The perception network's cost on this machine: forward + backward of the 7-level sparse UNet with its point heads
 for one real 20,000-point view (800x800 render of a generated object), batch 1 and batch 4, against a dense 3D
 convolution of the first UNet level on the same voxels in the same run; and a training step of the 2D teacher
-(ResNet-18 sized, 224x224, batch 8). On a machine with CUDA the same rows run there too."""
+(ResNet-18 sized, 224x224, batch 8); and the torch convolution loop against spconv's own CPU loop. On a machine
+with CUDA the same rows run there too."""
 
 from __future__ import annotations
 
@@ -151,6 +152,20 @@ def _sharing_rows(xyz: np.ndarray, rgb: np.ndarray) -> list[dict[str, Any]]:
                    f"1 run alone {one:.3f} s/view; ratio = throughput gain", 2 * one / shared)]
 
 
+def _conv_loop_row(xyz: np.ndarray, rgb: np.ndarray) -> dict[str, Any]:
+    """The torch convolution loop of `models/spconv_cpu.py` against spconv's own CPU loop (its reference, the same
+    values to the bit), in a `quick` training step with one thread, both in this run."""
+    from models.spconv_cpu import spconv_reference
+
+    threads = torch.get_num_threads()
+    fast = _quick_step(xyz, rgb, 1)
+    with spconv_reference():
+        slow = _quick_step(xyz, rgb, 1)
+    torch.set_num_threads(threads)
+    return report("quick train step, torch conv loop, 1 thread", fast, "s/view",
+                  f"spconv's own CPU loop {slow:.3f} s/view (bit-identical)", slow / fast)
+
+
 def _voxel_key_row(xyz: np.ndarray) -> dict[str, Any]:
     from pipeline.perception.voxels import unique_rows
 
@@ -165,7 +180,7 @@ def _voxel_key_row(xyz: np.ndarray) -> dict[str, Any]:
 def run() -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as tmp:
         xyz, rgb = _view(Path(tmp))
-    rows = [_voxel_key_row(xyz), *_sharing_rows(xyz, rgb), *_rows(xyz, rgb, "cpu")]
+    rows = [_voxel_key_row(xyz), _conv_loop_row(xyz, rgb), *_sharing_rows(xyz, rgb), *_rows(xyz, rgb, "cpu")]
     if torch.cuda.is_available():
         rows += _rows(xyz, rgb, "cuda")
     return rows

@@ -49,6 +49,9 @@ class Profile(BaseModel):
     sem_dice_weight: float = Field(default=0.0, ge=0, description="weight of a soft Dice loss (per class, mean "
                                    "over the classes present) added to the semantic cross-entropy; 0 = none, the "
                                    "seed's (tried on `quick`: docs/conventions.md §10)")
+    weight_average: float = Field(default=0.0, ge=0, lt=1, description="decay per optimisation step of the moving "
+                                  "average of TrainPerception's weights kept and validated from epoch warmup_epochs "
+                                  "on; 0 = the trained weights, the seed's (docs/conventions.md §10)")
     max_proposals: int = Field(default=64, ge=1, description="proposals per batch for ScoreNet and the NPCS head "
                                "(class-stratified when a batch has more)")
     cluster_radius: float = Field(default=0.03, gt=0, description="dual-set clustering radius, unit-ball units "
@@ -118,6 +121,7 @@ PROFILES: dict[str, Profile] = {
         patience=5,
         learning_rate=1e-2,
         class_weight_power=0.5,
+        weight_average=0.5,
         max_proposals=16,
         unet_levels=4,
         cluster_radius=0.1,

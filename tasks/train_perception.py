@@ -34,7 +34,7 @@ class TrainPerception(TrainingStage):
     contract = stages.PERCEPTION
     PROFILE_FIELDS = ("val_fraction", "epochs", "batch_size", "warmup_epochs", "patience", "learning_rate",
                       "voxel_size", "max_proposals", "distill_pixels", "class_weight_power", "unet_levels",
-                      "proposal_cell", "cluster_radius", "sem_dice_weight")
+                      "proposal_cell", "cluster_radius", "sem_dice_weight", "weight_average")
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z, the per-point feature dimension (Table 1: 16/32/64)")
     distill_weight = luigi.FloatParameter(default=1.0, description="weight of L_2D-3D (disco only; 0: generated "
@@ -75,6 +75,7 @@ class TrainPerception(TrainingStage):
             distill_weight=float(self.distill_weight) if self.method == "disco" else 0.0, epochs=p.epochs,
             batch_size=p.batch_size, warmup_epochs=p.warmup_epochs, patience=p.patience,
             learning_rate=p.learning_rate, levels=p.unet_levels, sem_dice_weight=p.sem_dice_weight,
+            weight_average=p.weight_average,
             forward=ForwardConfig(voxel_size=p.voxel_size, radius=p.cluster_radius, max_proposals=p.max_proposals,
                                   proposal_cell=p.proposal_cell),
             distill_pixels=p.distill_pixels, class_weight_power=p.class_weight_power, seed=self.seed)

@@ -1,6 +1,6 @@
 """spconv on the CPU equals dense 3D convolution, values and gradients, for submanifold, strided and inverse
 convolutions at a realistic size (about 40k active voxels) with 2 threads, where spconv's own CPU scatter-add
-races (`models/spconv_cpu.py`)."""
+races (`models/spconv_cpu.py`); the torch convolution loop equals spconv's own CPU loop bit for bit."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from models.spconv_cpu import sparse_tensor, spconv
+from models import spconv_cpu
+from models.spconv_cpu import sparse_tensor, spconv, spconv_reference
 
 GRID = (40, 40, 40)
 C_IN, C_OUT = 4, 6
@@ -95,3 +96,44 @@ def test_subm_strided_and_inverse_equal_dense_convolution(two_threads: None) -> 
     dense_grads = torch.autograd.grad(_at(chain, idx), [dense_feats, *dense_weights], grad_out)
     for sg, dg in zip(sparse_grads, dense_grads, strict=True):
         torch.testing.assert_close(sg, dg, rtol=1e-9, atol=1e-9)
+
+
+def test_the_torch_loop_is_spconvs_cpu_loop_bit_for_bit(two_threads: None) -> None:
+    """`indice_conv` / `indice_conv_backward` (the torch gather-mm-scatter loop) against spconv's own CPU loop
+    (`spconv_reference`): the same float32 values and gradients to the bit, for a submanifold convolution (whose
+    offsets past the centre hold the mirrored offset's pair count), a strided one and its inverse; and the torch
+    loop is what the layers call outside the reference block."""
+    ops = spconv_cpu.ops
+    assert (ops.indice_conv, ops.indice_conv_backward) == (spconv_cpu.indice_conv, spconv_cpu.indice_conv_backward)
+    torch.manual_seed(0)
+    idx, feats64 = _voxels(1)
+    feats = feats64.float()
+    subm = spconv.SubMConv3d(C_IN, C_OUT, 3, bias=False, indice_key="s")
+    down = spconv.SparseConv3d(C_OUT, C_OUT, 2, stride=2, bias=False, indice_key="d")
+    up = spconv.SparseInverseConv3d(C_OUT, C_IN, 2, bias=False, indice_key="d")
+    grad_out = torch.randn(len(idx), C_IN)
+    calls = []
+
+    def run() -> list[torch.Tensor]:
+        x = feats.clone().requires_grad_(True)
+        out = up(down(subm(sparse_tensor(x, idx, GRID, 1))))
+        weights = [subm.weight, down.weight, up.weight]
+        return [out.features.detach(), *torch.autograd.grad(out.features, [x, *weights], grad_out)]
+
+    def counting(*args: object, **kw: object) -> torch.Tensor:
+        calls.append(1)
+        return spconv_cpu.indice_conv(*args, **kw)  # type: ignore[arg-type]
+
+    with spconv_reference():
+        reference = run()
+    fast = run()
+    for r, f in zip(reference, fast, strict=True):
+        assert torch.equal(r, f)
+    assert reference[1].abs().sum() > 0
+    before = ops.indice_conv
+    try:
+        ops.indice_conv = counting
+        run()
+    finally:
+        ops.indice_conv = before
+    assert len(calls) == 3, "the layers call the torch loop"

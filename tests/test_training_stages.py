@@ -12,6 +12,7 @@ from pathlib import Path
 
 import luigi
 import numpy as np
+import pytest
 import sim_remote_fs
 import torch
 from shared_fixtures import copy_root
@@ -132,6 +133,66 @@ def test_a_reader_keeps_the_views_it_read_and_training_learns_the_same(smoke_dat
     assert all(torch.equal(state_a[k], state_b[k]) for k in state_a)
     assert len(selection.val) and reads_a == len(selection.train) + len(selection.val)  # each view once
     assert reads_b >= 2 * reads_a  # without the memory, every view every epoch
+
+
+def test_the_kept_weights_are_the_moving_average_from_the_first_tracked_epoch(smoke_data: Path,
+                                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """`weight_average` d: the training itself is unchanged (the same training losses as a run without it); the
+    kept network is a ← d·a + (1 − d)·w over the optimisation steps of the tracked epochs, started as a copy at the
+    first of them (recomputed here from the network's state after every step); validation of the tracked epochs
+    reads the average (the kept network's validation loss is the curve's)."""
+    from pipeline.perception import perception_training as pt
+    from pipeline.perception.class_balance import class_prior, weight_tensor
+
+    inputs = {n: stores.open(n, root=smoke_data) for n in ("points", "annotate", "render")}
+    base = TrainPerception(profile="smoke", store_root=str(smoke_data), method="baseline")
+    reader, every = base.views(inputs)
+    selection = replace(every, train=every.train[:6])
+    cfg = replace(base.config(), epochs=2, warmup_epochs=1, batch_size=2, weight_average=0.6)
+    built: dict[str, torch.nn.Module] = {}
+    real_build = pt.build_modules
+
+    def build_and_keep(c: pt.PerceptionConfig, teacher_dim: int = 512) -> dict[str, torch.nn.Module]:
+        built.clear()
+        built.update(real_build(c, teacher_dim))
+        return dict(built)
+
+    states: list[dict[str, torch.Tensor]] = []
+
+    class Recorded(torch.optim.Adam):
+        def step(self, closure=None):  # type: ignore[no-untyped-def, override]
+            out = super().step(closure)
+            states.append({k: v.detach().clone() for k, v in built["net"].state_dict().items()})
+            return out
+
+    monkeypatch.setattr(pt, "build_modules", build_and_keep)
+    monkeypatch.setattr(torch.optim, "Adam", Recorded)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        plain, _ = pt.train_perception(reader, selection, replace(cfg, weight_average=0.0), None, progress=False)
+        states.clear()
+        averaged, modules = pt.train_perception(reader, selection, cfg, None, progress=False)
+        kept = modules["net"]
+        assert isinstance(kept, PerceptionNet) and set(modules) == {"net"}
+        class_weight = weight_tensor(class_prior(reader, selection.train), cfg.class_weight_power, "cpu")
+        with torch.no_grad():
+            again = pt.validation(reader, selection.val, kept.eval(), cfg, 1, "cpu", class_weight)
+    finally:
+        torch.set_num_threads(threads)
+    assert averaged.curves["train_loss"] == plain.curves["train_loss"], "averaging changes no training step"
+    assert averaged.curves["val_loss"][0] == plain.curves["val_loss"][0], "epoch 0 is before the tracked epochs"
+    per_epoch = len(states) // 2
+    assert per_epoch == 3 and averaged.best_epoch == 1
+    expected = {k: v.clone() for k, v in states[per_epoch].items()}  # a copy at the first tracked step
+    for state in states[per_epoch + 1:]:
+        for k, v in state.items():
+            expected[k] = 0.6 * expected[k] + 0.4 * v if v.is_floating_point() else v.clone()
+    got = kept.state_dict()
+    assert all(torch.allclose(got[k].double(), expected[k].double(), rtol=1e-5, atol=1e-7) for k in expected)
+    assert not all(torch.equal(got[k], states[-1][k]) for k in expected), "not the last step's weights"
+    assert again["val_loss"] == pytest.approx(averaged.curves["val_loss"][1], rel=1e-6)
+    assert averaged.curves["val_loss"][1] != plain.curves["val_loss"][1]
 
 
 def _checkpoint_epoch(work: Path) -> int:

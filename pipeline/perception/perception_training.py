@@ -4,13 +4,16 @@ variants, plus `distill_weight` · L_2D-3D from the frozen 2D teacher).
 
 Per epoch e: the train views in an order drawn from (seed, e); per view a colour source and augmentations drawn
 from (seed, e, view); Adam on the sum of the loss terms (ScoreNet and the NPCS head from epoch `warmup_epochs`),
-its rate on a cosine from `learning_rate` to a tenth of it over the epoch limit (`learning_rate`). Validation: the held-out views with render colours, no augmentation, the same task terms (no distillation), and
-the semantic mIoU of the labels inference gives (the calibrated foreground rule), all from one forward pass per
-view.
+its rate on a cosine from `learning_rate` to a tenth of it over the epoch limit (`learning_rate`); with
+`weight_average` > 0, a moving average of the weights from the first tracked epoch on (`weight_average.py`) is
+what validation reads and what the run keeps. Validation: the held-out views with render colours, no
+augmentation, the same task terms (no distillation), and the semantic mIoU of the labels inference gives (the
+calibrated foreground rule), all from one forward pass per view.
 """
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from dataclasses import dataclass, field
@@ -30,6 +33,7 @@ from pipeline.perception.forward import ForwardConfig, forward
 from pipeline.perception.inputs import sample_augmentation
 from pipeline.perception.metrics import confusion, majority_miou, mean_iou
 from pipeline.perception.view_data import View, ViewReader, ViewSelection, augmented, collate
+from pipeline.perception.weight_average import start_average, update_average
 from pipeline.seeding import derive_seed, rng_for
 
 log = logging.getLogger(__name__)
@@ -61,6 +65,9 @@ class PerceptionConfig:
     class_weight_power: float = 0.0
     sem_dice_weight: float = 0.0
     """weight of the semantic head's soft Dice loss in the sem term (`losses.dice_loss`; 0: cross-entropy alone)"""
+    weight_average: float = 0.0
+    """decay per optimisation step of the moving average of the weights that the run keeps and validates from the
+    first tracked epoch on (`weight_average`; 0: the trained weights themselves)"""
     teacher_cache_mb: int = 4096
     """memory for the frozen teacher's features (`distill.TeacherCache`); a bigger cache changes no value, only
     how often the teacher runs"""
@@ -70,6 +77,8 @@ class PerceptionConfig:
             raise ValueError(f"unknown method {self.method!r}; choose one of {METHODS}")
         if self.distill_weight < 0:
             raise ValueError(f"distill_weight must be >= 0, got {self.distill_weight}")
+        if not 0.0 <= self.weight_average < 1.0:
+            raise ValueError(f"weight_average must be in [0, 1), got {self.weight_average}")
 
     @property
     def distills(self) -> bool:
@@ -122,6 +131,9 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
         start_from_prior(net.heads.semantic.bias, prior * class_weights(prior, cfg.class_weight_power))
     params = [p for m in modules.values() for p in m.parameters()]
     optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
+    tracked = min(cfg.warmup_epochs, cfg.epochs - 1)  # the first epoch whose weights can be kept (`fit`)
+    if cfg.weight_average:  # a module of the run (checkpointed, resumed) that no optimiser steps
+        modules["average"] = copy.deepcopy(net)
     terms_of = (*TASK_TERMS, "distill")
 
     def losses(views: list[View], sources: list[int], epoch: int, step: int, with_distill: bool
@@ -152,6 +164,12 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
             optimizer.zero_grad(set_to_none=True)
             total.backward()  # type: ignore[union-attr]
             optimizer.step()
+            if cfg.weight_average and epoch >= tracked:
+                average = modules["average"]
+                if epoch == tracked and k == 0:
+                    start_average(average, net)
+                else:
+                    update_average(average, net, cfg.weight_average)
             sums["train_loss"] += float(total.detach())  # type: ignore[union-attr]
             for t in terms_of:
                 sums[t] += float(terms[t].detach()) if t in terms else 0.0
@@ -159,13 +177,18 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
         return {t: s / len(steps) for t, s in sums.items()}
 
     def validate(epoch: int) -> dict[str, float]:
-        return validation(reader, selection.val if len(selection.val) else selection.train, net, cfg, epoch, device,
-                          class_weight)
+        kept = modules["average"] if cfg.weight_average and epoch >= tracked else net
+        assert isinstance(kept, PerceptionNet)
+        return validation(reader, selection.val if len(selection.val) else selection.train, kept, cfg, epoch,
+                          device, class_weight)
 
     result = fit(modules, optimizer, train_epoch, validate, cfg.epochs, cfg.patience, checkpoint,
                  track_from=cfg.warmup_epochs, name=f"TrainPerception[{cfg.method}]")
     for name, m in modules.items():
         m.load_state_dict(result.best_state[name])
+    if cfg.weight_average:
+        net.load_state_dict(result.best_state["average"])
+        del modules["average"]
     result.extra["majority_miou"] = majority_miou(np.concatenate(
         [reader.view(v).sem for v in (selection.val if len(selection.val) else selection.train).tolist()]))
     return result, modules
