@@ -15,6 +15,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from pipeline.perception.cell_components import cell_components, occupancy
+
 
 def _check(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     p, lab = np.asarray(points, dtype=np.float64), np.asarray(labels)
@@ -23,24 +25,39 @@ def _check(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return p, lab
 
 
+DENSE_OCCUPANCY = 2.0
+"""points per occupied cell (`cell_components.occupancy`) from which `ball_components` links through cells instead
+of a k-d tree's pair list (both exact; on `quick`'s views the cells are 4-300x faster from 2 points a cell up, the
+tree 2-8x faster below it: docs/conventions.md §10)"""
+
+
+def _kdtree_components(p: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) component labels of the radius graph of p (N,3) from a k-d tree's list of pairs within `radius`."""
+    pairs = cKDTree(p).query_pairs(radius, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(p),) * 2)
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
 def ball_components(points: np.ndarray, labels: np.ndarray, radius: float, min_points: int,
-                    ignore: tuple[int, ...] = (0,)) -> list[np.ndarray]:
+                    ignore: tuple[int, ...] = (0,), dense_occupancy: float = DENSE_OCCUPANCY) -> list[np.ndarray]:
     """Connected components of the graph linking points of the same label within `radius` (unit-ball units).
 
     points (N,3), labels (N,) int (labels in `ignore`, e.g. 0 = others, are never clustered). Returns the
     components with at least `min_points` points, each a sorted (K,) int64 array of point indices, ordered by their
-    smallest index."""
+    smallest index. Per label the graph is linked through cells (`cell_components`) when its points fill their
+    cells at `dense_occupancy` or more (inf: never, the k-d tree alone; 0: always), else through a k-d tree."""
     p, lab = _check(points, labels)
     out: list[np.ndarray] = []
     for c in np.unique(lab):
         if int(c) in ignore:
             continue
         members = np.flatnonzero(lab == c)
-        pairs = cKDTree(p[members]).query_pairs(radius, output_type="ndarray")
-        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(members),) * 2)
-        n, comp = connected_components(graph, directed=False)
-        sizes = np.bincount(comp, minlength=n)
-        out += [members[comp == k] for k in np.flatnonzero(sizes >= min_points)]
+        q = p[members]
+        dense = len(q) > 1 and occupancy(q, radius) >= dense_occupancy
+        comp = cell_components(q, radius) if dense else _kdtree_components(q, radius)
+        sizes = np.bincount(comp)
+        groups = np.split(members[np.argsort(comp, kind="stable")], np.cumsum(sizes)[:-1])
+        out += [g for g in groups if len(g) >= min_points]
     return sorted(out, key=lambda m: int(m[0]))
 
 
