@@ -21,7 +21,7 @@ from pipeline.perception.forward import ForwardConfig, point_features
 
 def run() -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as tmp:
-        xyz, rgb = _view(Path(tmp))
+        xyz, rgb, _ = _view(Path(tmp))
     torch.manual_seed(0)
     net = PerceptionNet(16, 5).eval()
     cfg = InferenceConfig(forward=ForwardConfig(voxel_size=0.03))

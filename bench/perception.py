@@ -1,7 +1,8 @@
 """The perception network's cost on this machine: forward + backward of the 7-level sparse UNet with its point heads
 for one real 20,000-point view (800x800 render of a generated object), batch 1 and batch 4, against a dense 3D
 convolution of the first UNet level on the same voxels in the same run; and a training step of the 2D teacher
-(ResNet-18 sized, 224x224, batch 8); and the torch convolution loop against spconv's own CPU loop. On a machine
+(ResNet-18 sized, 224x224, batch 8); the torch convolution loop against spconv's own CPU loop; and dual-set
+clustering through cells against the k-d tree alone. On a machine
 with CUDA the same rows run there too."""
 
 from __future__ import annotations
@@ -27,11 +28,12 @@ from pipeline.perception.voxels import grid_size, voxelize
 from pipeline.render.object_views import RenderSpec, render_object
 
 
-def _view(tmp: Path) -> tuple[np.ndarray, np.ndarray]:
+def _view(tmp: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """xyz (N,3) unit ball, rgb (N,3) in [0,1] and link (N,) ids (-1 none) of one rendered 20,000-point view."""
     folder = write_generated("StorageFurniture", "p", 3, tmp / "p")
     arrays, _ = render_object(RenderSpec("p", "StorageFurniture", str(folder), 1, 800, 35.0, 5))
     s = sample_view(arrays["depth"][0], arrays["K"][0], arrays["rgb"][0], arrays["link_seg"][0], 20000)
-    return network_input(s["xyz"], s["rgb"], s["center"], float(s["radius"]))
+    return (*network_input(s["xyz"], s["rgb"], s["center"], float(s["radius"])), s["link"].astype(np.int64))
 
 
 def _batch(xyz: np.ndarray, rgb: np.ndarray, n: int, device: str) -> Batch:
@@ -166,6 +168,27 @@ def _conv_loop_row(xyz: np.ndarray, rgb: np.ndarray) -> dict[str, Any]:
                   f"spconv's own CPU loop {slow:.3f} s/view (bit-identical)", slow / fast)
 
 
+def _clustering_row(xyz: np.ndarray, link: np.ndarray) -> dict[str, Any]:
+    """Dual-set clustering of one view (`dual_set_proposals`: cells where the points are dense, else the k-d tree)
+    against the k-d tree alone, the same components. Every link but the largest (the body) is a part whose label
+    is its id mod 9 + 1; the offsets are the true ones to the part's centre plus 0.01 of noise, about what a
+    trained offset head gives, so the shifted set holds dense clumps."""
+    from pipeline.perception.clustering import ball_components, dual_set_proposals
+
+    p = xyz.astype(np.float64)
+    body = np.bincount(link + 1).argmax() - 1
+    labels = np.where((link >= 0) & (link != body), link % 9 + 1, 0)
+    offsets = np.zeros_like(p)
+    for k in np.unique(link[labels > 0]):
+        offsets[link == k] = p[link == k].mean(0) - p[link == k]
+    offsets += np.random.default_rng(0).normal(0, 0.01, p.shape) * (labels > 0)[:, None]
+    fast = _step_seconds(lambda: dual_set_proposals(p, offsets, labels))
+    slow = _step_seconds(lambda: [ball_components(q, labels, 0.03, 5, dense_occupancy=np.inf)
+                                  for q in (p, p + offsets)], repeats=1)
+    return report("dual-set clustering, 1 view (cells + k-d tree)", fast, "s",
+                  f"k-d tree alone {slow:.3f} s (the same components)", slow / fast)
+
+
 def _voxel_key_row(xyz: np.ndarray) -> dict[str, Any]:
     from pipeline.perception.voxels import unique_rows
 
@@ -179,8 +202,8 @@ def _voxel_key_row(xyz: np.ndarray) -> dict[str, Any]:
 
 def run() -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as tmp:
-        xyz, rgb = _view(Path(tmp))
-    rows = [_voxel_key_row(xyz), _conv_loop_row(xyz, rgb), *_sharing_rows(xyz, rgb), *_rows(xyz, rgb, "cpu")]
+        xyz, rgb, link = _view(Path(tmp))
+    rows = [_clustering_row(xyz, link), _voxel_key_row(xyz), _conv_loop_row(xyz, rgb), *_sharing_rows(xyz, rgb), *_rows(xyz, rgb, "cpu")]
     if torch.cuda.is_available():
         rows += _rows(xyz, rgb, "cuda")
     return rows
