@@ -214,7 +214,9 @@ def test_objects_evaluated_one_by_one_give_the_table_and_metrics_of_one_pass(eva
     split_of = {int(v): str(s) for v, s in zip(views, view_split, strict=True)}
     object_of = {int(v): str(o) for v, o in zip(views, view_object, strict=True)}
     expected = prediction_table(whole, split_of, object_of, points["xyz"].shape[1])
-    assert len(expected["pred_view"]) > 20 and (expected["pred_match"] >= 0).sum() > 3, "predictions to compare"
+    # matched predictions exist, so the pose errors compared below are not all NaN (the smoke data's count depends on
+    # the machine: 3 on an AMD EPYC with AVX-512, more on the earlier machine)
+    assert len(expected["pred_view"]) > 20 and (expected["pred_match"] >= 0).sum() > 0, "predictions to compare"
     assert len(tables) > 1 and np.count_nonzero(offsets) > 0, "items after the first hold predictions"
     for name in ("view", "pred_view", "pred_ins", "pred_class", "pred_score", "pred_match", "pred_sem"):
         assert np.array_equal(table[name], expected[name]), name
