@@ -203,7 +203,8 @@ def _voxel_key_row(xyz: np.ndarray) -> dict[str, Any]:
 def run() -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as tmp:
         xyz, rgb, link = _view(Path(tmp))
-    rows = [_clustering_row(xyz, link), _voxel_key_row(xyz), _conv_loop_row(xyz, rgb), *_sharing_rows(xyz, rgb), *_rows(xyz, rgb, "cpu")]
+    rows = [_clustering_row(xyz, link), _voxel_key_row(xyz), _conv_loop_row(xyz, rgb), *_sharing_rows(xyz, rgb),
+            *_rows(xyz, rgb, "cpu")]
     if torch.cuda.is_available():
         rows += _rows(xyz, rgb, "cuda")
     return rows

@@ -58,7 +58,8 @@ def _linked(p: np.ndarray, order: np.ndarray, start: np.ndarray, count: np.ndarr
     """(len(i),) bool: whether cells i and j hold a pair of points within sqrt(r2); p (N,3), the points of cell c
     are order[start[c]:start[c] + count[c]]."""
     out = np.zeros(len(i), bool)
-    work = count[i] * count[j]
+    start_i, start_j, count_j = start[i], start[j], count[j]
+    work = count[i] * count_j
     edges = np.concatenate([[0], np.cumsum(work)])
     lo = 0
     while lo < len(i):  # chunks of whole cell pairs, about CHUNK point pairs each
@@ -67,9 +68,9 @@ def _linked(p: np.ndarray, order: np.ndarray, start: np.ndarray, count: np.ndarr
         w = work[lo:hi]
         pair = np.repeat(np.arange(lo, hi), w)
         k = np.arange(int(w.sum())) - np.repeat(edges[lo:hi] - edges[lo], w)
-        nb = count[j][pair]
-        pa = p[order[start[i][pair] + k // nb]]
-        pb = p[order[start[j][pair] + k % nb]]
+        nb = count_j[pair]
+        pa = p[order[start_i[pair] + k // nb]]
+        pb = p[order[start_j[pair] + k % nb]]
         d = pa - pb
         near = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2] <= r2
         out[lo:hi] = np.bincount(pair[near] - lo, minlength=hi - lo) > 0
@@ -93,13 +94,21 @@ def occupancy(points: np.ndarray, radius: float) -> float:
     return len(p) / max(1, len(_cells(p, radius)[0])) if len(p) else 0.0
 
 
-def cell_components(points: np.ndarray, radius: float) -> np.ndarray:
+def cell_grid(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The grid `cell_components` links `points` (N,3) through for `radius`: the occupied cells' sorted codes (M,),
+    each point's cell (N,) and the code strides (3,); M / N is the inverse of the occupancy."""
+    return _cells(np.asarray(points, dtype=np.float64), radius)
+
+
+def cell_components(points: np.ndarray, radius: float,
+                    grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Component label (N,) int64 of every point of `points` (N,3) float64 in the graph linking points within
-    `radius` (same units); labels are 0..K-1 in no particular order."""
+    `radius` (same units); labels are 0..K-1 in no particular order. `grid`: `cell_grid(points, radius)` when the
+    caller has it already."""
     p = np.asarray(points, dtype=np.float64)
     if len(p) == 0:
         return np.zeros(0, np.int64)
-    code, cell, strides = _cells(p, radius)
+    code, cell, strides = grid if grid is not None else _cells(p, radius)
     m = len(code)
     a, b = _neighbours(code, NEAR, strides)
     n, comp = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(m, m)), directed=False)
