@@ -88,10 +88,15 @@ def _cells(p: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.nda
     return code, cell.reshape(-1), strides
 
 
-def occupancy(points: np.ndarray, radius: float) -> float:
-    """Mean points per occupied cell of `points` (N,3) on the grid `cell_components` uses for `radius`."""
+def occupancy(points: np.ndarray, radius: float, grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+              ) -> float:
+    """Mean points per occupied cell of `points` (N,3) on the grid `cell_components` uses for `radius`. `grid`:
+    `cell_grid(points, radius)` when the caller has it already."""
     p = np.asarray(points, dtype=np.float64)
-    return len(p) / max(1, len(_cells(p, radius)[0])) if len(p) else 0.0
+    if not len(p):
+        return 0.0
+    code = (grid if grid is not None else _cells(p, radius))[0]
+    return len(p) / max(1, len(code))
 
 
 def cell_grid(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

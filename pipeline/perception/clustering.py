@@ -15,7 +15,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from pipeline.perception.cell_components import cell_components, cell_grid
+from pipeline.perception.cell_components import cell_components, cell_grid, occupancy
 
 
 def _check(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -26,9 +26,9 @@ def _check(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 DENSE_OCCUPANCY = 2.0
-"""points per occupied cell (`cell_components.occupancy`, from `cell_grid`) from which `ball_components` links through cells instead
-of a k-d tree's pair list (both exact; on `quick`'s views the cells are 4-300x faster from 2 points a cell up, the
-tree 2-8x faster below it: docs/conventions.md §10)"""
+"""points per occupied cell (`cell_components.occupancy`) from which `ball_components` links through cells
+instead of a k-d tree's pair list (both exact; on `quick`'s views the cells are 4-300x faster from 2 points a cell
+up, the tree 2-8x faster below it: docs/conventions.md §10)"""
 
 
 def _kdtree_components(p: np.ndarray, radius: float) -> np.ndarray:
@@ -54,7 +54,7 @@ def ball_components(points: np.ndarray, labels: np.ndarray, radius: float, min_p
         members = np.flatnonzero(lab == c)
         q = p[members]
         grid = cell_grid(q, radius)
-        dense = len(q) > 1 and len(q) / len(grid[0]) >= dense_occupancy
+        dense = len(q) > 1 and occupancy(q, radius, grid) >= dense_occupancy
         comp = cell_components(q, radius, grid) if dense else _kdtree_components(q, radius)
         sizes = np.bincount(comp)
         groups = np.split(members[np.argsort(comp, kind="stable")], np.cumsum(sizes)[:-1])
