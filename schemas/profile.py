@@ -60,6 +60,9 @@ class Profile(BaseModel):
     proposal_cell: float = Field(default=0.02, gt=0, description="floor of a ScoreNet / NPCS proposal grid cell, "
                                  "unit-ball units (GAPartNet: 50 cells per unit at most)")
     distill_pixels: int = Field(default=1024, ge=16, description="pixels per view in L_2D-3D (InfoNCE)")
+    distill_weight: float = Field(default=1.0, ge=0, description="weight of L_2D-3D for `disco` where no "
+                                  "--distill-weight is given (the seed: 1; `quick`'s chosen on validation, "
+                                  "docs/conventions.md §10)")
     teacher_epochs: int = Field(default=1, ge=1)
     teacher_batch_size: int = Field(default=8, ge=1)
     teacher_learning_rate: float = Field(default=1e-3, gt=0, description="Adam, for the 2D teacher")
@@ -165,6 +168,7 @@ PROFILES: dict[str, Profile] = {
         max_proposals=32,
         unet_levels=5,
         distill_pixels=1024,
+        distill_weight=0.3,
         teacher_epochs=3,
         teacher_batch_size=8,
         teacher_width=32,

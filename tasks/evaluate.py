@@ -27,7 +27,7 @@ from tasks.base import StageTask
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.runner import Item, PerItemStage, written
-from tasks.train_perception import TrainPerception
+from tasks.train_perception import TrainPerception, distill_weight_parameter, resolved_distill_weight
 from tasks.training_stage import device
 
 PER_POINT = ("pred_sem", "pred_fg", "pred_ins", "pred_npcs")  # left in the store, read a view at a time
@@ -55,7 +55,7 @@ class Evaluate(PerItemStage):
     PRIORITY = 10  # after the training runs, before the whole-machine episodes
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z of the evaluated network (as TrainPerception)")
-    distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
+    distill_weight = distill_weight_parameter("as TrainPerception (disco only; unset: the profile's)")
 
     def upstream(self) -> dict[str, StageTask]:
         return {"perception": self.clone(TrainPerception), "points": self.clone(SamplePoints),
@@ -65,6 +65,8 @@ class Evaluate(PerItemStage):
         params = super().own_params()
         if self.method == "baseline":  # as TrainPerception: the weight does not change a baseline
             params.pop("distill_weight", None)
+        else:
+            params["distill_weight"] = resolved_distill_weight(self.distill_weight, self.prof)
         return params
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:

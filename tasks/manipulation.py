@@ -26,9 +26,9 @@ from schemas import ManipulationMeta, stages
 from stores import Store, StoreWriter
 from tasks.base import StageTask
 from tasks.runner import ITEM_INDEX, Item, PerItemStage, written
-from tasks.train_perception import TrainPerception
+from tasks.train_perception import TrainPerception, distill_weight_parameter, resolved_distill_weight
 
-ORACLE: dict[str, Any] = {"method": "oracle", "feature_dim": 16, "distill_weight": 1.0, "estimate_noise": ""}
+ORACLE: dict[str, Any] = {"method": "oracle", "feature_dim": 16, "distill_weight": None, "estimate_noise": ""}
 """the oracle's task parameters: the network settings at their defaults, so that every method (the ablation's
 `distill_weight` 0 too) needs the same oracle task, not one per setting (its store is the same either way)"""
 
@@ -47,7 +47,7 @@ class ManipulationBenchmark(PerItemStage):
                       "demo_points", "trial_points")
     method = luigi.ChoiceParameter(choices=list(run.MANIPULATION_METHODS), default="oracle")
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")
-    distill_weight = luigi.FloatParameter(default=1.0, description="as TrainPerception (disco only)")
+    distill_weight = distill_weight_parameter("as TrainPerception (disco only; unset: the profile's)")
     splits = luigi.Parameter(default="intra_test,outer_test", description="comma-separated candidate splits")
     estimate_noise = luigi.Parameter(default="", description="oracle only: 'METRES,DEGREES' of error put on every "
                                      "part box it estimates (the tolerance curve; '' exact)")
@@ -60,7 +60,8 @@ class ManipulationBenchmark(PerItemStage):
         return parse_noise(str(self.estimate_noise), str(self.method))
 
     def own_params(self) -> dict[str, Any]:
-        return plan.method_params(super().own_params(), str(self.method), self.noise())
+        params = {**super().own_params(), "distill_weight": resolved_distill_weight(self.distill_weight, self.prof)}
+        return plan.method_params(params, str(self.method), self.noise())
 
     def upstream(self) -> dict[str, StageTask]:
         self.split_list(), self.noise()  # a bad --splits or --estimate-noise fails here, before anything runs
@@ -95,6 +96,7 @@ class ManipulationBenchmark(PerItemStage):
                infos: Sequence[dict[str, Any]]) -> ManipulationMeta:
         net = inputs.get("perception")
         task, split, success = (written(writer, k) for k in ("task", "split", "success"))
-        return run.manipulation_meta(str(self.method), int(self.feature_dim), float(self.distill_weight),
+        return run.manipulation_meta(str(self.method), int(self.feature_dim),
+                                     resolved_distill_weight(self.distill_weight, self.prof),
                                      self.split_list(), net.fingerprint if net is not None else "", task, split,
                                      success, self.prof.manipulation_max_steps, self.noise())

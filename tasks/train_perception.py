@@ -2,7 +2,7 @@
 in `pipeline.perception.perception_training`).
 
     luigi --module tasks TrainPerception --method baseline             # the GAPartNet row
-    luigi --module tasks TrainPerception --method disco                # generated colours + L_2D-3D
+    luigi --module tasks TrainPerception --method disco                # generated colours + L_2D-3D (the profile's weight)
     luigi --module tasks TrainPerception --method disco --distill-weight 0   # generated colours only
 """
 
@@ -17,7 +17,7 @@ from models.encoder2d import Encoder2D
 from pipeline.perception.forward import ForwardConfig
 from pipeline.perception.perception_training import METHODS, PerceptionConfig, train_perception
 from pipeline.perception.stored_weights import network_spec
-from schemas import PerceptionMeta, stages
+from schemas import PerceptionMeta, Profile, stages
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
 from tasks.base import StageTask
@@ -26,6 +26,20 @@ from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.train_teacher import TrainTeacher2D
 from tasks.training_stage import TrainingStage, device, read_weights
+
+
+def distill_weight_parameter(description: str) -> luigi.OptionalFloatParameter:
+    """The `--distill-weight` of a task that names a perception network: unset (None), the profile's."""
+    return luigi.OptionalFloatParameter(default=None, description=description)
+
+
+def resolved_distill_weight(given: float | None, prof: Profile) -> float:
+    """`--distill-weight` as given, or, unset, the profile's `distill_weight` (`quick` 0.3, the seed's 1 elsewhere):
+    the value a fingerprint and the training read, so that naming the profile's weight is the same run."""
+    weight = float(prof.distill_weight if given is None else given)
+    if weight < 0:
+        raise ValueError(f"--distill-weight must be >= 0, got {weight:g}")
+    return weight
 
 
 class TrainPerception(TrainingStage):
@@ -37,12 +51,18 @@ class TrainPerception(TrainingStage):
                       "proposal_cell", "cluster_radius", "sem_dice_weight", "weight_average")
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z, the per-point feature dimension (Table 1: 16/32/64)")
-    distill_weight = luigi.FloatParameter(default=1.0, description="weight of L_2D-3D (disco only; 0: generated "
-                                          "colours without distillation)")
+    distill_weight = distill_weight_parameter("weight of L_2D-3D (disco only; 0: generated colours without "
+                                              "distillation; unset: the profile's, `quick` 0.3, the seed's 1 "
+                                              "elsewhere)")
+
+    @property
+    def weight(self) -> float:
+        """The distillation weight this run trains with (`resolved_distill_weight`; 0 for the baseline)."""
+        return resolved_distill_weight(self.distill_weight, self.prof) if self.method == "disco" else 0.0
 
     @property
     def distills(self) -> bool:
-        return self.method == "disco" and float(self.distill_weight) > 0
+        return self.weight > 0
 
     @property
     def priority(self) -> int:  # type: ignore[override]
@@ -64,6 +84,8 @@ class TrainPerception(TrainingStage):
         params = super().own_params()
         if self.method == "baseline":  # baseline never distils: the weight does not change it
             params.pop("distill_weight", None)
+        else:
+            params["distill_weight"] = self.weight
         return params
 
     def config(self) -> PerceptionConfig:
@@ -72,7 +94,7 @@ class TrainPerception(TrainingStage):
             raise ValueError(f"--feature-dim must be positive, got {self.feature_dim}")
         return PerceptionConfig(
             method=str(self.method), feature_dim=int(self.feature_dim),
-            distill_weight=float(self.distill_weight) if self.method == "disco" else 0.0, epochs=p.epochs,
+            distill_weight=self.weight, epochs=p.epochs,
             batch_size=p.batch_size, warmup_epochs=p.warmup_epochs, patience=p.patience,
             learning_rate=p.learning_rate, levels=p.unet_levels, sem_dice_weight=p.sem_dice_weight,
             weight_average=p.weight_average,

@@ -448,3 +448,27 @@ def test_the_unit_a_perception_run_frees_goes_to_the_next_perception_run_before_
              (CollectTrials(), DONE, []), (TrainPerception(method="baseline"), DONE, []),
              (TrainPerception(method="disco"), RUNNING, [])]
     assert _next_task(added) == ablation.task_id
+
+
+def test_an_unset_distillation_weight_is_the_profiles_and_the_same_run_as_naming_it() -> None:
+    """`--distill-weight` unset trains with the profile's weight (`quick` 0.3, `smoke` 1), and its stores are those
+    of the weight named: TrainPerception, Evaluate and the episodes fingerprint the resolved value, not None."""
+    from schemas.profile import PROFILES
+    from tasks.evaluate import Evaluate
+    from tasks.manipulation import ManipulationBenchmark
+    from tasks.train_perception import TrainPerception
+
+    for profile in ("quick", "smoke"):
+        weight = PROFILES[profile].distill_weight
+        unset, named = TrainPerception(profile=profile, method="disco"), TrainPerception(
+            profile=profile, method="disco", distill_weight=weight)
+        assert unset.config().distill_weight == weight and unset.distills
+        assert unset.fingerprint == named.fingerprint, profile
+        assert unset.fingerprint != TrainPerception(profile=profile, method="disco", distill_weight=weight + 0.5
+                                                    ).fingerprint
+        for task in (Evaluate, ManipulationBenchmark):
+            assert task(profile=profile, method="disco").fingerprint == task(
+                profile=profile, method="disco", distill_weight=weight).fingerprint, (task.__name__, profile)
+    assert PROFILES["quick"].distill_weight == 0.3 and PROFILES["paper"].distill_weight == 1.0, "paper: the seed's"
+    with pytest.raises(ValueError, match="distill-weight"):
+        TrainPerception(profile="quick", method="disco", distill_weight=-1.0).config()
