@@ -19,15 +19,16 @@ from pipeline.evaluation.evaluate_object import INSTANCE_FIELDS, evaluate_object
 from pipeline.evaluation.evaluate_views import EvalArrays, TruthArrays
 from pipeline.evaluation.inference import perception_args
 from pipeline.evaluation.prediction_table import PREDICTION_COLUMNS
-from pipeline.perception.perception_training import METHODS
+from pipeline.perception.perception_training import METHODS, distill_weight_of
 from schemas import EvaluateMeta, stages
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
 from tasks.base import StageTask
+from tasks.distill_weight import DistillWeighted
 from tasks.points import SamplePoints
 from tasks.render import Render
 from tasks.runner import Item, PerItemStage, written
-from tasks.train_perception import TrainPerception, distill_weight_parameter, resolved_distill_weight
+from tasks.train_perception import TrainPerception
 from tasks.training_stage import device
 
 PER_POINT = ("pred_sem", "pred_fg", "pred_ins", "pred_npcs")  # left in the store, read a view at a time
@@ -43,7 +44,7 @@ def eval_arrays(inputs: Mapping[str, Store]) -> EvalArrays:
                       p.read("render_view"), r.read("K"))
 
 
-class Evaluate(PerItemStage):
+class Evaluate(DistillWeighted, PerItemStage):
     """Segmentation AP / mIoU and pose errors of one TrainPerception store on both test splits."""
 
     contract = stages.EVALUATE
@@ -55,7 +56,6 @@ class Evaluate(PerItemStage):
     PRIORITY = 10  # after the training runs, before the whole-machine episodes
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z of the evaluated network (as TrainPerception)")
-    distill_weight = distill_weight_parameter("as TrainPerception (disco only; unset: the profile's)")
 
     def upstream(self) -> dict[str, StageTask]:
         return {"perception": self.clone(TrainPerception), "points": self.clone(SamplePoints),
@@ -66,7 +66,7 @@ class Evaluate(PerItemStage):
         if self.method == "baseline":  # as TrainPerception: the weight does not change a baseline
             params.pop("distill_weight", None)
         else:
-            params["distill_weight"] = resolved_distill_weight(self.distill_weight, self.prof)
+            params["distill_weight"] = distill_weight_of(self.distill_weight, self.prof.distill_weight)
         return params
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:

@@ -22,18 +22,18 @@ from pipeline.manipulation import candidates as plan
 from pipeline.manipulation import method_run as run
 from pipeline.manipulation.episode_item import run_candidate
 from pipeline.manipulation.estimate_noise import EstimateNoise, parse_noise
+from pipeline.perception.perception_training import distill_weight_of
 from schemas import ManipulationMeta, stages
 from stores import Store, StoreWriter
 from tasks.base import StageTask
+from tasks.distill_weight import DistillWeighted
 from tasks.runner import ITEM_INDEX, Item, PerItemStage, written
-from tasks.train_perception import TrainPerception, distill_weight_parameter, resolved_distill_weight
+from tasks.train_perception import TrainPerception
 
 ORACLE: dict[str, Any] = {"method": "oracle", "feature_dim": 16, "distill_weight": None, "estimate_noise": ""}
-"""the oracle's task parameters: the network settings at their defaults, so that every method (the ablation's
-`distill_weight` 0 too) needs the same oracle task, not one per setting (its store is the same either way)"""
 
 
-class ManipulationBenchmark(PerItemStage):
+class ManipulationBenchmark(DistillWeighted, PerItemStage):
     """Episodes of the four tasks with one method's part poses (`oracle`: the annotation's)."""
 
     contract = stages.MANIPULATION
@@ -47,7 +47,6 @@ class ManipulationBenchmark(PerItemStage):
                       "demo_points", "trial_points")
     method = luigi.ChoiceParameter(choices=list(run.MANIPULATION_METHODS), default="oracle")
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")
-    distill_weight = distill_weight_parameter("as TrainPerception (disco only; unset: the profile's)")
     splits = luigi.Parameter(default="intra_test,outer_test", description="comma-separated candidate splits")
     estimate_noise = luigi.Parameter(default="", description="oracle only: 'METRES,DEGREES' of error put on every "
                                      "part box it estimates (the tolerance curve; '' exact)")
@@ -60,8 +59,8 @@ class ManipulationBenchmark(PerItemStage):
         return parse_noise(str(self.estimate_noise), str(self.method))
 
     def own_params(self) -> dict[str, Any]:
-        params = {**super().own_params(), "distill_weight": resolved_distill_weight(self.distill_weight, self.prof)}
-        return plan.method_params(params, str(self.method), self.noise())
+        weight = distill_weight_of(self.distill_weight, self.prof.distill_weight)
+        return plan.method_params({**super().own_params(), "distill_weight": weight}, str(self.method), self.noise())
 
     def upstream(self) -> dict[str, StageTask]:
         self.split_list(), self.noise()  # a bad --splits or --estimate-noise fails here, before anything runs
@@ -76,7 +75,7 @@ class ManipulationBenchmark(PerItemStage):
             up["perception"] = self.clone(TrainBehaviourCloning)
         elif self.method != "oracle":
             up["perception"] = self.clone(TrainPerception, method=self.method)
-        if self.method != "oracle" or not self.noise().exact:  # the exact oracle's completed episodes, its scenes
+        if self.method != "oracle" or not self.noise().exact:  # its episodes; ORACLE: one task for every method
             up["oracle"] = self.clone(ManipulationBenchmark, **ORACLE)
         return up
 
@@ -94,9 +93,8 @@ class ManipulationBenchmark(PerItemStage):
 
     def finish(self, writer: StoreWriter, inputs: Mapping[str, Store], done: Sequence[Item],
                infos: Sequence[dict[str, Any]]) -> ManipulationMeta:
-        net = inputs.get("perception")
+        net, weight = inputs.get("perception"), distill_weight_of(self.distill_weight, self.prof.distill_weight)
         task, split, success = (written(writer, k) for k in ("task", "split", "success"))
-        return run.manipulation_meta(str(self.method), int(self.feature_dim),
-                                     resolved_distill_weight(self.distill_weight, self.prof),
-                                     self.split_list(), net.fingerprint if net is not None else "", task, split,
-                                     success, self.prof.manipulation_max_steps, self.noise())
+        return run.manipulation_meta(str(self.method), int(self.feature_dim), weight, self.split_list(),
+                                     net.fingerprint if net is not None else "", task, split, success,
+                                     self.prof.manipulation_max_steps, self.noise())

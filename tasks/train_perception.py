@@ -2,7 +2,7 @@
 in `pipeline.perception.perception_training`).
 
     luigi --module tasks TrainPerception --method baseline             # the GAPartNet row
-    luigi --module tasks TrainPerception --method disco                # generated colours + L_2D-3D (the profile's weight)
+    luigi --module tasks TrainPerception --method disco                # generated colours + L_2D-3D
     luigi --module tasks TrainPerception --method disco --distill-weight 0   # generated colours only
 """
 
@@ -15,12 +15,13 @@ import luigi
 
 from models.encoder2d import Encoder2D
 from pipeline.perception.forward import ForwardConfig
-from pipeline.perception.perception_training import METHODS, PerceptionConfig, train_perception
+from pipeline.perception.perception_training import METHODS, PerceptionConfig, distill_weight_of, train_perception
 from pipeline.perception.stored_weights import network_spec
-from schemas import PerceptionMeta, Profile, stages
+from schemas import PerceptionMeta, stages
 from stores import Store, StoreWriter
 from tasks.annotate import Annotate
 from tasks.base import StageTask
+from tasks.distill_weight import DistillWeighted
 from tasks.generate import GenerateImages
 from tasks.points import SamplePoints
 from tasks.render import Render
@@ -28,21 +29,7 @@ from tasks.train_teacher import TrainTeacher2D
 from tasks.training_stage import TrainingStage, device, read_weights
 
 
-def distill_weight_parameter(description: str) -> luigi.OptionalFloatParameter:
-    """The `--distill-weight` of a task that names a perception network: unset (None), the profile's."""
-    return luigi.OptionalFloatParameter(default=None, description=description)
-
-
-def resolved_distill_weight(given: float | None, prof: Profile) -> float:
-    """`--distill-weight` as given, or, unset, the profile's `distill_weight` (`quick` 0.3, the seed's 1 elsewhere):
-    the value a fingerprint and the training read, so that naming the profile's weight is the same run."""
-    weight = float(prof.distill_weight if given is None else given)
-    if weight < 0:
-        raise ValueError(f"--distill-weight must be >= 0, got {weight:g}")
-    return weight
-
-
-class TrainPerception(TrainingStage):
+class TrainPerception(DistillWeighted, TrainingStage):
     """Sparse UNet, point heads, ScoreNet and NPCS head, with distillation for `disco`."""
 
     contract = stages.PERCEPTION
@@ -51,14 +38,12 @@ class TrainPerception(TrainingStage):
                       "proposal_cell", "cluster_radius", "sem_dice_weight", "weight_average")
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z, the per-point feature dimension (Table 1: 16/32/64)")
-    distill_weight = distill_weight_parameter("weight of L_2D-3D (disco only; 0: generated colours without "
-                                              "distillation; unset: the profile's, `quick` 0.3, the seed's 1 "
-                                              "elsewhere)")
 
     @property
     def weight(self) -> float:
-        """The distillation weight this run trains with (`resolved_distill_weight`; 0 for the baseline)."""
-        return resolved_distill_weight(self.distill_weight, self.prof) if self.method == "disco" else 0.0
+        """The distillation weight this run trains with (`distill_weight_of`; 0 for the baseline)."""
+        given = self.distill_weight
+        return distill_weight_of(given, self.prof.distill_weight) if self.method == "disco" else 0.0
 
     @property
     def distills(self) -> bool:
@@ -66,9 +51,7 @@ class TrainPerception(TrainingStage):
 
     @property
     def priority(self) -> int:  # type: ignore[override]
-        """Longest first: the distilled run (the teacher and it are the DAG's longest chain, `quick` 506 + 1,608 s),
-        then the other perception runs (1,282-1,384 s), then cloning and Where2act (228-236 s; at equal priority
-        luigi's tie-break gave a freed unit to cloning and w = 0 trained alone at the end, 52be54f: 63.5 min)."""
+        """Longest first: the distilled run (with the teacher, the longest chain), other perception runs, the rest."""
         return self.PRIORITY + (5 if self.distills else 2)
 
     def upstream(self) -> dict[str, StageTask]:
@@ -82,22 +65,17 @@ class TrainPerception(TrainingStage):
 
     def own_params(self) -> dict[str, Any]:
         params = super().own_params()
-        if self.method == "baseline":  # baseline never distils: the weight does not change it
-            params.pop("distill_weight", None)
-        else:
-            params["distill_weight"] = self.weight
-        return params
+        params.pop("distill_weight", None)  # baseline never distils: the weight does not change it
+        return params if self.method == "baseline" else {**params, "distill_weight": self.weight}
 
     def config(self) -> PerceptionConfig:
         p = self.prof
         if self.feature_dim < 1:
             raise ValueError(f"--feature-dim must be positive, got {self.feature_dim}")
         return PerceptionConfig(
-            method=str(self.method), feature_dim=int(self.feature_dim),
-            distill_weight=self.weight, epochs=p.epochs,
-            batch_size=p.batch_size, warmup_epochs=p.warmup_epochs, patience=p.patience,
+            method=str(self.method), feature_dim=int(self.feature_dim), distill_weight=self.weight, epochs=p.epochs,
+            batch_size=p.batch_size, warmup_epochs=p.warmup_epochs, patience=p.patience, weight_average=p.weight_average,
             learning_rate=p.learning_rate, levels=p.unet_levels, sem_dice_weight=p.sem_dice_weight,
-            weight_average=p.weight_average,
             forward=ForwardConfig(voxel_size=p.voxel_size, radius=p.cluster_radius, max_proposals=p.max_proposals,
                                   proposal_cell=p.proposal_cell),
             distill_pixels=p.distill_pixels, class_weight_power=p.class_weight_power, seed=self.seed)

@@ -227,3 +227,12 @@ def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: P
     out["val_miou"] = mean_iou(conf)
     out["val_accuracy"] = float(np.trace(conf) / max(conf.sum(), 1))
     return out
+
+
+def distill_weight_of(given: float | None, profile_weight: float) -> float:
+    """`--distill-weight` as given, or, unset, the profile's `distill_weight` (`quick` 0.3, the seed's 1 elsewhere):
+    the value a fingerprint and the training read, so that naming the profile's weight is the same run."""
+    weight = float(profile_weight if given is None else given)
+    if weight < 0:
+        raise ValueError(f"--distill-weight must be >= 0, got {weight:g}")
+    return weight
