@@ -77,6 +77,9 @@ class Profile(BaseModel):
                                          "box is then corrected by the face their points show (docs/conventions.md "
                                          "§9, 'Face fit'; []: the seed's NPCS fit alone)")
     bootstrap_samples: int = Field(default=1000, ge=0, description="resamplings of objects for the 95 % intervals")
+    test_time_views: int = Field(default=1, ge=1, le=8, description="views of the point heads averaged at inference "
+                                 "(Evaluate and the episodes): the view, mirrored, turned about the camera's "
+                                 "vertical axis (docs/conventions.md §10; 1: the seed's single pass)")
     # manipulation (ManipulationBenchmark; docs/conventions.md §11)
     manipulation_candidates: int = Field(default=20, ge=1, description="candidate objects per task and split (the "
                                          "seed: 20 and 20)")
@@ -135,6 +138,7 @@ PROFILES: dict[str, Profile] = {
         ransac_iterations=50,
         pose_face_classes=["hinge_door", "hinge_lid", "slider_lid"],
         bootstrap_samples=50,
+        test_time_views=2,
         manipulation_candidates=1,
         manipulation_spares=0,
         tolerance_grid=["0.02,10"],
@@ -175,6 +179,7 @@ PROFILES: dict[str, Profile] = {
         pose_inlier_threshold=0.04,
         pose_extent_quantile=0.9,
         pose_face_classes=["hinge_door", "hinge_lid", "slider_lid"],
+        test_time_views=6,
         manipulation_candidates=4,
         manipulation_spares=2,
         where2act_epochs=8,

@@ -51,7 +51,7 @@ class Evaluate(DistillWeighted, PerItemStage):
     function = evaluate_object
     IN_PROCESS = True  # its items here: single-threaded numpy / torch work on half the machine (MACHINE_SHARE)
     PROFILE_FIELDS = ("pose_inlier_threshold", "ransac_iterations", "bootstrap_samples", "pose_extent_quantile",
-                      "pose_face_classes")
+                      "pose_face_classes", "test_time_views")
     MACHINE_SHARE = 0.5  # two evaluations side by side, like training runs
     PRIORITY = 10  # after the training runs, before the whole-machine episodes
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
@@ -72,7 +72,8 @@ class Evaluate(DistillWeighted, PerItemStage):
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         p, points, render, perception = self.prof, inputs["points"], inputs["render"], inputs["perception"]
         common = {**perception_args(str(perception.path), perception.stage_meta or {}, p.pose_inlier_threshold,
-                                    p.pose_extent_quantile, p.ransac_iterations, p.pose_face_classes), "seed": self.seed, "device": device()}
+                                    p.pose_extent_quantile, p.ransac_iterations, p.pose_face_classes, p.test_time_views),
+                  "seed": self.seed, "device": device()}
         pts = {k: np.asarray(points.read(k)) for k in ("view_object", "center", "radius")}
         objects = ev.object_items(pts["view_object"], np.asarray(render.read("object_id")),
                                   np.asarray(render.read("split")), pts["center"], pts["radius"],

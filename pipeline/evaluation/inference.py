@@ -3,8 +3,9 @@
 Per view: the one forward pass (`pipeline.perception.forward.forward`, the path training takes: features, point
 heads, the calibrated foreground rule, dual-set clustering by predicted class, ScoreNet, the NPCS head), then
 proposals with fewer than `min_points` points or a score below `score_threshold` (0.09) are dropped, NMS at
-point-set IoU `nms_iou` (0.3), and the NPCS head's channel of each kept instance's predicted class. Nothing here
-reads a label.
+point-set IoU `nms_iou` (0.3), and the NPCS head's channel of each kept instance's predicted class. With
+`test_time_views` > 1 the point heads are averaged over that many mirrored and turned copies of the view
+(`forward.TEST_TIME_TRANSFORMS`) before the foreground rule. Nothing here reads a label.
 
 Poses (`fit_pose`): RANSAC over Umeyama similarities from the predicted NPCS to the observed points (unit-ball
 frame, inlier threshold in unit-ball units), the box from the inliers' NPCS extent, metric through the view's
@@ -46,6 +47,8 @@ class InferenceConfig:
     """the box's half extent per axis is this quantile of the inliers' |NPCS| (1: the maximum)"""
     face_classes: tuple[int, ...] = ()
     """part classes whose fitted box is then corrected by the face their points show (`face_box.fit_face`)"""
+    test_time_views: int = 1
+    """views of the point heads averaged (`forward.TEST_TIME_TRANSFORMS`; 1: the seed's single pass)"""
 
 
 @dataclass
@@ -133,7 +136,8 @@ def predict_view(net: PerceptionNet, xyz: np.ndarray, rgb: np.ndarray, cfg: Infe
                  device: str | torch.device = "cpu") -> ViewPrediction:
     """Instances of one view: xyz (N,3) unit-ball frame, rgb (N,3) in [0,1] (`pipeline.perception.inputs`)."""
     net.eval()
-    return view_prediction(forward(net, single_view_batch(xyz, rgb, device), cfg.forward), cfg)
+    return view_prediction(forward(net, single_view_batch(xyz, rgb, device), cfg.forward,
+                                   views=cfg.test_time_views), cfg)
 
 
 def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndarray, radius: float,
@@ -185,11 +189,13 @@ def face_class_ids(names: Sequence[str]) -> list[int]:
 
 
 def perception_args(perception_path: str, meta: Mapping[str, Any], inlier_threshold: float, extent_quantile: float,
-                    ransac_iterations: int, face_classes: Sequence[str] = ()) -> dict[str, Any]:
+                    ransac_iterations: int, face_classes: Sequence[str] = (), test_time_views: int = 1
+                    ) -> dict[str, Any]:
     """The arguments a per-item function of a trained network takes (`episode_item.run_candidate`,
     `evaluate_object.evaluate_object`): where its network is, the part of the
     store's meta that rebuilds it, and the pose fit's settings (`face_classes` by name, passed on as ids)."""
     return {"perception_path": perception_path,
             "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
             "inlier_threshold": inlier_threshold, "extent_quantile": extent_quantile,
-            "ransac_iterations": ransac_iterations, "face_classes": face_class_ids(face_classes)}
+            "ransac_iterations": ransac_iterations, "face_classes": face_class_ids(face_classes),
+            "test_time_views": int(test_time_views)}

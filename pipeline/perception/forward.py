@@ -14,6 +14,10 @@ foreground by predicted class, the proposals' voxels, ScoreNet and the NPCS head
   ScoreNet reads the point features; the NPCS head reads them and each point's position in its proposal's box
   (GAPartNet's NPCS head reads the features alone; with its 2-level UNet a point of a door cannot see the door's
   far edge, so it cannot tell where on the door it is: docs §10).
+- **Test-time views** (`views` > 1, inference only): the point heads also read the view mirrored and turned about
+  the camera's vertical axis (`TEST_TIME_TRANSFORMS`, the augmentations training draws from); the semantic logits
+  are averaged and each pass's offsets turned back into the view's frame before they are averaged. Everything
+  after the point heads (foreground rule, clustering, ScoreNet, NPCS) runs once, on the view as it is.
 """
 
 from __future__ import annotations
@@ -44,6 +48,20 @@ class ForwardConfig:
     """proposals a batch keeps for ScoreNet and the NPCS head (class-stratified); None: every one (inference)"""
     proposal_cell: float = 0.02
     """floor of a proposal grid cell, unit-ball units (GAPartNet: at most 50 cells per unit)"""
+
+
+def _turn(degrees: float, mirror: bool = False) -> np.ndarray:
+    """(3,3) a turn about the camera's vertical axis (y) by `degrees`, after x -> -x when `mirror`."""
+    a = np.radians(degrees)
+    turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    return turn @ np.diag([-1.0, 1.0, 1.0]) if mirror else turn
+
+
+TEST_TIME_TRANSFORMS: tuple[np.ndarray, ...] = (
+    _turn(0), _turn(0, True), _turn(15), _turn(-15), _turn(15, True), _turn(-15, True), _turn(30), _turn(-30, True))
+"""The orthogonal maps (3,3) of the test-time views, in order (`forward(..., views=n)` takes the first n): the view
+itself, mirrored, turned by ±15° about the camera's vertical axis, both mirrored, then ±30° (within training's
+augmentation: ±30°, mirror with probability 0.5). Chosen on validation (docs/conventions.md §10)."""
 
 
 @dataclass
@@ -91,6 +109,24 @@ def point_features(net: PerceptionNet, x: Batch, voxel: float = 0.02) -> torch.T
     """(N,z) per-point features of a batch of views (voxelised at `voxel`, unit-ball units)."""
     idx, feats, inverse = voxelize(x.xyz, torch.cat([x.xyz, x.rgb], 1), voxel, x.batch)
     return devoxelize(net.voxel_features(idx, feats, grid_size(voxel, net.levels), int(x.batch.max()) + 1), inverse)
+
+
+def averaged_point_heads(net: PerceptionNet, x: Batch, voxel: float, views: int
+                          ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The point heads over `views` transforms of batch `x` (`TEST_TIME_TRANSFORMS[:views]`): the point features
+    of the untransformed batch (N,z), the mean semantic logits (N,10) and the mean offsets (N,3), each pass's
+    offsets o' (predicted in its transformed frame, xyz' = xyz Aᵀ) turned back by o = o' A. views = 1: one plain
+    pass."""
+    if not 1 <= views <= len(TEST_TIME_TRANSFORMS):
+        raise ValueError(f"test-time views must be 1 to {len(TEST_TIME_TRANSFORMS)}, got {views}")
+    f = point_features(net, x, voxel)
+    logits, offsets = net.heads(f)
+    for A_np in TEST_TIME_TRANSFORMS[1:views]:
+        A = torch.as_tensor(A_np, dtype=x.xyz.dtype, device=x.xyz.device)
+        turned = Batch(x.xyz @ A.T, x.rgb, x.batch, x.sem, x.ins, x.npcs, x.ins_class)
+        more_logits, more_offsets = net.heads(point_features(net, turned, voxel))
+        logits, offsets = logits + more_logits, offsets + more_offsets @ A
+    return f, logits / views, offsets / views
 
 
 def foreground(logits: torch.Tensor, calibrated_logits: torch.Tensor, threshold: float
@@ -144,13 +180,19 @@ def proposals(xyz: torch.Tensor, offsets: torch.Tensor, labels: torch.Tensor, ba
                                                 device=xyz.device)
 
 
-def forward(net: PerceptionNet, x: Batch, cfg: ForwardConfig, heads: bool = True, f: torch.Tensor | None = None
-            ) -> Outputs:
+def forward(net: PerceptionNet, x: Batch, cfg: ForwardConfig, heads: bool = True, f: torch.Tensor | None = None,
+            views: int = 1) -> Outputs:
     """One pass of the network over batch `x`: the point heads always, and with `heads` the proposals, ScoreNet
-    and the NPCS head. `f`: the batch's point features when the caller has them already."""
-    if f is None:
-        f = point_features(net, x, cfg.voxel_size)
-    sem_logits, offsets = net.heads(f)
+    and the NPCS head. `f`: the batch's point features when the caller has them already. `views` > 1: the point
+    heads averaged over that many test-time views (`averaged_point_heads`; inference only, `f` not given)."""
+    if views > 1:
+        if f is not None:
+            raise ValueError("test-time views compute their own point features: pass f or views, not both")
+        f, sem_logits, offsets = averaged_point_heads(net, x, cfg.voxel_size, views)
+    else:
+        if f is None:
+            f = point_features(net, x, cfg.voxel_size)
+        sem_logits, offsets = net.heads(f)
     fg, sem = foreground(sem_logits, net.heads.calibrated(sem_logits), cfg.fg_threshold)
     out = Outputs(f, sem_logits, offsets, fg, sem)
     if not heads:
