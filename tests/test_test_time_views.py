@@ -8,21 +8,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from torch import nn
+from test_forward_path import StubNet
+from test_forward_path import _Heads as ForwardPathHeads
 
-from models.heads import PointHeads
 from pipeline.evaluation.inference import InferenceConfig, perception_args, predict_view, single_view_batch
 from pipeline.perception.forward import TEST_TIME_TRANSFORMS, ForwardConfig, averaged_point_heads, forward
 
 VOXEL = 0.005  # below the lattice spacing over √3: every point is its own voxel in every turned view
 
 
-class _Heads(nn.Module):
-    log_class_weight: torch.Tensor
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.register_buffer("log_class_weight", torch.zeros(10))
+class _Heads(ForwardPathHeads):
+    """Offsets -xyz, the part logit 400·x, background 0, every other class -20."""
 
     def forward(self, f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         logits = torch.full((len(f), 10), -20.0)
@@ -30,28 +26,13 @@ class _Heads(nn.Module):
         logits[:, 1] = 400.0 * f[:, 0]
         return logits, -f[:, :3]
 
-    calibrated = PointHeads.calibrated
 
-
-class _Score(nn.Module):
-    def forward(self, idx: torch.Tensor, vfeat: torch.Tensor, n: int) -> torch.Tensor:
-        return torch.full((n,), 2.0)
-
-
-class _NPCS(nn.Module):
-    def forward(self, idx: torch.Tensor, vfeat: torch.Tensor, n: int, inverse: torch.Tensor) -> torch.Tensor:
-        return torch.zeros(len(inverse), 9, 3)
-
-
-class _Net(nn.Module):
-    levels = 3
+class _Net(StubNet):
+    """`test_forward_path`'s stub with this module's point heads."""
 
     def __init__(self) -> None:
         super().__init__()
-        self.heads, self.scorenet, self.npcs = _Heads(), _Score(), _NPCS()
-
-    def voxel_features(self, idx: torch.Tensor, feats: torch.Tensor, grid: int, batch_size: int) -> torch.Tensor:
-        return feats
+        self.heads = _Heads()
 
 
 def _cloud() -> tuple[np.ndarray, np.ndarray]:
