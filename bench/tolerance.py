@@ -49,9 +49,7 @@ def _perception(spec: str, profile: Any) -> dict[str, dict[str, Any]]:
         name, _, path = item.partition("=")
         meta = dict(zarr.open_group(path, mode="r").attrs["stage_meta"])
         out[name] = {"method": str(meta["method"]),
-                     **perception_args(path, meta, profile.pose_inlier_threshold, profile.pose_extent_quantile,
-                                       profile.ransac_iterations, profile.pose_face_classes,
-                                       profile.test_time_views)}
+                     **perception_args(path, meta, profile)}
     return out
 
 

@@ -71,9 +71,8 @@ class Evaluate(DistillWeighted, PerItemStage):
 
     def items(self, inputs: Mapping[str, Store]) -> list[Item]:
         p, points, render, perception = self.prof, inputs["points"], inputs["render"], inputs["perception"]
-        common = {**perception_args(str(perception.path), perception.stage_meta or {}, p.pose_inlier_threshold,
-                                    p.pose_extent_quantile, p.ransac_iterations, p.pose_face_classes, p.test_time_views),
-                  "seed": self.seed, "device": device()}
+        common = {**perception_args(str(perception.path), perception.stage_meta or {}, p), "seed": self.seed,
+                  "device": device()}
         pts = {k: np.asarray(points.read(k)) for k in ("view_object", "center", "radius")}
         objects = ev.object_items(pts["view_object"], np.asarray(render.read("object_id")),
                                   np.asarray(render.read("split")), pts["center"], pts["radius"],

@@ -120,8 +120,12 @@ def test_fit_pose_corrects_the_classes_it_is_told_to() -> None:
 def test_a_profiles_face_classes_are_names_checked_before_any_work() -> None:
     """`perception_args` turns the profile's names into ids and refuses an unknown one, naming the classes."""
     from pipeline.evaluation.inference import perception_args
+    from schemas.profile import PROFILES, Profile
 
-    args = perception_args("p", {}, 0.02, 1.0, 10, ["hinge_door", "slider_drawer"])
+    def names(classes: list[str]) -> Profile:
+        return PROFILES["smoke"].model_copy(update={"pose_face_classes": classes})
+
+    args = perception_args("p", {}, names(["hinge_door", "slider_drawer"]))
     assert args["face_classes"] == [4, 5]
     with pytest.raises(ValueError, match="unknown part class 'door'.*hinge_door"):
-        perception_args("p", {}, 0.02, 1.0, 10, ["door"])
+        perception_args("p", {}, names(["door"]))

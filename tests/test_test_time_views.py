@@ -100,9 +100,14 @@ def test_bad_view_counts_fail_before_any_work() -> None:
 
 
 def test_the_per_item_functions_get_the_profiles_test_time_views() -> None:
-    """`perception_args` (what Evaluate's objects and the episodes are called with) carries the count."""
-    assert perception_args("p", {}, 0.02, 1.0, 10, [], 6)["test_time_views"] == 6
-    assert perception_args("p", {}, 0.02, 1.0, 10)["test_time_views"] == 1
+    """`perception_args` (what Evaluate's objects and the episodes are called with) carries the profile's count, and
+    the profile cannot ask for more views than there are transforms."""
+    from schemas.profile import PROFILES, Profile
+
+    assert perception_args("p", {}, PROFILES["quick"])["test_time_views"] == 6
+    assert perception_args("p", {}, PROFILES["paper"])["test_time_views"] == 1
+    bound = [m for m in Profile.model_fields["test_time_views"].metadata if hasattr(m, "le")]
+    assert [m.le for m in bound] == [len(TEST_TIME_TRANSFORMS)]
 
 
 def test_evaluations_and_episodes_of_other_test_time_views_are_other_stores(monkeypatch: pytest.MonkeyPatch

@@ -29,6 +29,7 @@ from pipeline.geometry.face_box import fit_face
 from pipeline.geometry.similarity import ransac_similarity
 from pipeline.perception.clustering import nms
 from pipeline.perception.forward import Batch, ForwardConfig, Outputs, forward
+from schemas.profile import Profile
 
 
 @dataclass(frozen=True)
@@ -188,14 +189,13 @@ def face_class_ids(names: Sequence[str]) -> list[int]:
     return out
 
 
-def perception_args(perception_path: str, meta: Mapping[str, Any], inlier_threshold: float, extent_quantile: float,
-                    ransac_iterations: int, face_classes: Sequence[str] = (), test_time_views: int = 1
-                    ) -> dict[str, Any]:
+def perception_args(perception_path: str, meta: Mapping[str, Any], p: Profile) -> dict[str, Any]:
     """The arguments a per-item function of a trained network takes (`episode_item.run_candidate`,
-    `evaluate_object.evaluate_object`): where its network is, the part of the
-    store's meta that rebuilds it, and the pose fit's settings (`face_classes` by name, passed on as ids)."""
+    `evaluate_object.evaluate_object`): where its network is, the part of the store's meta that rebuilds it, and
+    the profile `p`'s inference settings (the pose fit's, `pose_face_classes` by name passed on as ids, and the
+    test-time views). The one place that reads them, so Evaluate and the episodes cannot disagree."""
     return {"perception_path": perception_path,
             "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
-            "inlier_threshold": inlier_threshold, "extent_quantile": extent_quantile,
-            "ransac_iterations": ransac_iterations, "face_classes": face_class_ids(face_classes),
-            "test_time_views": int(test_time_views)}
+            "inlier_threshold": p.pose_inlier_threshold, "extent_quantile": p.pose_extent_quantile,
+            "ransac_iterations": p.ransac_iterations, "face_classes": face_class_ids(p.pose_face_classes),
+            "test_time_views": int(p.test_time_views)}

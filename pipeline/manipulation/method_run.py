@@ -28,8 +28,7 @@ def method_args(method: str, path: str, meta: Mapping[str, Any], p: Profile) -> 
     if method in LEARNED_BASELINES:
         return {"perception_path": path, "perception_meta": {k: meta[k] for k in POLICY_SHAPE[method]},
                 "policy_points": p.trial_points if method == "where2act" else p.demo_points}
-    return perception_args(path, meta, p.pose_inlier_threshold, p.pose_extent_quantile, p.ransac_iterations,
-                           p.pose_face_classes, p.test_time_views)
+    return perception_args(path, meta, p)
 
 
 def episode_settings(p: Profile) -> dict[str, Any]:
