@@ -9,6 +9,7 @@ stages. Results never depend on the mode: seeds come from (root seed, stage, obj
 from __future__ import annotations
 
 import logging
+import multiprocessing.util
 import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -80,6 +81,13 @@ def get_client() -> Any:
                 os.environ.pop("DISCO_DASK_WORKER", None)
         _CLIENT = Client(cluster)
         _OWN_CLUSTER = True
+        # Closed before the process's daemonic children are terminated at its exit (multiprocessing runs
+        # finalizers with an exit priority first): a Luigi worker process (`--workers 2`) ends after its task, and
+        # otherwise the nannies saw their workers killed, restarted them, and the restarts died as the process
+        # went, leaving a traceback in a successful run's log (tests/test_scaleout.py). A worker that has imported
+        # SAPIEN does not finish its own exit: its nanny kills it after 4 s (a warning), and none is restarted;
+        # Luigi takes the task's result before its process ends, so the wait holds up no other task.
+        multiprocessing.util.Finalize(None, reset_client, exitpriority=10)
     return _CLIENT
 
 

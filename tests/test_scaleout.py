@@ -4,6 +4,8 @@ same bytes, and killed workers, a full disk, a corrupt upstream chunk and two co
 from __future__ import annotations
 
 import json
+import logging
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -45,6 +47,27 @@ def _profiler_enabled() -> bool:
     import dask
 
     return bool(dask.config.get("distributed.worker.profile.enabled"))
+
+
+def _fan_out_and_exit() -> None:
+    """What a Luigi worker process (`--workers 2`) does: one stage's fan-out on its own LocalCluster, then exit."""
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, force=True)
+    assert sorted(r for _, r, _ in parallel.map_unordered(abs, [-1, -2])) == [1, 2]
+
+
+def test_a_worker_process_closes_its_cluster_before_it_exits(capfd: pytest.CaptureFixture[str],
+                                                            dask_env: pytest.MonkeyPatch) -> None:
+    """Without the exit finalizer the process's exit killed the Dask workers under their nannies (SIGTERM), which
+    restarted them as the process went: a traceback in a successful run's log."""
+    dask_env.setenv("DISCO_DASK_MODE", "local")
+    dask_env.setenv("DISCO_DASK_WORKERS", "1")
+    child = multiprocessing.get_context("fork").Process(target=_fan_out_and_exit)
+    child.start()
+    child.join(timeout=120)
+    assert child.exitcode == 0
+    err = capfd.readouterr().err
+    assert "Closing Nanny" in err, err  # closed, not killed
+    assert "killed by signal" not in err and "Restarting worker" not in err, err
 
 
 def test_existing_cluster_gives_the_same_bytes(clean: dict, tmp_path: Path, dask_env: pytest.MonkeyPatch) -> None:
