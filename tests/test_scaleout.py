@@ -4,8 +4,6 @@ same bytes, and killed workers, a full disk, a corrupt upstream chunk and two co
 from __future__ import annotations
 
 import json
-import logging
-import multiprocessing
 import os
 import signal
 import subprocess
@@ -49,25 +47,33 @@ def _profiler_enabled() -> bool:
     return bool(dask.config.get("distributed.worker.profile.enabled"))
 
 
-def _fan_out_and_exit() -> None:
-    """What a Luigi worker process (`--workers 2`) does: one stage's fan-out on its own LocalCluster, then exit."""
+FAN_OUT_AND_EXIT = """
+import logging, multiprocessing, sys
+from tasks import parallel
+
+def fan_out() -> None:  # what a Luigi worker process (--workers 2) does: one stage's fan-out, then exit
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, force=True)
     assert sorted(r for _, r, _ in parallel.map_unordered(abs, [-1, -2])) == [1, 2]
 
+child = multiprocessing.get_context("fork").Process(target=fan_out)
+child.start()
+child.join(timeout=100)
+sys.exit(0 if child.exitcode == 0 else 3)
+"""
+"""a fresh interpreter forks the worker process, as luigi's does (a fork from the test process, with the threads
+earlier tests left in it, could hang)"""
 
-def test_a_worker_process_closes_its_cluster_before_it_exits(capfd: pytest.CaptureFixture[str],
-                                                            dask_env: pytest.MonkeyPatch) -> None:
+
+def test_a_worker_process_closes_its_cluster_before_it_exits(tmp_path: Path) -> None:
     """Without the exit finalizer the process's exit killed the Dask workers under their nannies (SIGTERM), which
     restarted them as the process went: a traceback in a successful run's log."""
-    dask_env.setenv("DISCO_DASK_MODE", "local")
-    dask_env.setenv("DISCO_DASK_WORKERS", "1")
-    child = multiprocessing.get_context("fork").Process(target=_fan_out_and_exit)
-    child.start()
-    child.join(timeout=120)
-    assert child.exitcode == 0
-    err = capfd.readouterr().err
-    assert "Closing Nanny" in err, err  # closed, not killed
-    assert "killed by signal" not in err and "Restarting worker" not in err, err
+    env = {**os.environ, "DISCO_DASK_MODE": "local", "DISCO_DASK_WORKERS": "1", "PYTHONPATH": str(REPO)}
+    env.pop("DISCO_DASK_ADDRESS", None)
+    done = subprocess.run([sys.executable, "-c", FAN_OUT_AND_EXIT], cwd=tmp_path, env=env, capture_output=True,
+                          text=True, timeout=150)
+    assert done.returncode == 0, done.stderr
+    assert "Closing Nanny" in done.stderr, done.stderr  # closed, not killed
+    assert "killed by signal" not in done.stderr and "Restarting worker" not in done.stderr, done.stderr
 
 
 def test_existing_cluster_gives_the_same_bytes(clean: dict, tmp_path: Path, dask_env: pytest.MonkeyPatch) -> None:
