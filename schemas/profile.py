@@ -76,6 +76,10 @@ class Profile(BaseModel):
     pose_face_classes: list[str] = Field(default_factory=list, description="part classes (names) whose fitted "
                                          "box is then corrected by the face their points show (docs/conventions.md "
                                          "§9, 'Face fit'; []: the seed's NPCS fit alone)")
+    pose_hinge_classes: list[str] = Field(default_factory=list, description="hinged part classes (names) whose "
+                                          "hinge edge is then read off the fixed handles fitted on them, opposite "
+                                          "the handle (docs/conventions.md §9, 'Hinge from the handle'; []: the "
+                                          "NPCS fit's edge)")
     bootstrap_samples: int = Field(default=1000, ge=0, description="resamplings of objects for the 95 % intervals")
     test_time_views: int = Field(default=1, ge=1, le=8, description="views of the point heads averaged at inference "
                                  "(Evaluate and the episodes): the view, mirrored, turned about the camera's "
@@ -137,6 +141,7 @@ PROFILES: dict[str, Profile] = {
         teacher_width=16,
         ransac_iterations=50,
         pose_face_classes=["hinge_door", "hinge_lid", "slider_lid"],
+        pose_hinge_classes=["hinge_door"],
         bootstrap_samples=50,
         test_time_views=2,
         manipulation_candidates=1,

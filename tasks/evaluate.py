@@ -51,7 +51,7 @@ class Evaluate(DistillWeighted, PerItemStage):
     function = evaluate_object
     IN_PROCESS = True  # its items here: single-threaded numpy / torch work on half the machine (MACHINE_SHARE)
     PROFILE_FIELDS = ("pose_inlier_threshold", "ransac_iterations", "bootstrap_samples", "pose_extent_quantile",
-                      "pose_face_classes", "test_time_views")
+                      "pose_face_classes", "pose_hinge_classes", "test_time_views")
     MACHINE_SHARE = 0.5  # two evaluations side by side, like training runs
     PRIORITY = 10  # after the training runs, before the whole-machine episodes
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")

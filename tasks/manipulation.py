@@ -43,7 +43,8 @@ class ManipulationBenchmark(DistillWeighted, PerItemStage):
     IN_PROCESS = True  # one episode after another in this process, on half the machine: an episode stage runs
     MACHINE_SHARE = 0.5  # beside the last training run instead of waiting for the whole machine
     PROFILE_FIELDS = ("manipulation_candidates", "manipulation_spares", "manipulation_max_steps", "image_size", "fov_deg", "n_points",
-                      "pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile", "pose_face_classes", "test_time_views",
+                      "pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile", "pose_face_classes",
+                      "pose_hinge_classes", "test_time_views",
                       "demo_points", "trial_points")
     method = luigi.ChoiceParameter(choices=list(run.MANIPULATION_METHODS), default="oracle")
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")

@@ -173,6 +173,38 @@ def test_the_pose_fit_follows_the_predicted_npcs(evaluated: Path) -> None:
     assert checked >= 3
 
 
+def test_a_doors_hinge_follows_its_handle_through_evaluate_views(evaluated: Path) -> None:
+    """The ground truth as predictions, but every door's NPCS turned by a quarter turn about its normal (the hinge
+    on the wrong edge): with the door among `hinge_classes` its fitted rotation is the annotated one again wherever
+    a handle on it was fitted, without it the quarter turn stays. Catches: `evaluate_views` not calling
+    `resolve_hinges`, or the config's classes not read."""
+    from pipeline.evaluation.pose_errors import rotation_angle
+
+    inputs: Mapping[str, Any] = {n: stores.open(n, root=evaluated) for n in ("points", "annotate", "render")}
+    arrays = eval_arrays(inputs)
+    views = [int(v) for v in np.asarray(stores.open("evaluate", root=evaluated).read("view"))]
+    Q = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    oracle = oracle_predictor(arrays.truth)
+
+    def turned(xyz: np.ndarray, rgb: np.ndarray, v: int) -> ViewPrediction:
+        p = oracle(xyz, rgb, v)
+        door = p.masks[p.classes == 4].any(0) if len(p.classes) else np.zeros(len(xyz), bool)
+        npcs = p.npcs.astype(np.float64)
+        npcs[door] = npcs[door] @ Q
+        return replace(p, npcs=npcs.astype(np.float32))
+
+    errors: dict[bool, list[float]] = {}
+    for on in (False, True):
+        cfg = InferenceConfig(inlier_threshold=1e-3, ransac_iterations=20, hinge_classes=(4,) if on else ())
+        errors[on] = [rotation_angle(r.poses[k].R, r.gt.R[r.match[k]])
+                      for r in evaluate_views(turned, arrays, views, cfg, seed=0, progress=False)
+                      for k in range(len(r.poses))
+                      if r.prediction.classes[k] == 4 and r.poses[k].ok and r.match[k] >= 0]
+    assert errors[False] and min(errors[False]) > 80.0  # every matched door a quarter turn off
+    fixed = [e for e in errors[True] if e < 1.0]
+    assert len(fixed) >= 2, f"doors put back by their handle: {len(fixed)} of {len(errors[True])}"
+
+
 def test_objects_evaluated_one_by_one_give_the_table_and_metrics_of_one_pass(evaluated: Path) -> None:
     """Evaluate's items: each test object's views alone (`object_arrays`, `object_results`, `object_table`), their
     tables concatenated as the runner does and pred_ins moved by `prediction_offsets`, then `table_metrics` on

@@ -55,7 +55,7 @@ def evaluate_object(xyz: np.ndarray, rgb: np.ndarray, sem: np.ndarray, ins: np.n
                     instance_rows: np.ndarray, split: str, object_id: str, perception_path: str,
                     perception_meta: Mapping[str, Any], inlier_threshold: float, ransac_iterations: int,
                     extent_quantile: float, seed: int, device: str = "cpu", face_classes: Sequence[int] = (),
-                    test_time_views: int = 1) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+                    test_time_views: int = 1, hinge_classes: Sequence[int] = ()) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Evaluate one object's views (arguments as `object_arrays` and `object_results`) with the network of the
     perception store at `perception_path` (its stage meta `perception_meta`) and the pose fit's settings. Returns
     the object's table (`object_table`, pred_ins counting from its first prediction) and no info."""
@@ -63,6 +63,6 @@ def evaluate_object(xyz: np.ndarray, rgb: np.ndarray, sem: np.ndarray, ins: np.n
     net, forward = cached_network(perception_path, perception_meta, device)
     cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold, ransac_iterations=ransac_iterations,
                           extent_quantile=extent_quantile, face_classes=tuple(face_classes),
-                          test_time_views=test_time_views)
+                          test_time_views=test_time_views, hinge_classes=tuple(hinge_classes))
     results = object_results(net, arrays, views, instance_rows, cfg, seed, device)
     return object_table(results, split, object_id, int(np.asarray(xyz).shape[1])), {}

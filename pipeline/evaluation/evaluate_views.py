@@ -20,7 +20,15 @@ import torch
 from tqdm.auto import tqdm
 
 from models.perception_net import PerceptionNet
-from pipeline.evaluation.inference import InferenceConfig, PartPose, ViewPrediction, fit_pose, predict_view
+from pipeline.evaluation.inference import (
+    InferenceConfig,
+    PartPose,
+    ViewPrediction,
+    fit_pose,
+    instance_centres,
+    predict_view,
+    resolve_hinges,
+)
 from pipeline.evaluation.instance_ap import ViewRecord, view_record
 from pipeline.evaluation.pose_errors import axis_angle_error, box_iou_3d, line_distance, rotation_error
 from pipeline.perception.clustering import mask_iou
@@ -179,9 +187,11 @@ def evaluate_views(net: PerceptionNet | Predictor, arrays: EvalArrays, views: Se
         xyz, rgb = network_input(np.asarray(arrays.xyz[v]), np.asarray(arrays.rgb[v]), center[v],
                                  float(radius[v]))
         pred = predict(xyz, rgb, int(vid))
-        poses = [fit_pose(pred.npcs[m], xyz[m], int(c), center[v], float(radius[v]), cfg,
-                          derive_seed(seed, "evaluate", f"pose/{vid}/{k}"))
-                 for k, (m, c) in enumerate(zip(pred.masks, pred.classes, strict=True))]
+        poses = resolve_hinges([fit_pose(pred.npcs[m], xyz[m], int(c), center[v], float(radius[v]), cfg,
+                                         derive_seed(seed, "evaluate", f"pose/{vid}/{k}"))
+                                for k, (m, c) in enumerate(zip(pred.masks, pred.classes, strict=True))],
+                               pred.classes, instance_centres(pred.masks, xyz * float(radius[v]) + center[v]),
+                               cfg)
         sem, gt = truth.view(v)  # ground truth from here on: scoring only
         iou = mask_iou(pred.masks, gt.masks) if len(pred.masks) and len(gt.masks) else np.zeros(
             (len(pred.masks), len(gt.masks)))

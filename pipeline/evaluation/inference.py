@@ -26,6 +26,7 @@ from models.perception_net import PerceptionNet
 from pipeline.assets.recipes import joint_from_box
 from pipeline.assets.taxonomy import PART_NAMES
 from pipeline.geometry.face_box import fit_face
+from pipeline.geometry.hinge_side import hinge_from_handle
 from pipeline.geometry.similarity import ransac_similarity
 from pipeline.perception.clustering import nms
 from pipeline.perception.forward import Batch, ForwardConfig, Outputs, forward
@@ -48,6 +49,8 @@ class InferenceConfig:
     """the box's half extent per axis is this quantile of the inliers' |NPCS| (1: the maximum)"""
     face_classes: tuple[int, ...] = ()
     """part classes whose fitted box is then corrected by the face their points show (`face_box.fit_face`)"""
+    hinge_classes: tuple[int, ...] = ()
+    """hinged part classes whose hinge edge is then read off the fixed handles on them (`resolve_hinges`)"""
     test_time_views: int = 1
     """views of the point heads averaged (`forward.TEST_TIME_TRANSFORMS`; 1: the seed's single pass)"""
 
@@ -177,13 +180,47 @@ def fit_pose(npcs: np.ndarray, xyz: np.ndarray, part_class: int, center: np.ndar
     return PartPose(R, t, size, s * radius, inliers, jtype, axis, origin)
 
 
-def face_class_ids(names: Sequence[str]) -> list[int]:
-    """Part class names (a profile's `pose_face_classes`) -> their ids; ValueError naming the classes for any
-    other name."""
+def instance_centres(masks: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(K,3) the mean of each instance's points: masks (K,N) bool over points (N,3) (NaN for an empty mask)."""
+    m = np.asarray(masks, bool)
+    counts = m.sum(1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (m.astype(np.float64) @ np.asarray(points, np.float64)) / counts
+
+
+FIXED_HANDLES = (PART_NAMES.index("line_fixed_handle"), PART_NAMES.index("round_fixed_handle"))
+
+
+def resolve_hinges(poses: Sequence[PartPose], classes: Sequence[int] | np.ndarray, centres: np.ndarray,
+                   cfg: InferenceConfig) -> list[PartPose]:
+    """A view's fitted poses (one per kept instance; classes (K,) their predicted classes, centres (K,3) the means
+    of their observed points, the poses' frame) with each successful pose of a `cfg.hinge_classes` class turned
+    about its normal so that its hinge lies opposite the fixed handles on it (`hinge_side.hinge_from_handle`; a
+    handle by its points, whose own pose fit may fail on a few dozen of them), its joint recomputed; every other
+    pose as it is."""
+    if not cfg.hinge_classes:
+        return list(poses)
+    handles = [np.asarray(h, np.float64) for h, c in zip(centres, classes, strict=True) if int(c) in FIXED_HANDLES]
+    out = list(poses)
+    if not handles:
+        return out
+    for k, (p, c) in enumerate(zip(poses, classes, strict=True)):
+        if not p.ok or int(c) not in cfg.hinge_classes:
+            continue
+        side = hinge_from_handle(p.R, p.t, p.size, handles)
+        if side.quarter_turns:
+            jtype, axis, origin = joint_from_box(int(c), side.R, p.t, side.size)
+            out[k] = PartPose(side.R, p.t, side.size, p.scale, p.inliers, jtype, axis, origin)
+    return out
+
+
+def face_class_ids(names: Sequence[str], field: str = "pose_face_classes") -> list[int]:
+    """Part class names (a profile's `pose_face_classes` or `pose_hinge_classes`, named by `field`) -> their ids;
+    ValueError naming the classes for any other name."""
     out = []
     for n in names:
         if n not in PART_NAMES[1:]:
-            raise ValueError(f"pose_face_classes: unknown part class {n!r}; "
+            raise ValueError(f"{field}: unknown part class {n!r}; "
                              f"the classes are {', '.join(PART_NAMES[1:])}")
         out.append(PART_NAMES.index(n))
     return out
@@ -198,4 +235,5 @@ def perception_args(perception_path: str, meta: Mapping[str, Any], p: Profile) -
             "perception_meta": {k: meta[k] for k in ("feature_dim", "levels", "forward") if k in meta},
             "inlier_threshold": p.pose_inlier_threshold, "extent_quantile": p.pose_extent_quantile,
             "ransac_iterations": p.ransac_iterations, "face_classes": face_class_ids(p.pose_face_classes),
+            "hinge_classes": face_class_ids(p.pose_hinge_classes, "pose_hinge_classes"),
             "test_time_views": int(p.test_time_views)}

@@ -31,7 +31,7 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
                   perception_meta: dict[str, Any] | None = None, inlier_threshold: float = 0.02,
                   ransac_iterations: int = 100, extent_quantile: float = 1.0, estimate_noise: str = "",
                   placement: list[float] | None = None, face_classes: Sequence[int] = (), demo_points: int = 0,
-                  policy_points: int = 0, test_time_views: int = 1) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+                  policy_points: int = 0, test_time_views: int = 1, hinge_classes: Sequence[int] = ()) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One episode. Returns per-episode arrays (leading length 1): success, steps, failure, final_progress,
     progress (1,T) float32; and frame_rgb (F,H,W,3), frame_step (F,) when `record`. `estimate_noise`: the oracle's
     box error 'METRES,DEGREES' ('' exact). `placement`: the oracle's object pose (16 floats, row-major 4×4) to
@@ -52,7 +52,8 @@ def run_candidate(folder: str, link: str, task: str, method: str, seed: int, ima
             net, forward = cached_network(perception_path, perception_meta or {})
             cfg = InferenceConfig(forward=forward, inlier_threshold=inlier_threshold,
                                   ransac_iterations=ransac_iterations, extent_quantile=extent_quantile,
-                                  face_classes=tuple(face_classes), test_time_views=test_time_views)
+                                  face_classes=tuple(face_classes), test_time_views=test_time_views,
+                                  hinge_classes=tuple(hinge_classes))
             estimator = network_estimator(net, cfg, n_points)
         result = run_episode(ep, estimator, rule, record_every=RECORD_EVERY if record else 0,
                              record_size=RECORD_SIZE, demo=demo)

@@ -16,7 +16,7 @@ import numpy as np
 
 from models.perception_net import PerceptionNet
 from pipeline.assets.taxonomy import PART_NAMES
-from pipeline.evaluation.inference import InferenceConfig, fit_pose, predict_view
+from pipeline.evaluation.inference import InferenceConfig, fit_pose, instance_centres, predict_view, resolve_hinges
 from pipeline.geometry.sampling import sample_view
 from pipeline.manipulation.episode import Episode, Estimator
 from pipeline.manipulation.episode_scene import Observation
@@ -47,9 +47,11 @@ def world_boxes(obs: Observation, net: PerceptionNet, cfg: InferenceConfig, n_po
     pred = predict_view(net, xyz, rgb, cfg, device)
     R_c, t_c = obs.cam2world[:3, :3], obs.cam2world[:3, 3]
     out = []
-    for k, (mask, cls) in enumerate(zip(pred.masks, pred.classes, strict=True)):
-        pose = fit_pose(pred.npcs[mask], xyz[mask], int(cls), s["center"], float(s["radius"]), cfg,
-                        derive_seed(seed, "manipulation", f"pose/{k}"))
+    poses = resolve_hinges([fit_pose(pred.npcs[mask], xyz[mask], int(cls), s["center"], float(s["radius"]), cfg,
+                                     derive_seed(seed, "manipulation", f"pose/{k}"))
+                            for k, (mask, cls) in enumerate(zip(pred.masks, pred.classes, strict=True))],
+                           pred.classes, instance_centres(pred.masks, np.asarray(s["xyz"], np.float64)), cfg)
+    for k, (mask, cls, pose) in enumerate(zip(pred.masks, pred.classes, poses, strict=True)):
         if pose.ok:
             seen = np.asarray(s["xyz"], np.float64)[mask] @ R_c.T + t_c  # the instance's observed points
             out.append((int(cls), float(pred.scores[k]), Box(R_c @ pose.R, R_c @ pose.t + t_c, pose.size, seen)))
