@@ -23,19 +23,18 @@ def _tight_box(vertices: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def _doors_with_handles(category: str, seeds: range) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """(R, t, size, handle centre) of every hinge door of generated `category` objects that carries a fixed
-    handle, the annotation's canonical frame."""
+    """(R, t, size, every fixed handle's centre (H,3)) of every hinge door of generated `category` objects that
+    carries a fixed handle, the annotation's canonical frame; the handles are all the object's (a double door's
+    other handle, the drawers' handles), as a view shows them."""
     out = []
     for seed in seeds:
         obj = generate_object(category, f"{category}-{seed}", seed)
+        fixed = [h for h in obj.links if h.gapart in ("line_fixed_handle", "round_fixed_handle")]
+        centres = np.array([h.vertices().mean(0) for h in fixed]).reshape(-1, 3)
         for lk in obj.links:
-            if lk.gapart != "hinge_door" or lk.part_R is None:
-                continue
-            handles = [h for h in obj.links if h.parent == lk.name and h.gapart in ("line_fixed_handle",
-                                                                                     "round_fixed_handle")]
-            if handles:
+            if lk.gapart == "hinge_door" and lk.part_R is not None and any(h.parent == lk.name for h in fixed):
                 t, size = _tight_box(lk.vertices(), lk.part_R)
-                out.append((lk.part_R, t, size, handles[0].vertices().mean(0)))
+                out.append((lk.part_R, t, size, centres))
     return out
 
 
@@ -43,12 +42,12 @@ def _doors_with_handles(category: str, seeds: range) -> list[tuple[np.ndarray, n
 def test_the_generators_doors_get_their_hinge_back_from_their_handle(category: str) -> None:
     doors = _doors_with_handles(category, range(6))
     assert doors, f"no {category} door with a handle in 6 seeds"
-    for R, t, size, handle in doors:
-        assert hinge_from_handle(R, t, size, [handle]).quarter_turns == 0  # the annotation already agrees
+    for R, t, size, handles in doors:
+        assert hinge_from_handle(R, t, size, handles).quarter_turns == 0  # the annotation already agrees
         for k in (1, 2, 3):  # a box turned about its normal: the hinge on another edge
             wrong_R, wrong_size = R @ _TURNS[k], size[[1, 0, 2]] if k % 2 else size
-            side = hinge_from_handle(wrong_R, t, wrong_size, [handle])
-            assert side.quarter_turns == 4 - k and side.handles == 1
+            side = hinge_from_handle(wrong_R, t, wrong_size, handles)
+            assert side.quarter_turns == 4 - k and side.handles == 1  # its own handle alone
             assert rotation_angle(side.R, R) < 1e-6
             np.testing.assert_allclose(side.size, size, atol=1e-12)
 

@@ -23,10 +23,11 @@ import numpy as np
 MIN_OFFSET = 0.3
 """a handle counts when its centre lies at least this fraction of the half extent from the panel's centre, along
 the chosen y (the generator's handles sit at 0.7 or more)"""
-IN_FACE_MARGIN = 0.1
-"""a handle is on the panel when its centre lies within the panel's rectangle grown by this fraction per side"""
+IN_FACE_MARGIN = 0.02
+"""a handle is on the panel when its centre lies within the panel's rectangle grown by this much per side (the
+frame's unit: metres in a camera frame; a double door's other handle sits 0.06 inside its own door's edge) ..."""
 IN_FRONT = 0.15
-"""... and no farther in front of the panel's front face than this (the frame's unit: metres in a camera frame)"""
+"""... and no farther in front of the panel's front face than this"""
 
 _TURNS = [np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]]).round(12)
           for a in np.arange(4) * np.pi / 2]
@@ -49,7 +50,7 @@ def on_panel(R: np.ndarray, t: np.ndarray, size: np.ndarray, point: np.ndarray) 
     face and `IN_FRONT` in front of its front face (+z)."""
     u = np.asarray(R, np.float64).T @ (np.asarray(point, np.float64) - np.asarray(t, np.float64))
     half = np.asarray(size, np.float64) / 2
-    in_face = bool(np.all(np.abs(u[:2]) <= half[:2] * (1 + 2 * IN_FACE_MARGIN)))
+    in_face = bool(np.all(np.abs(u[:2]) <= half[:2] + IN_FACE_MARGIN))
     return in_face and bool(-half[2] <= u[2] <= half[2] + IN_FRONT)
 
 
