@@ -184,6 +184,7 @@ PROFILES: dict[str, Profile] = {
         pose_inlier_threshold=0.04,
         pose_extent_quantile=0.9,
         pose_face_classes=["hinge_door", "hinge_lid", "slider_lid"],
+        pose_hinge_classes=["hinge_door"],
         test_time_views=6,
         manipulation_candidates=4,
         manipulation_spares=2,
