@@ -10,7 +10,7 @@ from pipeline.assets.recipes import joint_from_box
 from pipeline.assets.taxonomy import PART_NAMES
 from pipeline.evaluation.inference import InferenceConfig, PartPose, instance_centres, resolve_hinges
 from pipeline.evaluation.pose_errors import rotation_angle
-from pipeline.geometry.hinge_side import _TURNS, MIN_OFFSET, hinge_from_handle
+from pipeline.geometry.hinge_side import _TURNS, FLIP, MIN_OFFSET, hinge_from_handle
 
 DOOR, LID, LINE = PART_NAMES.index("hinge_door"), PART_NAMES.index("hinge_lid"), PART_NAMES.index("line_fixed_handle")
 
@@ -50,6 +50,11 @@ def test_the_generators_doors_get_their_hinge_back_from_their_handle(category: s
             assert side.quarter_turns == 4 - k and side.handles == 1  # its own handle alone
             assert rotation_angle(side.R, R) < 1e-6
             np.testing.assert_allclose(side.size, size, atol=1e-12)
+        for k in range(4):  # the door's other frame (z into the object, x reversed), turned: back to the annotated
+            wrong_R, wrong_size = R @ FLIP @ _TURNS[k], size[[1, 0, 2]] if k % 2 else size
+            side = hinge_from_handle(wrong_R, t, wrong_size, handles)
+            assert side.flipped and side.quarter_turns == k and side.handles == 1  # FLIP·T_k·FLIP = T_-k
+            assert rotation_angle(side.R, R) < 1e-6
 
 
 def _panel() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -63,8 +68,8 @@ def test_a_handle_near_the_middle_or_off_the_panel_leaves_the_box() -> None:
     assert hinge_from_handle(R, t, size, [near_middle]).quarter_turns == 0
     beside = t + np.array([0.0, -0.5, 0.03])  # past the panel's edge and its margin
     in_front = t + np.array([0.0, -0.2, 0.4])  # over the panel but far in front of it
-    behind = t + np.array([0.0, -0.2, -0.05])
-    for h in (beside, in_front, behind):
+    far_behind = t + np.array([0.0, -0.2, -0.4])
+    for h in (beside, in_front, far_behind):
         side = hinge_from_handle(R, t, size, [h])
         assert side.quarter_turns == 0 and side.handles == 0
         np.testing.assert_array_equal(side.R, R)
@@ -73,6 +78,11 @@ def test_a_handle_near_the_middle_or_off_the_panel_leaves_the_box() -> None:
     assert side.quarter_turns == 2 and side.handles == 1
     np.testing.assert_allclose(side.R[:, 2], R[:, 2], atol=1e-12)  # the normal stays
     np.testing.assert_allclose(side.R[:, 1], [0.0, -1.0, 0.0], atol=1e-12)
+    assert not side.flipped
+    behind = t + np.array([0.0, -0.2, -0.03])  # the box's z points away from the handle: its other frame first
+    side = hinge_from_handle(R, t, size, [behind])
+    assert side.flipped and side.quarter_turns == 2
+    np.testing.assert_allclose(side.R, np.diag([1.0, -1.0, -1.0]), atol=1e-12)  # y and z towards the handle
 
 
 def _pose(cls: int, R: np.ndarray, t: np.ndarray, size: np.ndarray) -> PartPose:

@@ -208,7 +208,7 @@ def resolve_hinges(poses: Sequence[PartPose], classes: Sequence[int] | np.ndarra
         if not p.ok or int(c) not in cfg.hinge_classes:
             continue
         side = hinge_from_handle(p.R, p.t, p.size, handles)
-        if side.quarter_turns:
+        if side.changed:
             jtype, axis, origin = joint_from_box(int(c), side.R, p.t, side.size)
             out[k] = PartPose(side.R, p.t, side.size, p.scale, p.inliers, jtype, axis, origin)
     return out
