@@ -17,7 +17,7 @@ import numpy as np
 from pipeline.evaluation import evaluate_splits as ev
 from pipeline.evaluation.evaluate_object import INSTANCE_FIELDS, evaluate_object
 from pipeline.evaluation.evaluate_views import EvalArrays, TruthArrays
-from pipeline.evaluation.inference import perception_args
+from pipeline.evaluation.inference import INFERENCE_FIELDS, perception_args
 from pipeline.evaluation.prediction_table import PREDICTION_COLUMNS
 from pipeline.perception.perception_training import METHODS, distill_weight_of
 from schemas import EvaluateMeta, stages
@@ -50,8 +50,7 @@ class Evaluate(DistillWeighted, PerItemStage):
     contract = stages.EVALUATE
     function = evaluate_object
     IN_PROCESS = True  # its items here: single-threaded numpy / torch work on half the machine (MACHINE_SHARE)
-    PROFILE_FIELDS = ("pose_inlier_threshold", "ransac_iterations", "bootstrap_samples", "pose_extent_quantile",
-                      "pose_face_classes", "pose_hinge_classes", "test_time_views")
+    PROFILE_FIELDS = (*INFERENCE_FIELDS, "bootstrap_samples")
     MACHINE_SHARE = 0.5  # two evaluations side by side, like training runs
     PRIORITY = 10  # after the training runs, before the whole-machine episodes
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")

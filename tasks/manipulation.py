@@ -18,6 +18,7 @@ from typing import Any
 import luigi
 
 from pipeline.imitation.demonstration import ACTION_DIM, STATE_DIM
+from pipeline.evaluation.inference import INFERENCE_FIELDS
 from pipeline.manipulation import candidates as plan
 from pipeline.manipulation import method_run as run
 from pipeline.manipulation.episode_item import run_candidate
@@ -42,10 +43,8 @@ class ManipulationBenchmark(DistillWeighted, PerItemStage):
                    "demo_action": (ACTION_DIM,)}  # no episode recorded, or no candidate at all
     IN_PROCESS = True  # one episode after another in this process, on half the machine: an episode stage runs
     MACHINE_SHARE = 0.5  # beside the last training run instead of waiting for the whole machine
-    PROFILE_FIELDS = ("manipulation_candidates", "manipulation_spares", "manipulation_max_steps", "image_size", "fov_deg", "n_points",
-                      "pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile", "pose_face_classes",
-                      "pose_hinge_classes", "test_time_views",
-                      "demo_points", "trial_points")
+    PROFILE_FIELDS = ("manipulation_candidates", "manipulation_spares", "manipulation_max_steps", "image_size",
+                      "fov_deg", "n_points", *INFERENCE_FIELDS, "demo_points", "trial_points")
     method = luigi.ChoiceParameter(choices=list(run.MANIPULATION_METHODS), default="oracle")
     feature_dim = luigi.IntParameter(default=16, description="z of the method's network (as TrainPerception)")
     splits = luigi.Parameter(default="intra_test,outer_test", description="comma-separated candidate splits")

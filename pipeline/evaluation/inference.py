@@ -226,6 +226,11 @@ def face_class_ids(names: Sequence[str], field: str = "pose_face_classes") -> li
     return out
 
 
+INFERENCE_FIELDS = ("pose_inlier_threshold", "ransac_iterations", "pose_extent_quantile", "pose_face_classes",
+                    "pose_hinge_classes", "test_time_views")
+"""the profile fields `perception_args` reads: every stage that calls it lists them among its `PROFILE_FIELDS`"""
+
+
 def perception_args(perception_path: str, meta: Mapping[str, Any], p: Profile) -> dict[str, Any]:
     """The arguments a per-item function of a trained network takes (`episode_item.run_candidate`,
     `evaluate_object.evaluate_object`): where its network is, the part of the store's meta that rebuilds it, and
