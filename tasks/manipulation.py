@@ -17,8 +17,8 @@ from typing import Any
 
 import luigi
 
-from pipeline.imitation.demonstration import ACTION_DIM, STATE_DIM
 from pipeline.evaluation.inference import INFERENCE_FIELDS
+from pipeline.imitation.demonstration import ACTION_DIM, STATE_DIM
 from pipeline.manipulation import candidates as plan
 from pipeline.manipulation import method_run as run
 from pipeline.manipulation.episode_item import run_candidate
