@@ -39,7 +39,8 @@ def run(root: Path, steps: int, warmup: int) -> list[dict[str, object]]:
     torch.manual_seed(0)
     net = PerceptionNet(16, p.unet_levels).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=p.learning_rate)
-    cfg = ForwardConfig(voxel_size=p.voxel_size, max_proposals=p.max_proposals, proposal_cell=p.proposal_cell)
+    cfg = ForwardConfig(voxel_size=p.voxel_size, max_proposals=p.max_proposals, proposal_cell=p.proposal_cell,
+                        fg_threshold=p.fg_threshold)
     seconds: dict[bool, list[float]] = {False: [], True: []}
     if device == "cuda":
         torch.cuda.reset_peak_memory_stats()

@@ -57,6 +57,10 @@ class Profile(BaseModel):
     cluster_radius: float = Field(default=0.03, gt=0, description="dual-set clustering radius, unit-ball units "
                                   "(the seed: 0.03 at 20,000 points; sparser clouds need more)")
     unet_levels: int = Field(default=7, ge=2, le=8, description="depth of the sparse UNet (the seed: 7)")
+    fg_threshold: float = Field(default=0.4, ge=0, le=1, description="the foreground rule: a point is foreground "
+                                "when its calibrated 1 - p(others) is at least this, in training's proposals, "
+                                "validation, Evaluate and the episodes alike (the seed: 0.4; `quick`'s chosen on "
+                                "validation, docs/conventions.md §10)")
     proposal_cell: float = Field(default=0.02, gt=0, description="floor of a ScoreNet / NPCS proposal grid cell, "
                                  "unit-ball units (GAPartNet: 50 cells per unit at most)")
     distill_pixels: int = Field(default=1024, ge=16, description="pixels per view in L_2D-3D (InfoNCE)")
@@ -175,6 +179,7 @@ PROFILES: dict[str, Profile] = {
         voxel_size=0.03,
         class_weight_power=0.5,
         max_proposals=32,
+        fg_threshold=0.3,
         unet_levels=5,
         distill_pixels=1024,
         distill_weight=0.3,

@@ -252,7 +252,7 @@ EVALUATE = register(StageContract(
               "points, classes 0-9"),
             A("view_gt_count", "int64", ("view", "class"), doc="ground-truth instances of the view per class 0-9 "
               "(0 unused): the AP denominators"),
-            A("pred_sem", "int8", ("view", "point"), chunk_lead=1, doc="0 background (foreground score < 0.4)"),
+            A("pred_sem", "int8", ("view", "point"), chunk_lead=1, doc="0 background (foreground score below the network's fg_threshold)"),
             A("pred_fg", "float32", ("view", "point"), chunk_lead=1, doc="1 - p(others)"),
             A("pred_ins", "int32", ("view", "point"), chunk_lead=1, fill_value=-1,
               doc="row of the prediction table, -1 none"),

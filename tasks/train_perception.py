@@ -35,7 +35,8 @@ class TrainPerception(DistillWeighted, TrainingStage):
     contract = stages.PERCEPTION
     PROFILE_FIELDS = ("val_fraction", "epochs", "batch_size", "warmup_epochs", "patience", "learning_rate",
                       "voxel_size", "max_proposals", "distill_pixels", "class_weight_power", "unet_levels",
-                      "proposal_cell", "cluster_radius", "sem_dice_weight", "weight_average")
+                      "proposal_cell", "cluster_radius", "sem_dice_weight", "weight_average",
+                      "fg_threshold")
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z, the per-point feature dimension (Table 1: 16/32/64)")
 
@@ -77,7 +78,7 @@ class TrainPerception(DistillWeighted, TrainingStage):
             batch_size=p.batch_size, warmup_epochs=p.warmup_epochs, patience=p.patience, weight_average=p.weight_average,
             learning_rate=p.learning_rate, levels=p.unet_levels, sem_dice_weight=p.sem_dice_weight,
             forward=ForwardConfig(voxel_size=p.voxel_size, radius=p.cluster_radius, max_proposals=p.max_proposals,
-                                  proposal_cell=p.proposal_cell),
+                                  proposal_cell=p.proposal_cell, fg_threshold=p.fg_threshold),
             distill_pixels=p.distill_pixels, class_weight_power=p.class_weight_power, seed=self.seed)
 
     def build(self, writer: StoreWriter, inputs: Mapping[str, Store]) -> PerceptionMeta:

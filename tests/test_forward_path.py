@@ -284,3 +284,34 @@ def test_calibrated_foreground_undoes_the_class_weighting(power: float) -> None:
         calibrated = float(torch.softmax(heads.calibrated(logits), 1)[0, 0])
     assert calibrated == pytest.approx(0.8, abs=0.02)
     assert raw < 0.7, "the weighting deflates p(others) (else this test shows nothing)"
+
+
+def test_the_profile_threshold_trains_is_stored_and_is_read_back_by_inference(monkeypatch: pytest.MonkeyPatch,
+                                                                             tmp_path) -> None:
+    """A profile's `fg_threshold` is the forward path's in training (its config, its fingerprint) and is what the
+    perception store's meta hands back to inference (`perception_network`), so Evaluate and the episodes apply the
+    rule the network trained with. Catches: the field left out of `TrainPerception.config()` or its
+    `PROFILE_FIELDS`, or `network_spec` / `perception_network` dropping it."""
+    import zarr
+
+    from models.perception_net import PerceptionNet
+    from pipeline.perception.stored_weights import network_spec, perception_network, weight_arrays
+    from schemas.profile import PROFILES
+    from tasks.train_perception import TrainPerception
+
+    quick = PROFILES["quick"]
+    assert quick.fg_threshold != ForwardConfig().fg_threshold, "quick's threshold is not the seed's default"
+    assert TrainPerception(profile="quick").config().forward.fg_threshold == quick.fg_threshold
+    assert PROFILES["paper"].fg_threshold == 0.4 and PROFILES["smoke"].fg_threshold == 0.4, "the seed's 0.4"
+    before = TrainPerception(profile="quick").fingerprint
+    monkeypatch.setitem(PROFILES, "quick", quick.model_copy(update={"fg_threshold": 0.25}))
+    task = TrainPerception(profile="quick")
+    assert task.fingerprint != before, "a network trained at another threshold is another store"
+    cfg = task.config().forward
+    assert cfg.fg_threshold == 0.25
+    net = PerceptionNet(8, 3)
+    group = zarr.open_group(str(tmp_path / "p.zarr"), mode="w")
+    for name, arr in weight_arrays({"net": net}).items():
+        group.create_array(name, data=arr)
+    _, read_back = perception_network(group, network_spec(net, cfg))
+    assert read_back.fg_threshold == 0.25 and read_back.max_proposals is None
