@@ -35,8 +35,7 @@ class TrainPerception(DistillWeighted, TrainingStage):
     contract = stages.PERCEPTION
     PROFILE_FIELDS = ("val_fraction", "epochs", "batch_size", "warmup_epochs", "patience", "learning_rate",
                       "voxel_size", "max_proposals", "distill_pixels", "class_weight_power", "unet_levels",
-                      "proposal_cell", "cluster_radius", "sem_dice_weight", "weight_average",
-                      "fg_threshold")
+                      "proposal_cell", "cluster_radius", "sem_dice_weight", "weight_average", "fg_threshold")
     method = luigi.ChoiceParameter(choices=list(METHODS), default="baseline")
     feature_dim = luigi.IntParameter(default=16, description="z, the per-point feature dimension (Table 1: 16/32/64)")
 
