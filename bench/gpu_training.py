@@ -17,12 +17,13 @@ import torch
 import stores
 from models.perception_net import PerceptionNet
 from pipeline.perception.batch_losses import output_losses
-from pipeline.perception.forward import ForwardConfig, forward
+from pipeline.perception.forward import forward
 from pipeline.perception.inputs import sample_augmentation
 from pipeline.perception.perception_training import total_loss
 from pipeline.perception.view_data import ViewReader, augmented, collate, select_views
 from pipeline.seeding import rng_for
 from schemas.profile import get_profile
+from tasks.train_perception import TrainPerception
 from tasks.training_stage import view_arrays
 
 log = logging.getLogger("bench.gpu_training")
@@ -39,8 +40,7 @@ def run(root: Path, steps: int, warmup: int) -> list[dict[str, object]]:
     torch.manual_seed(0)
     net = PerceptionNet(16, p.unet_levels).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=p.learning_rate)
-    cfg = ForwardConfig(voxel_size=p.voxel_size, max_proposals=p.max_proposals, proposal_cell=p.proposal_cell,
-                        fg_threshold=p.fg_threshold)
+    cfg = TrainPerception(profile="paper").config().forward  # the stage's own forward settings, one source
     seconds: dict[bool, list[float]] = {False: [], True: []}
     if device == "cuda":
         torch.cuda.reset_peak_memory_stats()
