@@ -237,7 +237,9 @@ PERCEPTION = register(StageContract(
     arrays=(*CURVES, *(A(t, "float64", EPOCH, doc="training loss term") for t in
                        ("sem", "offset_l1", "offset_dir", "score", "npcs", "distill")),
             *(A(f"val_{t}", "float64", EPOCH, doc="validation loss term") for t in
-              ("sem", "offset_l1", "offset_dir", "score", "npcs")))))
+              ("sem", "offset_l1", "offset_dir", "score", "npcs")),
+            A("val_class_iou", "float64", ("epoch", "class"), doc="validation IoU of each class (0 others, 1-9 "
+              "the part classes) from the labels of the foreground rule; NaN for a class the views do not hold"))))
 
 VIEW, PRED, ROW = ("view",), ("prediction",), ("row",)
 EVALUATE = register(StageContract(

@@ -112,10 +112,11 @@ class TrainingStage(StageTask):
 
     def write_run(self, writer: StoreWriter, result: FitResult, modules: Mapping[str, torch.nn.Module],
                   title: str, chance_miou: float | None = None) -> None:
-        """Every contract array from the curves, the modules' (best) weights, the figure; the run's counts."""
+        """Every contract array from the curves (or from the run's `extra`, e.g. the per-class IoU rows), the
+        modules' (best) weights, the figure; the run's counts."""
         self.computed, self.reused = result.epochs_run - result.resumed_epochs, result.resumed_epochs
         for spec in self.contract.arrays:
-            values = result.curves.get(spec.name, [0.0] * result.epochs_run)
+            values = result.extra.get(spec.name, result.curves.get(spec.name, [0.0] * result.epochs_run))
             writer.write(spec.name, np.asarray(values, dtype=spec.dtype), dims=spec.dims)
         for name, arr in weight_arrays(modules).items():
             writer.write(name, arr, dims=tuple(f"d{i}" for i in range(arr.ndim)))

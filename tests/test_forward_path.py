@@ -16,6 +16,8 @@ from models.heads import N_PART, PointHeads
 from pipeline.evaluation.inference import InferenceConfig, predict_view, single_view_batch
 from pipeline.perception.batch_losses import output_losses
 from pipeline.perception.forward import Batch, ForwardConfig, foreground, forward, stratified
+from pipeline.perception.perception_training import PerceptionConfig, class_iou_rows, validation
+from pipeline.perception.view_data import View
 from pipeline.perception.voxels import proposal_voxels
 
 VOXEL = 0.005  # below the lattice spacing: every point is its own voxel, so colours never mix
@@ -315,3 +317,38 @@ def test_the_profile_threshold_trains_is_stored_and_is_read_back_by_inference(mo
         group.create_array(name, data=arr)
     _, read_back = perception_network(group, network_spec(net, cfg))
     assert read_back.fg_threshold == 0.25 and read_back.max_proposals is None
+
+
+class _OneView:
+    """`validation`'s view source: the same hand-made view for every row."""
+
+    def __init__(self, view: View) -> None:
+        self._view = view
+
+    def view(self, v: int, source: int = 0, with_crop: bool = False) -> View:
+        return self._view
+
+
+def test_validation_reports_the_iou_of_each_class() -> None:
+    """Validation's per-class IoU (`val_iou_<c>`, the store's `val_class_iou`) is that of the labels the forward
+    path gives, class by class: three part classes at IoU 1, 0.6 and 2/3, the absent ones NaN, and their mean with
+    the others' IoU is `val_miou`. Mutations caught: the classes keyed one off, an absent class given 0, the
+    IoU read from the ground truth's own labels."""
+    groups = [  # (predicted class, ground-truth class, points)
+        (1, 1, 10), (2, 2, 6), (0, 2, 4), (4, 4, 10), (4, 0, 5), (0, 0, 15)]
+    xyz, rgb, sem = [], [], []
+    for k, (pred, gt, n) in enumerate(groups):
+        xyz.append(_cube((0.2 * k - 0.6, 0.0, 0.0), (n, 1, 1)))
+        rgb.append(np.tile((0.5, pred / 10, 0.0), (n, 1)))
+        sem.append(np.full(n, gt, np.int64))
+    p, n = np.concatenate(xyz).astype(np.float32), sum(g[2] for g in groups)
+    view = View(0, p, np.concatenate(rgb).astype(np.float32), np.concatenate(sem), np.full(n, -1, np.int64),
+                np.zeros((n, 3), np.float32), np.zeros(0, np.int64), np.zeros((n, 2)), np.zeros((n, 2)), None)
+    cfg = PerceptionConfig(warmup_epochs=5, forward=ForwardConfig(voxel_size=VOXEL, proposal_cell=VOXEL))
+    out = validation(_OneView(view), np.array([0]), StubNet(), cfg, epoch=0)  # type: ignore[arg-type]
+    iou = [out[f"val_iou_{c}"] for c in range(10)]
+    np.testing.assert_allclose(iou[:5], [15 / 24, 1.0, 0.6, np.nan, 10 / 15])
+    assert np.isnan(iou[5:]).all(), "classes the views do not hold are NaN, not 0"
+    assert out["val_miou"] == pytest.approx(float(np.nanmean(iou)))
+    rows = class_iou_rows({f"val_iou_{c}": [iou[c], 0.5] for c in range(10)})
+    assert np.array_equal(np.asarray(rows)[0], np.asarray(iou), equal_nan=True) and rows[1] == [0.5] * 10

@@ -52,6 +52,9 @@ def test_teacher_and_disco_stores(smoke_data: Path, tmp_path: Path) -> None:
     np.testing.assert_allclose(p.read("train_loss")[:], terms + p.stage_meta["distill_weight"] * p.read("distill")[:],
                                rtol=1e-4, atol=1e-5)
     assert np.all(p.read("npcs")[: task.prof.warmup_epochs] == 0), "the NPCS head waits for its warm-up"
+    class_iou = p.read("val_class_iou")[:]  # per epoch the IoU of each class, whose mean is the epoch's mIoU
+    assert class_iou.shape == (p.stage_meta["epochs_run"], 10) and np.isfinite(class_iou[:, 0]).all()
+    np.testing.assert_allclose(np.nanmean(class_iou, 1), p.read("val_miou")[:])
     # the stored weights are the network: loaded into fresh modules they reproduce themselves
     net = PerceptionNet(16, int(p.stage_meta["levels"]))
     net.load_state_dict(read_weights(p, "net"))

@@ -31,7 +31,7 @@ from pipeline.perception.distill import TeacherCache, distill_term
 from pipeline.perception.fit import FitResult, fit
 from pipeline.perception.forward import ForwardConfig, forward
 from pipeline.perception.inputs import sample_augmentation
-from pipeline.perception.metrics import confusion, majority_miou, mean_iou
+from pipeline.perception.metrics import class_iou, confusion, majority_miou, mean_iou
 from pipeline.perception.view_data import View, ViewReader, ViewSelection, augmented, collate
 from pipeline.perception.weight_average import start_average, update_average
 from pipeline.seeding import derive_seed, rng_for
@@ -189,6 +189,7 @@ def train_perception(reader: ViewReader, selection: ViewSelection, cfg: Percepti
     if cfg.weight_average:
         net.load_state_dict(result.best_state["average"])
         del modules["average"]
+    result.extra["val_class_iou"] = class_iou_rows(result.curves)
     result.extra["majority_miou"] = majority_miou(np.concatenate(
         [reader.view(v).sem for v in (selection.val if len(selection.val) else selection.train).tolist()]))
     return result, modules
@@ -209,8 +210,9 @@ def learning_rate(cfg: PerceptionConfig, epoch: int) -> float:
 
 def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: PerceptionConfig, epoch: int,
                device: str | torch.device = "cpu", class_weight: torch.Tensor | None = None) -> dict[str, float]:
-    """Task loss terms (as `val_<term>`, their sum `val_loss`) and semantic `val_miou` / `val_accuracy` of `net`
-    on `views` (render colours, no augmentation)."""
+    """Task loss terms (as `val_<term>`, their sum `val_loss`), semantic `val_miou` / `val_accuracy` and the IoU
+    of each class c (`val_iou_<c>`, 0 others, 1-9 the part classes; NaN for a class the views do not hold) of `net`
+    on `views` (render colours, no augmentation), the labels those of the foreground rule."""
     sums = dict.fromkeys(TASK_TERMS, 0.0)
     conf = np.zeros((10, 10), np.int64)
     steps = [views[i:i + cfg.batch_size] for i in range(0, len(views), cfg.batch_size)]
@@ -226,7 +228,14 @@ def validation(reader: ViewReader, views: np.ndarray, net: PerceptionNet, cfg: P
     out["val_loss"] = sum(out.values())
     out["val_miou"] = mean_iou(conf)
     out["val_accuracy"] = float(np.trace(conf) / max(conf.sum(), 1))
+    out.update({f"val_iou_{c}": float(iou) for c, iou in enumerate(class_iou(conf))})
     return out
+
+
+def class_iou_rows(curves: dict[str, list[float]], n_classes: int = 10) -> list[list[float]]:
+    """The per-class validation IoU curves `val_iou_<c>` (one value per epoch each) as rows (epochs, classes), the
+    store's `val_class_iou`."""
+    return [list(row) for row in zip(*(curves[f"val_iou_{c}"] for c in range(n_classes)), strict=True)]
 
 
 def distill_weight_of(given: float | None, profile_weight: float) -> float:
