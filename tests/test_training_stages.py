@@ -131,8 +131,8 @@ def test_a_reader_keeps_the_views_it_read_and_training_learns_the_same(smoke_dat
     finally:
         torch.set_num_threads(threads)
     (curves_a, state_a, reads_a), (curves_b, state_b, reads_b) = runs
-    assert {k: v for k, v in curves_a.items() if k != "seconds"} == {k: v for k, v in curves_b.items()
-                                                                       if k != "seconds"}
+    assert curves_a.keys() == curves_b.keys()  # the same curves to the bit (NaN: a class validation does not hold)
+    assert all(np.array_equal(curves_a[k], curves_b[k], equal_nan=True) for k in curves_a if k != "seconds")
     assert all(torch.equal(state_a[k], state_b[k]) for k in state_a)
     assert len(selection.val) and reads_a == len(selection.train) + len(selection.val)  # each view once
     assert reads_b >= 2 * reads_a  # without the memory, every view every epoch
